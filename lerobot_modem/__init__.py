@@ -1,0 +1,14 @@
+"""lerobot-modem: MoDem-V2 as a native LeRobot plugin.
+
+Importing this package registers every type we ship with LeRobot's registries (policy
+`modem_v2`, and — as they land — env types `modem_<task>`, robots and teleoperators).
+"""
+
+from lerobot_modem.policy import (  # noqa: F401
+    ModemV2Config,
+    ModemV2Policy,
+    make_modem_v2_pre_post_processors,
+)
+
+__all__ = ["ModemV2Config", "ModemV2Policy", "make_modem_v2_pre_post_processors"]
+__version__ = "0.1.0"

@@ -1,0 +1,1 @@
+"""online layer (see PRODUCT.md layout)."""

@@ -1,0 +1,1 @@
+"""rewards layer (see PRODUCT.md layout)."""

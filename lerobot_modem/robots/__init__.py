@@ -1,0 +1,1 @@
+"""robots layer (see PRODUCT.md layout)."""

@@ -1,0 +1,1 @@
+"""teleoperators layer (see PRODUCT.md layout)."""
