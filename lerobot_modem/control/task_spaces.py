@@ -1,0 +1,58 @@
+"""Per-task action spaces (world frame: robot base at (0, 0, 0.823), table top at z = 0.824).
+
+Numbers follow the official envs (modemv2_official.md §3). One deliberate difference: our EE point
+is the Panda-hand TCP between the fingertip pads, while the official Robotiq site sits higher, so
+the lower z bounds are moved down to let the fingertips reach the objects (planar push 0.865 ->
+0.84, bin pick 0.90 -> 0.85); everything else is as published.
+"""
+
+from __future__ import annotations
+
+import math
+
+from lerobot_modem.control.action_space import ActionSpaceSpec
+
+PLANAR_PUSH = ActionSpaceSpec(
+    task="planar_push",
+    position_low=(0.3, -0.4, 0.84),
+    position_high=(0.8, 0.4, 0.965),
+    yaw_range=(0.28, 1.28),
+    gripper_fixed_closure=1.0,  # closed fingers make one compact pusher
+    max_position_step=(0.15, 0.15, 0.15),
+    max_yaw_step=0.5,
+)
+
+INCLINE_PUSH = ActionSpaceSpec(
+    task="incline_push",
+    position_low=(0.315, -0.3, 0.86),
+    position_high=(0.695, 0.275, 1.175),
+    yaw_range=None,
+    fixed_yaw=0.0,
+    gripper_fixed_closure=1.0,
+    max_position_step=(0.15, 0.15, 0.15),
+)
+
+BIN_PICK = ActionSpaceSpec(
+    task="bin_pick",
+    position_low=(0.368, -0.25, 0.85),
+    position_high=(0.72, 0.25, 1.3),
+    yaw_range=(-math.pi, 0.0),
+    has_gripper=True,
+    max_position_step=(0.075, 0.075, 0.15),
+    # Slower vertical moves near the bin floor (official: 0.075 m/step below z = 1.075).
+    max_position_step_slow=(0.075, 0.075, 0.075),
+    slow_below_z=1.075,
+    max_yaw_step=0.5,
+)
+
+TASK_ACTION_SPACES: dict[str, ActionSpaceSpec] = {
+    spec.task: spec for spec in (PLANAR_PUSH, INCLINE_PUSH, BIN_PICK)
+}
+
+
+def action_space_for(task: str) -> ActionSpaceSpec:
+    """The action space of a task key, or ValueError listing the known keys."""
+    try:
+        return TASK_ACTION_SPACES[task]
+    except KeyError:
+        raise ValueError(f"unknown task '{task}', expected one of {sorted(TASK_ACTION_SPACES)}") from None
