@@ -1,0 +1,437 @@
+"""Configuration of the MoDem-V2 policy (`--policy.type=modem_v2`).
+
+Every hyperparameter of ALGORITHM.md is a field here, with the paper's values (Table I and the
+official scripts' real values) as defaults. Method presets (`method=`) choose the ablation flags of
+the paper's comparison; every flag left at `None` is filled from the preset, so a single field can
+still be overridden on the command line, e.g.
+`--policy.method=modem_v1 --policy.ensemble_size=3`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+from lerobot.configs import NormalizationMode, PreTrainedConfig
+from lerobot.configs.types import FeatureType
+from lerobot.optim import AdamConfig
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
+
+# ----------------------------------------------------------------------------------------------
+# Method presets: the paper's comparison table. One code path; presets differ only in these flags.
+# ----------------------------------------------------------------------------------------------
+
+PRESET_FLAGS = (
+    "sampling",
+    "agency_transfer",
+    "ensemble_size",
+    "value_min_weight",
+    "value_mean_weight",
+    "value_std_weight",
+    "use_planner",
+    "torque_penalty",
+)
+
+METHOD_PRESETS: dict[str, dict[str, object]] = {
+    # Original MoDem: 95% N(0, 2^2) prior samples + 5% policy rollouts, MPPI with warm start,
+    # planner from the first online step, one learned pair ranked by the min of its two heads.
+    "modem_v1": dict(
+        sampling="gaussian",
+        agency_transfer=False,
+        ensemble_size=2,
+        value_min_weight=1.0,
+        value_mean_weight=0.0,
+        value_std_weight=0.0,
+        use_planner=True,
+        torque_penalty=0.0,
+    ),
+    # Ablation: policy-centred sampling alone.
+    "centering": dict(
+        sampling="policy",
+        agency_transfer=False,
+        ensemble_size=2,
+        value_min_weight=1.0,
+        value_mean_weight=0.0,
+        value_std_weight=0.0,
+        use_planner=True,
+        torque_penalty=0.0,
+    ),
+    # Ablation: policy-centred sampling + agency transfer.
+    "schedule": dict(
+        sampling="policy",
+        agency_transfer=True,
+        ensemble_size=2,
+        value_min_weight=1.0,
+        value_mean_weight=0.0,
+        value_std_weight=0.0,
+        use_planner=True,
+        torque_penalty=0.0,
+    ),
+    # Ablation: policy-centred sampling + actor-critic ensemble with mean - 10 std.
+    "ensemble": dict(
+        sampling="policy",
+        agency_transfer=False,
+        ensemble_size=6,
+        value_min_weight=0.0,
+        value_mean_weight=1.0,
+        value_std_weight=-10.0,
+        use_planner=True,
+        torque_penalty=0.0,
+    ),
+    # The full method: all three safety ingredients.
+    "modem_v2": dict(
+        sampling="policy",
+        agency_transfer=True,
+        ensemble_size=6,
+        value_min_weight=0.0,
+        value_mean_weight=1.0,
+        value_std_weight=-10.0,
+        use_planner=True,
+        torque_penalty=0.0,
+    ),
+    # Behaviour cloning only: the BC actor acts, no planner.
+    "bc": dict(
+        sampling="policy",
+        agency_transfer=False,
+        ensemble_size=2,
+        value_min_weight=1.0,
+        value_mean_weight=0.0,
+        value_std_weight=0.0,
+        use_planner=False,
+        torque_penalty=0.0,
+    ),
+    # The paper's appendix baseline: MoDem with a torque penalty in the reward (sweep c).
+    "modem_v1_torque_penalty": dict(
+        sampling="gaussian",
+        agency_transfer=False,
+        ensemble_size=2,
+        value_min_weight=1.0,
+        value_mean_weight=0.0,
+        value_std_weight=0.0,
+        use_planner=True,
+        torque_penalty=0.01,
+    ),
+}
+
+SAMPLING_MODES = ("policy", "gaussian")
+TRAINING_OBJECTIVES = ("bc", "world_model")
+PLANNER_DTYPES = ("float32", "bfloat16")
+
+
+@PreTrainedConfig.register_subclass("modem_v2")
+@dataclass
+class ModemV2Config(PreTrainedConfig):
+    """MoDem-V2 (Lancaster et al.) policy configuration.
+
+    Inputs come from the dataset/env features that LeRobot fills in `input_features`: one or more
+    cameras `observation.images.<cam>` (RGB, optionally with a 1-channel depth image
+    `observation.images.<cam><depth_suffix>` of the same size, fused into an RGB-D stack) and the
+    proprioception `observation.state` (+ `observation.environment_state` when present).
+    """
+
+    # --- method -----------------------------------------------------------------------------
+    method: str = "modem_v2"
+    """Preset of the paper's comparison: modem_v2, modem_v1, centering, schedule, ensemble, bc,
+    modem_v1_torque_penalty. Fills every preset flag below that is left at None."""
+    sampling: str | None = None
+    """Model-branch action sampling: 'policy' (policy-centred rollouts of the learned actors,
+    MoDem-V2) or 'gaussian' (MoDem v1: N(0, prior_std^2) samples + a policy fraction, MPPI)."""
+    agency_transfer: bool | None = None
+    """Ramp the probability alpha of using the planner from 0 to 1 after seeding (MoDem-V2).
+    False: the planner acts from the first online step (alpha = 1 after seeding)."""
+    ensemble_size: int | None = None
+    """K actor-critic pairs including the BC pair (paper: 5 learned + 1 BC = 6)."""
+    value_min_weight: float | None = None
+    """w on the min over the 2(K-1) terminal value estimates when ranking trajectories."""
+    value_mean_weight: float | None = None
+    """w1 on their mean (paper: 1)."""
+    value_std_weight: float | None = None
+    """w2 on their (unbiased) std (paper: -10, i.e. pessimism under model uncertainty)."""
+    use_planner: bool | None = None
+    """False: act with the BC actor only (the `bc` method)."""
+    torque_penalty: float | None = None
+    """Reward penalty coefficient c on the joint-torque norm (read by the online engine)."""
+
+    # --- inputs -------------------------------------------------------------------------------
+    cameras: list[str] | None = None
+    """Camera names to use (suffix after `observation.images.`); None = every image feature."""
+    depth_suffix: str = "_depth"
+    """An image feature `<cam><depth_suffix>` is fused with `<cam>` into one RGB-D conv stack."""
+    frame_stack: int = 2
+    """Number of consecutive frames stacked along channels per camera."""
+
+    # --- architecture (paper Table I) -------------------------------------------------------
+    latent_dim: int = 50
+    mlp_dim: int = 512
+    encoder_dim: int = 256
+    """Hidden width of the proprioception and fusion MLPs."""
+    num_channels: int = 32
+    """Conv channels of each camera's encoder."""
+    max_conv_layers: int = 6
+    """Conv layers per camera (k7 s2, k5 s2, then k3 s2); fewer are used when the image is small."""
+
+    # --- world-model learning (paper appendix; official coefficients) ------------------------
+    training_objective: str = "bc"
+    """What `forward()` optimises: 'bc' (phase 1; what `lerobot-train` runs by default) or
+    'world_model' (consistency + reward + TD with per-actor bootstrapping + actor losses)."""
+    horizon: int = 5
+    """H: model rollout / TD horizon in training and the maximal planning horizon."""
+    discount: float = 0.95
+    rho: float = 0.5
+    """lambda: temporal weight rho^t of the H-step losses."""
+    consistency_coef: float = 2.0
+    reward_coef: float = 0.5
+    value_coef: float = 0.1
+    loss_clamp: float = 1e4
+    """Each per-sample loss term is clamped here before weighting (official)."""
+    optimizer_lr: float = 3e-4
+    grad_clip_norm: float = 10.0
+    target_tau: float = 0.01
+    """EMA rate of the target networks."""
+    target_update_every: int = 2
+    """Update the EMA targets every this many optimiser steps."""
+    random_shift_pad: int | None = None
+    """Random-shift augmentation pad in pixels; None = image_size // 21 (10 px at 224)."""
+
+    # --- planning (Algorithm 1) --------------------------------------------------------------
+    num_samples: int = 510
+    """Population N (split evenly over the learned actors in policy-centred sampling)."""
+    num_elites: int = 64
+    temperature: float = 0.5
+    """Inverse softmax temperature over elite values: weights = exp(t * (v - v_max))."""
+    iterations: int = 1
+    """MPPI/CEM iterations (only the gaussian sampler iterates)."""
+    momentum: float = 0.1
+    """Mean momentum of the gaussian sampler (applied to the warm start as well)."""
+    prior_std: float = 2.0
+    """Std of the N(0, prior_std^2) prior samples of MoDem v1 (also the max exploration std)."""
+    policy_fraction: float = 0.05
+    """Fraction of policy-guided trajectories of MoDem v1."""
+    actor_std: float = 0.1
+    """Std of the actors' truncated-normal action noise (rollouts, TD targets, seeding)."""
+    noise_clip: float = 0.3
+    exploration_std: float = 0.1
+    """Lower clamp of the final exploration noise added to the planned action while training."""
+    planner_dtype: str = "float32"
+    """Dtype of the planner's network evaluations: 'float32' or 'bfloat16' (CPU autocast)."""
+
+    # --- schedules (pure functions of the env step, see schedules.py) ------------------------
+    seed_steps: int = 5000
+    """Seeding steps with the noisy BC policy (7500 for in-hand reorientation)."""
+    agency_ramp_steps: int = 100_000
+    """alpha ramps 0 -> 1 linearly over this many steps after seeding (25k for sim incline push)."""
+    horizon_start: int = 1
+    horizon_ramp_steps: int = 25_000
+    """Planning horizon ramps horizon_start -> horizon over this many env steps."""
+
+    # --- evaluation ---------------------------------------------------------------------------
+    eval_agency_alpha: float | None = None
+    """Fixed alpha in deterministic (eval) mode; None = the schedule's alpha at the policy's step."""
+    eval_seed: int = 0
+    """Seed of the planner's generator in deterministic mode (re-seeded at every reset())."""
+
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            # Images arrive as [0, 1] floats from LeRobot's loaders and env wrappers; the conv
+            # stacks are trained on exactly that range, so no image statistics are needed.
+            "VISUAL": NormalizationMode.IDENTITY,
+            "STATE": NormalizationMode.MEAN_STD,
+            "ENV": NormalizationMode.MEAN_STD,
+            # Our tasks and robots define a normalised [-1, 1] action space already; MIN_MAX over
+            # ten demos would shrink the planner's box to the demos' range.
+            "ACTION": NormalizationMode.IDENTITY,
+        }
+    )
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.method not in METHOD_PRESETS:
+            raise ValueError(
+                f"method: unknown preset {self.method!r}; expected one of {sorted(METHOD_PRESETS)}"
+            )
+        for name, value in METHOD_PRESETS[self.method].items():
+            if getattr(self, name) is None:
+                setattr(self, name, value)
+        self._check_values()
+
+    def _check_values(self) -> None:
+        def need(cond: bool, name: str, expectation: str) -> None:
+            if not cond:
+                raise ValueError(f"{name}: expected {expectation}, got {getattr(self, name)!r}")
+
+        need(self.sampling in SAMPLING_MODES, "sampling", f"one of {SAMPLING_MODES}")
+        need(
+            self.training_objective in TRAINING_OBJECTIVES,
+            "training_objective",
+            f"one of {TRAINING_OBJECTIVES}",
+        )
+        need(self.planner_dtype in PLANNER_DTYPES, "planner_dtype", f"one of {PLANNER_DTYPES}")
+        need(
+            self.ensemble_size >= 2, "ensemble_size", "an int >= 2 (the BC pair + at least one learned pair)"
+        )
+        need(self.frame_stack >= 1, "frame_stack", "an int >= 1")
+        need(self.horizon >= 1, "horizon", "an int >= 1")
+        need(
+            1 <= self.horizon_start <= self.horizon, "horizon_start", f"an int in [1, horizon={self.horizon}]"
+        )
+        need(0.0 < self.discount <= 1.0, "discount", "a float in (0, 1]")
+        need(self.num_samples >= 1, "num_samples", "an int >= 1")
+        need(
+            1 <= self.num_elites <= self.num_samples,
+            "num_elites",
+            f"an int in [1, num_samples={self.num_samples}]",
+        )
+        need(self.iterations >= 1, "iterations", "an int >= 1")
+        need(0.0 <= self.momentum < 1.0, "momentum", "a float in [0, 1)")
+        need(0.0 < self.policy_fraction < 1.0, "policy_fraction", "a float in (0, 1)")
+        need(self.actor_std >= 0.0, "actor_std", "a float >= 0")
+        need(self.exploration_std >= 0.0, "exploration_std", "a float >= 0")
+        need(self.target_update_every >= 1, "target_update_every", "an int >= 1")
+        need(0.0 < self.target_tau <= 1.0, "target_tau", "a float in (0, 1]")
+        need(self.seed_steps >= 0, "seed_steps", "an int >= 0")
+        need(self.agency_ramp_steps >= 1, "agency_ramp_steps", "an int >= 1")
+        need(self.horizon_ramp_steps >= 1, "horizon_ramp_steps", "an int >= 1")
+        need(self.max_conv_layers >= 2, "max_conv_layers", "an int >= 2")
+        need(
+            self.eval_agency_alpha is None or 0.0 <= self.eval_agency_alpha <= 1.0,
+            "eval_agency_alpha",
+            "None or a float in [0, 1]",
+        )
+        need(
+            self.random_shift_pad is None or self.random_shift_pad >= 0,
+            "random_shift_pad",
+            "None or an int >= 0",
+        )
+        if self.sampling == "policy":
+            need(
+                self.num_samples % self.num_learned == 0,
+                "num_samples",
+                f"a multiple of the number of learned actors (ensemble_size - 1 = {self.num_learned}) "
+                "so that policy-centred samples split evenly",
+            )
+        else:
+            need(
+                self.num_prior_samples >= 1 and self.num_policy_samples >= 1,
+                "policy_fraction",
+                "a fraction leaving at least one prior and one policy sample",
+            )
+
+    # --- derived sizes -------------------------------------------------------------------------
+    @property
+    def num_learned(self) -> int:
+        return self.ensemble_size - 1
+
+    @property
+    def num_policy_samples(self) -> int:
+        """Policy-guided trajectories of the gaussian (v1) sampler."""
+        return self.num_samples - self.num_prior_samples
+
+    @property
+    def num_prior_samples(self) -> int:
+        return int(round((1.0 - self.policy_fraction) * self.num_samples))
+
+    # --- features ------------------------------------------------------------------------------
+    @property
+    def camera_names(self) -> list[str]:
+        """RGB cameras used by the encoder (depth images are attached to their camera)."""
+        all_images = [k.removeprefix(f"{OBS_IMAGES}.") for k in self.image_features]
+        rgb = [c for c in all_images if not (self.depth_suffix and c.endswith(self.depth_suffix))]
+        return list(self.cameras) if self.cameras is not None else rgb
+
+    def camera_keys(self, camera: str) -> list[str]:
+        """Feature keys fused into one camera's stack: the RGB image, then its depth if present."""
+        keys = [f"{OBS_IMAGES}.{camera}"]
+        depth = f"{OBS_IMAGES}.{camera}{self.depth_suffix}"
+        if self.depth_suffix and depth in self.input_features:
+            keys.append(depth)
+        return keys
+
+    @property
+    def used_image_keys(self) -> list[str]:
+        return [k for cam in self.camera_names for k in self.camera_keys(cam)]
+
+    @property
+    def state_keys(self) -> list[str]:
+        return [k for k in (OBS_STATE, OBS_ENV_STATE) if k in self.input_features]
+
+    def validate_features(self) -> None:
+        """Check that the dataset/env features give everything the model needs (clear errors)."""
+        features = self.input_features or {}
+        if OBS_STATE not in features:
+            raise ValueError(
+                f"input_features: MoDem-V2 needs proprioception '{OBS_STATE}'; the dataset/env provides "
+                f"{sorted(features)}"
+            )
+        if not self.output_features or ACTION not in self.output_features:
+            raise ValueError(
+                f"output_features: MoDem-V2 needs an '{ACTION}' feature; got {sorted(self.output_features or {})}"
+            )
+        if len(self.output_features[ACTION].shape) != 1:
+            raise ValueError(
+                f"output_features['{ACTION}']: expected a 1-D action, got shape {self.output_features[ACTION].shape}"
+            )
+        images = {k: f for k, f in features.items() if f.type is FeatureType.VISUAL}
+        if not images:
+            raise ValueError(
+                f"input_features: MoDem-V2 is a visual policy and needs at least one '{OBS_IMAGES}.<camera>' "
+                f"image feature; the dataset/env provides {sorted(features)}"
+            )
+        available = [k.removeprefix(f"{OBS_IMAGES}.") for k in images]
+        for cam in self.camera_names:
+            if f"{OBS_IMAGES}.{cam}" not in images:
+                raise ValueError(
+                    f"cameras: {cam!r} is not an image feature of the dataset/env; available: {available}"
+                )
+        if not self.camera_names:
+            raise ValueError(f"cameras: no camera selected; available: {available}")
+        sizes = {}
+        for cam in self.camera_names:
+            for key in self.camera_keys(cam):
+                shape = tuple(images[key].shape)
+                if len(shape) != 3:
+                    raise ValueError(
+                        f"input_features['{key}']: expected a (C, H, W) image, got shape {shape}"
+                    )
+                sizes[key] = shape[1:]
+                expected_c = 1 if key.endswith(self.depth_suffix) and key != f"{OBS_IMAGES}.{cam}" else 3
+                if shape[0] != expected_c:
+                    raise ValueError(
+                        f"input_features['{key}']: expected {expected_c} channels, got shape {shape}"
+                    )
+        if len(set(sizes.values())) != 1:
+            raise ValueError(
+                "input_features: all camera images must have the same height and width (one conv geometry); "
+                f"got {sizes}. Resize or crop the cameras to one size."
+            )
+        (h, w) = next(iter(sizes.values()))
+        if h < 16 or w < 16:
+            raise ValueError(f"input_features: images must be at least 16x16 pixels, got {h}x{w}")
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        shape = self.input_features[self.used_image_keys[0]].shape
+        return int(shape[1]), int(shape[2])
+
+    # --- LeRobot hooks -------------------------------------------------------------------------
+    def get_optimizer_preset(self) -> AdamConfig:
+        return AdamConfig(lr=self.optimizer_lr, grad_clip_norm=self.grad_clip_norm)
+
+    def get_scheduler_preset(self) -> None:
+        return None
+
+    @property
+    def observation_delta_indices(self) -> list[int]:
+        # Frames before t feed the frame stack; frames after t feed the H-step model losses.
+        last = self.horizon if self.training_objective == "world_model" else 0
+        return list(range(-(self.frame_stack - 1), last + 1))
+
+    @property
+    def action_delta_indices(self) -> list[int]:
+        return list(range(self.horizon)) if self.training_objective == "world_model" else [0]
+
+    @property
+    def reward_delta_indices(self) -> list[int] | None:
+        return list(range(self.horizon)) if self.training_objective == "world_model" else None
+
+    def preset_flags(self) -> dict[str, object]:
+        """The values of the preset-controlled flags (for logs and tests)."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name in PRESET_FLAGS}

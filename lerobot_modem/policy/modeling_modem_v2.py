@@ -1,0 +1,294 @@
+"""MoDem-V2 as a LeRobot policy (`ModemV2Policy`).
+
+Entry points, as every LeRobot policy: `forward(batch)` (the training objective selected by
+`config.training_objective`: BC by default, which is what `lerobot-train` optimises),
+`update()` (EMA targets, called by `lerobot-train` after each optimiser step) and
+`select_action(batch)` (Algorithm 1 through the pure `planner.plan`).
+
+The env step that drives the schedules (alpha, planning horizon) lives in the buffer `env_step`,
+saved with the weights, so a checkpoint acts exactly as the run did when it was saved.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+from collections import deque
+from pathlib import Path
+
+import torch
+from lerobot.configs.types import FeatureType
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE, REWARD
+from torch import Tensor
+
+from lerobot_modem.policy.configuration_modem_v2 import ModemV2Config
+from lerobot_modem.policy.layers import default_shift_pad
+from lerobot_modem.policy.objectives import Sequence, augment, bc_loss, world_model_loss
+from lerobot_modem.policy.planner import PlanInfo, PlannerState, PlanSettings, plan
+from lerobot_modem.policy.schedules import agency_alpha, planning_horizon
+from lerobot_modem.policy.world_model import WorldModel
+
+# Optional batch key the online engine sets after preprocessing: PER importance weights (B,).
+PER_WEIGHTS = "modem_v2.per_weights"
+
+_DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
+
+
+class ModemV2Policy(PreTrainedPolicy):
+    config_class = ModemV2Config
+    name = "modem_v2"
+
+    def __init__(self, config: ModemV2Config, dataset_stats=None, dataset_meta=None, **kwargs) -> None:
+        if not isinstance(config, ModemV2Config):
+            found = getattr(config, "type", type(config).__name__)
+            raise TypeError(
+                f"ModemV2Policy needs a 'modem_v2' config, got a {found!r} config: this checkpoint or "
+                "config belongs to another policy type. Load it with that policy's class."
+            )
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        _check_dataset(config, dataset_stats, dataset_meta)
+        self.model = WorldModel(config)
+        self.model_target = copy.deepcopy(self.model)
+        self.model_target.requires_grad_(False)
+        self.register_buffer("env_step", torch.zeros((), dtype=torch.long))
+        self.register_buffer("update_count", torch.zeros((), dtype=torch.long))
+        self.register_buffer("nan_fallbacks", torch.zeros((), dtype=torch.long))
+        self.train_encoder = True
+        self.train_actors = True
+        self.last_plan_info: PlanInfo | None = None
+        self._generator: torch.Generator | None = None
+        self.reset()
+
+    # ------------------------------------------------------------------ LeRobot entry points
+    def get_optim_params(self) -> list[torch.nn.Parameter]:
+        return [p for p in self.model.parameters() if p.requires_grad]
+
+    def reset(self) -> None:
+        """Clear the frame stacks and the planner's warm start (call at every episode start)."""
+        self._frames: dict[str, deque[Tensor]] = {}
+        self._planner_state = PlannerState()
+        self._generator = None  # re-seeded on the next deterministic call
+
+    def set_env_step(self, step: int) -> None:
+        """The online engine tells the policy the env step that drives alpha and the horizon."""
+        self.env_step.fill_(int(step))
+
+    def plan_settings(self, explore: bool) -> PlanSettings:
+        """Schedules at the stored env step -> the planner's settings."""
+        cfg, step = self.config, int(self.env_step)
+        alpha = agency_alpha(step, cfg.seed_steps, cfg.agency_ramp_steps, cfg.agency_transfer)
+        mode = "actor" if (not cfg.use_planner or step < cfg.seed_steps) else "plan"
+        if not explore and cfg.eval_agency_alpha is not None and cfg.use_planner:
+            alpha, mode = cfg.eval_agency_alpha, "plan"
+        return PlanSettings(
+            mode=mode,
+            alpha=alpha,
+            horizon=planning_horizon(step, cfg.horizon_start, cfg.horizon, cfg.horizon_ramp_steps),
+            deterministic=not explore,
+            dtype=_DTYPES[cfg.planner_dtype],
+        )
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], explore: bool | None = None, **kwargs) -> Tensor:
+        """Observation batch (preprocessed: images (B, C, H, W) in [0, 1], normalised state) ->
+        action (B, A) in the policy's normalised action space.
+
+        `explore` defaults to `self.training`: training adds exploration noise and samples an
+        elite; evaluation (`policy.eval()`, what lerobot-eval does) is the deterministic mode."""
+        explore = self.training if explore is None else explore
+        self._check_observation(batch, time_dim=False)
+        images = self._stack_online(batch)
+        state = self._state(batch, None)
+        settings = self.plan_settings(explore)
+        generator = self._plan_generator(state.device, deterministic=settings.deterministic)
+        action, self._planner_state, info = plan(
+            self.model, images, state, settings, self._planner_state, generator
+        )
+        self.last_plan_info = info
+        if info.nan_fallbacks:
+            self.nan_fallbacks += info.nan_fallbacks
+            logging.warning(
+                "MoDem-V2: %d non-finite planned action(s) replaced by the BC action", info.nan_fallbacks
+            )
+        return action
+
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        return self.select_action(batch, **kwargs)[:, None]
+
+    def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
+        cfg = self.config
+        self._check_observation(batch, time_dim=True)
+        action = batch[ACTION]
+        if action.ndim != 3 or action.shape[-1] != self.model.action_dim:
+            raise ValueError(
+                f"batch['{ACTION}']: expected (B, T, {self.model.action_dim}) action windows, got {tuple(action.shape)}"
+            )
+        pad = (
+            cfg.random_shift_pad if cfg.random_shift_pad is not None else default_shift_pad(cfg.image_size[0])
+        )
+        if cfg.training_objective == "bc":
+            images = augment(self._stack_window(batch, 0), pad, self.training)
+            valid = ~batch.get(f"{ACTION}_is_pad", torch.zeros_like(action[..., 0], dtype=torch.bool))[:, 0]
+            loss = bc_loss(self.model, images, self._state(batch, 0), action[:, 0], valid.float())
+            return loss, {"bc_loss": loss.item()}
+
+        reward = batch.get(REWARD)
+        if not isinstance(reward, Tensor) or reward.ndim != 2:
+            raise ValueError(
+                f"batch['{REWARD}']: the world-model objective needs reward windows (B, {cfg.horizon}); "
+                f"got {type(reward).__name__}. Does the dataset have a '{REWARD}' feature?"
+            )
+        horizon = cfg.horizon
+        frames = [self._stack_window(batch, t) for t in range(horizon + 1)]
+        images = {cam: torch.stack([f[cam] for f in frames], 0) for cam in frames[0]}
+        images = augment(images, pad, self.training)
+        state = torch.stack([self._state(batch, t) for t in range(horizon + 1)], 0)
+        valid = ~batch.get(f"{ACTION}_is_pad", torch.zeros_like(action[..., 0], dtype=torch.bool))
+        for key in self.config.used_image_keys + [OBS_STATE]:
+            obs_pad = batch.get(f"{key}_is_pad")
+            if obs_pad is not None:
+                # Window index cfg.frame_stack - 1 + t + 1 is the observation after action t.
+                valid = valid & ~obs_pad[:, cfg.frame_stack : cfg.frame_stack + horizon]
+        seq = Sequence(images, state, action.transpose(0, 1), reward.transpose(0, 1), valid.transpose(0, 1))
+        loss, info = world_model_loss(
+            self.model, self.model_target, seq, batch.get(PER_WEIGHTS), self.train_encoder, self.train_actors
+        )
+        self._last_priority = info.pop("priority")
+        return loss, {k: v.item() for k, v in info.items()}
+
+    @property
+    def last_priorities(self) -> Tensor:
+        """Per-sample PER priorities of the last world-model `forward` (B,)."""
+        return self._last_priority
+
+    @torch.no_grad()
+    def update(self) -> None:
+        """EMA of the target networks every `target_update_every` optimiser steps (tau 0.01)."""
+        self.update_count += 1
+        if int(self.update_count) % self.config.target_update_every:
+            return
+        for p_target, p in zip(self.model_target.parameters(), self.model.parameters(), strict=True):
+            p_target.lerp_(p, self.config.target_tau)
+
+    # ------------------------------------------------------------------ phases
+    @torch.no_grad()
+    def initialize_learned_from_bc(self) -> None:
+        """End of BC: the learned encoder and actors start as copies of the BC ones; the EMA
+        targets start equal to the online networks."""
+        self.model.copy_bc_to_learned()
+        self.model_target.load_state_dict(self.model.state_dict())
+
+    def set_phase(self, phase: str) -> None:
+        """'bc' (phase 1), 'initial_fit' (model fit on frozen BC features) or 'online'."""
+        if phase not in ("bc", "initial_fit", "online"):
+            raise ValueError(f"phase: expected 'bc', 'initial_fit' or 'online', got {phase!r}")
+        self.config.training_objective = "bc" if phase == "bc" else "world_model"
+        self.train_encoder = self.train_actors = phase != "initial_fit"
+        # The BC encoder stays frozen after BC; member 0 of the actor ensemble gets no gradient
+        # from the world-model objective (see objectives.py), so it stays fixed too.
+        self.model.encoder_bc.requires_grad_(phase == "bc")
+        self.model.encoder.requires_grad_(phase != "initial_fit")
+
+    # ------------------------------------------------------------------ observation handling
+    def _check_observation(self, batch: dict[str, Tensor], time_dim: bool) -> None:
+        cfg = self.config
+        known = set(cfg.input_features)
+        unknown = [
+            k
+            for k in batch
+            if k.startswith(f"{OBS_IMAGES}.") and not k.endswith("_is_pad") and k not in known
+        ]
+        if unknown:
+            raise ValueError(
+                f"observation: image key(s) {unknown} are not in the config's input_features "
+                f"{sorted(k for k in known if k.startswith(OBS_IMAGES))}; rename them (rename_map) or retrain."
+            )
+        needed = cfg.used_image_keys + cfg.state_keys
+        missing = [k for k in needed if k not in batch]
+        if missing:
+            raise ValueError(
+                f"observation: missing {missing}; the policy needs {needed}, got {sorted(batch)}"
+            )
+        h, w = cfg.image_size
+        for key in cfg.used_image_keys:
+            x = batch[key]
+            expected_ndim = 5 if time_dim else 4
+            channels = cfg.input_features[key].shape[0]
+            if x.ndim != expected_ndim or tuple(x.shape[-3:]) != (channels, h, w):
+                raise ValueError(
+                    f"observation['{key}']: expected shape {'(B, T, ' if time_dim else '(B, '}{channels}, {h}, {w}) "
+                    f"(the config's image size), got {tuple(x.shape)}"
+                )
+
+    def _camera_frames(self, batch: dict[str, Tensor], cam: str) -> Tensor:
+        """Channels of one camera (RGB then depth): (B, [T,] C, H, W)."""
+        return torch.cat([batch[k] for k in self.config.camera_keys(cam)], dim=-3)
+
+    def _stack_window(self, batch: dict[str, Tensor], t: int) -> dict[str, Tensor]:
+        """Frame stack at step t of a training window: frames t .. t+F-1 -> (B, F*C, H, W)."""
+        f = self.config.frame_stack
+        out = {}
+        for cam in self.config.camera_names:
+            x = self._camera_frames(batch, cam)[:, t : t + f]
+            out[cam] = x.reshape(x.shape[0], -1, *x.shape[-2:])
+        return out
+
+    def _stack_online(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
+        """Frame stack from the per-camera queues (the first frame is repeated after reset)."""
+        f = self.config.frame_stack
+        out = {}
+        for cam in self.config.camera_names:
+            x = self._camera_frames(batch, cam)
+            q = self._frames.get(cam)
+            if q is None or q[0].shape != x.shape:
+                q = self._frames[cam] = deque([x] * f, maxlen=f)
+            else:
+                q.append(x)
+            out[cam] = torch.cat(list(q), dim=1)
+        return out
+
+    def _state(self, batch: dict[str, Tensor], t: int | None) -> Tensor:
+        parts = []
+        for key in self.config.state_keys:
+            x = batch[key]
+            parts.append(x if t is None else x[:, t + self.config.frame_stack - 1])
+        return torch.cat(parts, dim=-1)
+
+    def _plan_generator(self, device: torch.device, deterministic: bool) -> torch.Generator | None:
+        if not deterministic:
+            return None  # the global RNG (seeded by the run) drives exploration
+        if self._generator is None or self._generator.device != device:
+            self._generator = torch.Generator(device=device)
+            self._generator.manual_seed(self.config.eval_seed)
+        return self._generator
+
+    # ------------------------------------------------------------------ loading
+    @classmethod
+    def from_pretrained(cls, pretrained_name_or_path: str | Path, *, strict: bool = True, **kwargs):
+        """As LeRobot's, but strict by default: a checkpoint whose weights do not fit this
+        architecture is an error, not a silently half-loaded policy."""
+        return super().from_pretrained(pretrained_name_or_path, strict=strict, **kwargs)
+
+
+def _check_dataset(config: ModemV2Config, dataset_stats, dataset_meta) -> None:
+    """Errors a user must see before training starts, not as a shape error deep in a loss."""
+    needs_reward = config.training_objective == "world_model"
+    if dataset_meta is not None and needs_reward and REWARD not in dataset_meta.features:
+        raise ValueError(
+            f"dataset: training_objective='world_model' needs a '{REWARD}' feature; the dataset has "
+            f"{sorted(dataset_meta.features)}. Record rewards or train with training_objective='bc'."
+        )
+    mode = config.normalization_mapping.get(FeatureType.ACTION.value)
+    if dataset_stats and ACTION in dataset_stats and mode is not None and mode.value == "IDENTITY":
+        lo, hi = dataset_stats[ACTION].get("min"), dataset_stats[ACTION].get("max")
+        if lo is not None and hi is not None:
+            lo, hi = torch.as_tensor(lo).min().item(), torch.as_tensor(hi).max().item()
+            if lo < -1.0 - 1e-3 or hi > 1.0 + 1e-3:
+                raise ValueError(
+                    f"dataset: actions span [{lo:.3g}, {hi:.3g}] but normalization_mapping ACTION=IDENTITY "
+                    "expects a normalised [-1, 1] action space; set --policy.normalization_mapping "
+                    '\'{"ACTION": "MIN_MAX", ...}\' or record normalised actions.'
+                )

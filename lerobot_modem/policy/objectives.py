@@ -1,0 +1,173 @@
+"""Training objectives of MoDem-V2 (paper appendix, official coefficients).
+
+* `bc_loss`: phase 1, MSE(pi_0(h_bc(aug(o_0))), a_0) into the BC encoder and the BC actor.
+* `world_model_loss`: over H-step subtrajectories with weights rho^t:
+  consistency ||d(z_t, a_t) - sg(h_target(o_{t+1}))||^2 (x2), reward (x0.5), TD (x0.1) with
+  targets r_t + gamma * min_k Qbar_i^k(z', pi_i(z')) -- each critic bootstraps with its own actor --
+  and the actor losses: actor i maximises only its own critic i.
+
+Choices where the official code is fragile (documented in README):
+* The value loss is averaged over the K critics (sum over each critic's two heads), so its
+  weight does not grow with the ensemble size (official: a sum over all 2K heads).
+* TD bootstraps from the EMA encoder's latent of o_{t+1}, already computed for the consistency
+  target (official: a second pass of the online encoder under no_grad).
+* One optimiser and one backward pass (what `lerobot-train` runs): the actor losses use the
+  critics' weights as constants, so they move only the actors, and the model losses never reach
+  the actors; frozen parts (BC encoder, BC actor) get exactly zero gradient.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F  # noqa: N812
+from torch import Tensor
+
+from lerobot_modem.policy.layers import random_shift
+from lerobot_modem.policy.world_model import WorldModel
+
+
+@dataclass
+class Sequence:
+    """A batch of H-step subtrajectories, already frame-stacked (time-major).
+
+    images[cam]: (T, B, F*C, H, W) with T = H + 1; state: (T, B, D); action: (H, B, A);
+    reward: (H, B); valid: (H, B) bool, False where a step is padding past the episode end."""
+
+    images: dict[str, Tensor]
+    state: Tensor
+    action: Tensor
+    reward: Tensor
+    valid: Tensor
+
+
+def augment(images: dict[str, Tensor], pad: int, enabled: bool) -> dict[str, Tensor]:
+    """Independent random shift per image, per camera and per time step (never at planning)."""
+    if not enabled or pad <= 0:
+        return images
+    out = {}
+    for cam, x in images.items():
+        flat = x.reshape(-1, *x.shape[-3:])
+        out[cam] = random_shift(flat, pad).reshape(x.shape)
+    return out
+
+
+def _flat(images: dict[str, Tensor]) -> dict[str, Tensor]:
+    return {k: v.reshape(-1, *v.shape[-3:]) for k, v in images.items()}
+
+
+def bc_loss(
+    model: WorldModel, images: dict[str, Tensor], state: Tensor, action: Tensor, valid: Tensor
+) -> Tensor:
+    """images[cam]: (B, F*C, H, W) augmented; state (B, D); action (B, A); valid (B,)."""
+    z = model.encode(images, state, which="bc")
+    a = model.pi(z[None], slice(0, 1))[0]
+    per_sample = F.mse_loss(a, action, reduction="none").mean(-1)
+    return (per_sample * valid).sum() / valid.sum().clamp_min(1)
+
+
+@torch.no_grad()
+def td_targets(
+    model: WorldModel,
+    target: WorldModel,
+    z_bc_next: Tensor,
+    z_next: Tensor,
+    reward: Tensor,
+    generator: torch.Generator | None = None,
+) -> Tensor:
+    """y_i = r + gamma * min_k Qbar_i^k(z'_i, pi_i(z'_i, sigma)) for every critic i -> (K, B).
+
+    Critic 0 (BC) bootstraps on the BC latent with the BC actor, so it learns the value of the
+    frozen BC policy; critic i >= 1 on the learned latent with its own actor pi_i."""
+    cfg = model.cfg
+    k, b = cfg.ensemble_size, reward.shape[0]
+    z = torch.cat([z_bc_next[None], z_next[None].expand(k - 1, -1, -1)], 0)  # (K, B, L)
+    a = model.pi(z, slice(None), cfg.actor_std, generator)  # actor i on latent i
+    q = target.q(z.repeat_interleave(2, 0), a.repeat_interleave(2, 0))  # (2K, B)
+    return reward[None] + cfg.discount * q.reshape(k, 2, b).min(1).values
+
+
+def world_model_loss(
+    model: WorldModel,
+    target: WorldModel,
+    seq: Sequence,
+    weights: Tensor | None,
+    train_encoder: bool,
+    train_actors: bool,
+) -> tuple[Tensor, dict[str, Tensor]]:
+    """The MoDem-V2 model objective (+ actor losses). Returns (loss, info with per-sample
+    'priority' for PER)."""
+    cfg = model.cfg
+    k, horizon, b = cfg.ensemble_size, seq.action.shape[0], seq.action.shape[1]
+    flat_images = _flat(seq.images)
+    flat_state = seq.state.reshape(-1, seq.state.shape[-1])
+    with torch.no_grad():
+        z_bc = model.encode(flat_images, flat_state, which="bc").reshape(horizon + 1, b, -1)
+        next_z = target.encode(
+            {c: v[b:] for c, v in flat_images.items()}, flat_state[b:], which="learned"
+        ).reshape(horizon, b, -1)
+    first = {c: v[:b] for c, v in flat_images.items()}
+    z = model.encode(first, flat_state[:b], which="learned")
+    if not train_encoder:
+        z = z.detach()
+    zs = [z.detach()]
+    consistency = reward_loss = value_loss = priority = torch.zeros(b, device=z.device)
+    for t in range(horizon):
+        a_t, r_t = seq.action[t], seq.reward[t]
+        q_bc = model.q(z_bc[t][None].expand(2, -1, -1), a_t[None].expand(2, -1, -1), heads=slice(0, 2))
+        heads = model.q_heads(slice(1, None))
+        n_heads = 2 * (k - 1)
+        q_learned = model.q(z[None].expand(n_heads, -1, -1), a_t[None].expand(n_heads, -1, -1), heads=heads)
+        q = torch.cat([q_bc, q_learned], 0).reshape(k, 2, b)
+        z, r_hat = model.next(z, a_t)
+        y = td_targets(model, target, z_bc[t + 1], next_z[t], r_t)  # (K, B)
+        w_t = (cfg.rho**t) * seq.valid[t].float()
+        consistency = consistency + w_t * ((z - next_z[t]) ** 2).mean(-1).clamp(max=cfg.loss_clamp)
+        reward_loss = reward_loss + w_t * ((r_hat - r_t) ** 2).clamp(max=cfg.loss_clamp)
+        td = ((q - y[:, None]) ** 2).sum(1).mean(0)  # mean over critics of the sum over two heads
+        value_loss = value_loss + w_t * td.clamp(max=cfg.loss_clamp)
+        # PER priority from the learned critics only (the BC critic scores another policy).
+        priority = priority + w_t * (q[1:] - y[1:, None]).abs().mean((0, 1)).detach()
+        zs.append(z.detach())
+    per_sample = (
+        cfg.consistency_coef * consistency + cfg.reward_coef * reward_loss + cfg.value_coef * value_loss
+    )
+    if weights is None:
+        weights = torch.ones(b, device=z.device)
+    # 1/H as the official gradient hook: the loss does not grow with the horizon.
+    model_loss = (weights * per_sample).mean() / horizon
+    info = {
+        "consistency_loss": (consistency.mean() / horizon).detach(),
+        "reward_loss": (reward_loss.mean() / horizon).detach(),
+        "value_loss": (value_loss.mean() / horizon).detach(),
+        "model_loss": model_loss.detach(),
+        "priority": priority.clamp(max=cfg.loss_clamp),
+    }
+    loss = model_loss
+    if train_actors:
+        pi = actor_loss(model, torch.stack(zs, 0))
+        info["pi_loss"] = pi.detach()
+        loss = loss + pi
+    return loss, info
+
+
+def actor_loss(model: WorldModel, zs: Tensor) -> Tensor:
+    """Sum over learned actors i of sum_t rho^t * -mean_B min_k Q_i^k(z_t, pi_i(z_t, sigma)).
+
+    zs: (T, B, L) detached latents. The critics' weights enter as constants, and member i of the
+    actor ensemble only ever meets member i of the critic ensemble, so no gradient flows from
+    critic j into actor i != j, and none into the BC actor."""
+    cfg = model.cfg
+    kl, t, b = cfg.num_learned, zs.shape[0], zs.shape[1]
+    z = zs.reshape(1, t * b, -1).expand(kl, -1, -1)
+    a = model.pi(z, slice(1, None), cfg.actor_std)  # (Kl, T*B, A)
+    q = model.q(
+        z.repeat_interleave(2, 0),
+        a.repeat_interleave(2, 0),
+        model.q_heads(slice(1, None)),
+        detach_params=True,
+    )
+    q = q.reshape(kl, 2, t, b).min(1).values  # (Kl, T, B)
+    rho = cfg.rho ** torch.arange(t, device=zs.device, dtype=q.dtype)
+    return -(rho[None, :, None] * q).mean(-1).sum()

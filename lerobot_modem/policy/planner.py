@@ -1,0 +1,316 @@
+"""MoDem-V2 planning (Algorithm 1) as a pure function.
+
+`plan(model, images, state, settings, planner_state, generator)` -> (action, new planner_state,
+info). It reads the networks of `model` but changes nothing; all randomness comes from
+`generator`, so a seeded generator gives reproducible actions. Branches:
+
+* actor   (seeding, `bc` method): the BC actor pi_0 (+ truncated noise when exploring).
+* BC      (probability 1 - alpha): N actions sampled from pi_0 around z_bc, scored by the BC critic
+          Q_0 alone (one step, no model rollout; the dynamics are never called).
+* model   (probability alpha), policy-centred: N trajectories split evenly over the learned actors,
+          each rolled out H steps through d with a_t ~ pi_i(z_t); return sum_t gamma^t R +
+          gamma^H Q where critic i scores only the terminal actions of the *other* actors;
+          ranked by w_min*min + w_mean*mean + w_std*std over the 2(K-1) estimates.
+* model, gaussian (MoDem v1): 95% N(mean, std^2) samples (mean warm-started from the previous
+          step's shifted mean, std starting at prior_std) + 5% pi_1 rollouts, MPPI with momentum.
+
+Both planning branches keep the top elites, weight them by softmax(temperature * (v - v_max));
+while exploring they sample one elite and add noise with the elites' std (>= exploration_std);
+in deterministic mode they return the weighted elite mean. Non-finite values never win and a
+non-finite action is replaced by the BC actor's action (counted in `info.nan_fallbacks`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass, field
+
+import torch
+from torch import Tensor
+
+from lerobot_modem.policy.layers import truncated_noise_action
+from lerobot_modem.policy.world_model import WorldModel
+
+# Values that are not finite are replaced by this (finite, so softmax stays defined).
+_INVALID_VALUE = -1e9
+
+
+@dataclass(frozen=True)
+class PlanSettings:
+    """Per-call planning settings, derived from the config and the schedules at the env step."""
+
+    mode: str = "plan"
+    """'plan' (Algorithm 1) or 'actor' (the BC actor only: seeding and the `bc` method)."""
+    alpha: float = 1.0
+    """Probability of the model branch (agency transfer)."""
+    horizon: int = 5
+    deterministic: bool = False
+    """No exploration noise, weighted elite mean instead of a sampled elite."""
+    dtype: torch.dtype = torch.float32
+    """Dtype of the network evaluations (bfloat16 uses CPU/GPU autocast)."""
+
+
+@dataclass
+class PlannerState:
+    """What planning carries from one control step to the next (reset at episode start)."""
+
+    mean: Tensor | None = None
+    """(B, H_max, A) MPPI mean of the previous step (gaussian sampler warm start)."""
+
+
+@dataclass
+class PlanInfo:
+    used_model: Tensor
+    """(B,) bool: which rows took the model branch."""
+    nan_fallbacks: int = 0
+    """Rows whose planned action was non-finite and were replaced by the BC action."""
+    candidates: Tensor | None = None
+    """(b, N, A) first actions of the last planning branch evaluated (diagnostics, tests)."""
+    prior_mask: Tensor | None = None
+    """(N,) True for the gaussian sampler's prior samples."""
+    initial_mean: Tensor | None = None
+    """(b, h, A) mean the gaussian sampler started from (the shifted warm start)."""
+    values: dict[str, Tensor] = field(default_factory=dict)
+
+
+def _autocast(device: torch.device, dtype: torch.dtype):
+    if dtype == torch.float32:
+        return contextlib.nullcontext()
+    return torch.autocast(device_type=device.type, dtype=dtype)
+
+
+def _rows(images: dict[str, Tensor], state: Tensor, rows: Tensor) -> tuple[dict[str, Tensor], Tensor]:
+    return {k: v[rows] for k, v in images.items()}, state[rows]
+
+
+@torch.no_grad()
+def plan(
+    model: WorldModel,
+    images: dict[str, Tensor],
+    state: Tensor,
+    settings: PlanSettings,
+    planner_state: PlannerState | None = None,
+    generator: torch.Generator | None = None,
+) -> tuple[Tensor, PlannerState, PlanInfo]:
+    """One control step of Algorithm 1 for a batch of B observations -> actions (B, A) in [-1, 1]."""
+    cfg = model.cfg
+    planner_state = planner_state or PlannerState()
+    batch, device = state.shape[0], state.device
+    action = torch.zeros(batch, model.action_dim, device=device)
+
+    if settings.mode == "actor" or not cfg.use_planner:
+        use_model = torch.zeros(batch, dtype=torch.bool, device=device)
+    elif settings.alpha >= 1.0:
+        use_model = torch.ones(batch, dtype=torch.bool, device=device)
+    elif settings.alpha <= 0.0:
+        use_model = torch.zeros(batch, dtype=torch.bool, device=device)
+    else:
+        use_model = torch.rand(batch, device=device, generator=generator) < settings.alpha
+    info = PlanInfo(used_model=use_model)
+    new_state = PlannerState(mean=planner_state.mean)
+    z_bc_cache: dict[str, Tensor] = {}
+
+    with _autocast(device, settings.dtype):
+        if (~use_model).any():
+            rows = ~use_model
+            z_bc = model.encode(*_rows(images, state, rows), which="bc")
+            z_bc_cache["rows"], z_bc_cache["z"] = rows, z_bc
+            if settings.mode == "actor" or not cfg.use_planner:
+                std = 0.0 if settings.deterministic else cfg.actor_std
+                action[rows] = model.pi(z_bc[None], slice(0, 1), std, generator)[0].float()
+            else:
+                action[rows] = _bc_branch(model, z_bc, settings, generator, info)
+        if use_model.any():
+            rows = use_model
+            z = model.encode(*_rows(images, state, rows), which="learned")
+            if cfg.sampling == "policy":
+                action[rows] = _policy_branch(model, z, settings, generator, info)
+            else:
+                prev = planner_state.mean[rows] if planner_state.mean is not None else None
+                action[rows], mean = _gaussian_branch(model, z, prev, settings, generator, info)
+                full = torch.zeros(batch, cfg.horizon, model.action_dim, device=device)
+                if planner_state.mean is not None and planner_state.mean.shape == full.shape:
+                    full.copy_(planner_state.mean)
+                full[rows] = 0.0
+                full[rows, : mean.shape[1]] = mean
+                new_state.mean = full
+
+        bad = ~torch.isfinite(action).all(dim=-1)
+        if bad.any():
+            # The BC actor is the safe fallback: it is what the agent started from.
+            z_bc = model.encode(*_rows(images, state, bad), which="bc")
+            action[bad] = model.pi(z_bc[None], slice(0, 1))[0].float()
+            info.nan_fallbacks = int(bad.sum())
+            if not torch.isfinite(action).all():
+                raise FloatingPointError(
+                    "MoDem-V2 planner: the planned action and the BC fallback are both non-finite; "
+                    "the model weights are broken. Refusing to send an action."
+                )
+    return action.clamp(-1.0, 1.0), new_state, info
+
+
+def _sanitize(values: Tensor, actions: Tensor) -> Tensor:
+    """Non-finite values (or values of non-finite actions) can never be elites."""
+    ok = torch.isfinite(values) & torch.isfinite(actions).flatten(2).all(-1)
+    return torch.where(ok, values, torch.full_like(values, _INVALID_VALUE))
+
+
+def _select(values: Tensor, first: Tensor, settings: PlanSettings, model: WorldModel, generator) -> Tensor:
+    """Elites -> softmax weights -> sampled elite + noise (explore) or weighted mean (deterministic).
+
+    values: (b, N) float32; first: (b, N, A) first actions."""
+    cfg = model.cfg
+    values = _sanitize(values, first)
+    k = min(cfg.num_elites, values.shape[1])
+    elite_v, elite_i = values.topk(k, dim=1)
+    elite_a = first.gather(1, elite_i[..., None].expand(-1, -1, first.shape[-1])).float()
+    w = torch.softmax(cfg.temperature * (elite_v - elite_v[:, :1]), dim=1)
+    mean = (w[..., None] * elite_a).sum(1)
+    invalid_rows = (elite_v[:, 0] <= _INVALID_VALUE) | ~torch.isfinite(mean).all(-1)
+    if settings.deterministic:
+        out = mean
+    else:
+        pick = torch.multinomial(w, 1, generator=generator).squeeze(1)
+        out = elite_a[torch.arange(out_rows := elite_a.shape[0], device=first.device), pick]
+        std = ((w[..., None] * (elite_a - mean[:, None]) ** 2).sum(1)).sqrt()
+        std = std.clamp(cfg.exploration_std, cfg.prior_std)
+        out = out + std * torch.randn(out_rows, first.shape[-1], device=first.device, generator=generator)
+    # Rows with no valid candidate are handed to the NaN fallback of plan().
+    return _invalidate(out.clamp(-1.0, 1.0), invalid_rows)
+
+
+def _invalidate(out: Tensor, invalid_rows: Tensor) -> Tensor:
+    """Rows with no valid candidate become NaN, which plan() replaces by the BC action."""
+    return torch.where(invalid_rows[:, None], torch.full_like(out, float("nan")), out)
+
+
+def _bc_branch(model: WorldModel, z_bc: Tensor, settings: PlanSettings, generator, info: PlanInfo) -> Tensor:
+    """N one-step actions around pi_0(z_bc), scored by min(Q_0^1, Q_0^2)(z_bc, a)."""
+    cfg = model.cfg
+    b, n = z_bc.shape[0], cfg.num_samples
+    mu = model.pi(z_bc[None], slice(0, 1))[0][:, None].expand(b, n, -1)
+    samples = truncated_noise_action(mu, cfg.actor_std, cfg.noise_clip, generator)
+    z = z_bc[:, None].expand(b, n, -1).reshape(1, b * n, -1).expand(2, -1, -1)
+    q = model.q(z, samples.reshape(1, b * n, -1).expand(2, -1, -1), heads=slice(0, 2)).float()
+    values = q.min(0).values.reshape(b, n)
+    info.candidates, info.values["bc"] = samples.float(), values
+    return _select(values, samples, settings, model, generator)
+
+
+def _terminal_estimates(
+    model: WorldModel, z_h: Tensor, returns: Tensor, discount_h: float, generator
+) -> Tensor:
+    """The 2(K-1) value estimates G + gamma^H q_{i,k} of each trajectory.
+
+    z_h: (M, latent); returns: (M,). Every learned actor j proposes a_j = pi_j(z_H); head k of
+    learned critic i scores max_{j != i} Q_i^k(z_H, a_j) — critic i never scores the actions of
+    the actor it was used to optimise (with one learned pair the exclusion is disabled)."""
+    cfg = model.cfg
+    kl = cfg.num_learned
+    a = model.pi(z_h[None].expand(kl, -1, -1), slice(1, None), cfg.actor_std, generator)  # (Kl, M, A)
+    if kl == 1:
+        others = torch.zeros(1, 1, dtype=torch.long, device=z_h.device)
+    else:
+        others = torch.tensor(
+            [[j for j in range(kl) if j != i] for i in range(kl)], dtype=torch.long, device=z_h.device
+        )
+    a_heads = a[others].repeat_interleave(2, dim=0)  # (2Kl, J, M, A): heads 2i, 2i+1 -> critic i
+    q = model.q_terminal(z_h, a_heads, heads=model.q_heads(slice(1, None))).float()  # (2Kl, J, M)
+    return returns[None] + discount_h * q.max(dim=1).values  # (2Kl, M)
+
+
+def _rank(model: WorldModel, estimates: Tensor) -> Tensor:
+    cfg = model.cfg
+    std = estimates.std(0, unbiased=True) if estimates.shape[0] > 1 else torch.zeros_like(estimates[0])
+    return (
+        cfg.value_min_weight * estimates.min(0).values
+        + cfg.value_mean_weight * estimates.mean(0)
+        + cfg.value_std_weight * std
+    )
+
+
+def _policy_branch(model: WorldModel, z: Tensor, settings: PlanSettings, generator, info: PlanInfo) -> Tensor:
+    """Policy-centred rollouts: N/(K-1) trajectories per learned actor, a_t ~ pi_i(z_t)."""
+    cfg = model.cfg
+    b, kl, latent, a_dim = z.shape[0], cfg.num_learned, z.shape[-1], model.action_dim
+    n = cfg.num_samples // kl
+    z_t = z[None, :, None].expand(kl, b, n, latent).reshape(kl, b * n, latent)
+    returns = torch.zeros(kl * b * n, device=z.device)
+    discount, first = 1.0, None
+    for t in range(settings.horizon):
+        a = model.pi(z_t, slice(1, None), cfg.actor_std, generator)  # (Kl, b*n, A)
+        if t == 0:
+            first = a
+        z_next, r = model.next(z_t.reshape(-1, latent), a.reshape(-1, a_dim))
+        returns += discount * r.float()
+        discount *= cfg.discount
+        z_t = z_next.reshape(kl, b * n, latent)
+    estimates = _terminal_estimates(model, z_t.reshape(-1, latent), returns, discount, generator)
+    # Samples are actor-major (Kl, b, n); the selection wants (b, Kl * n).
+    values = _rank(model, estimates).reshape(kl, b, n).permute(1, 0, 2).reshape(b, kl * n)
+    first = first.reshape(kl, b, n, a_dim).permute(1, 0, 2, 3).reshape(b, kl * n, a_dim)
+    info.candidates, info.values["model"] = first.float(), values
+    return _select(values, first, settings, model, generator)
+
+
+def _rollout_given(model: WorldModel, z: Tensor, actions: Tensor, generator) -> Tensor:
+    """Value of given action sequences. z: (M, latent); actions: (M, h, A) -> (M,) ranking value."""
+    cfg = model.cfg
+    returns = torch.zeros(z.shape[0], device=z.device)
+    discount = 1.0
+    for t in range(actions.shape[1]):
+        z, r = model.next(z, actions[:, t].to(z.dtype))
+        returns += discount * r.float()
+        discount *= cfg.discount
+    return _rank(model, _terminal_estimates(model, z, returns, discount, generator))
+
+
+def _gaussian_branch(
+    model: WorldModel, z: Tensor, prev_mean: Tensor | None, settings: PlanSettings, generator, info: PlanInfo
+) -> tuple[Tensor, Tensor]:
+    """MoDem v1: MPPI over N(mean, std^2) prior samples plus pi_1-guided trajectories."""
+    cfg = model.cfg
+    b, latent, a_dim, h = z.shape[0], z.shape[-1], model.action_dim, settings.horizon
+    n_prior, n_pol = cfg.num_prior_samples, cfg.num_policy_samples
+    # Policy trajectories are drawn once per step; only the prior samples are refit.
+    z_t = z[:, None].expand(b, n_pol, latent).reshape(b * n_pol, latent)
+    pol = []
+    for _ in range(h):
+        a = model.pi(z_t[None], slice(1, 2), cfg.actor_std, generator)[0]
+        pol.append(a.float())
+        z_t, _ = model.next(z_t, a)
+    pol_actions = torch.stack(pol, 1).reshape(b, n_pol, h, a_dim)
+
+    mean = torch.zeros(b, h, a_dim, device=z.device)
+    if prev_mean is not None:
+        # Warm start: the previous plan shifted by one control step (its first action was executed).
+        shifted = torch.cat([prev_mean[:, 1:], torch.zeros_like(prev_mean[:, :1])], dim=1)
+        mean = shifted[:, :h].float().clone()
+    info.initial_mean = mean.clone()
+    std = torch.full_like(mean, cfg.prior_std)
+    z_all = z[:, None].expand(b, cfg.num_samples, latent).reshape(-1, latent)
+    for _ in range(cfg.iterations):
+        eps = torch.randn(b, n_prior, h, a_dim, device=z.device, generator=generator)
+        prior = (mean[:, None] + std[:, None] * eps).clamp(-1.0, 1.0)
+        actions = torch.cat([prior, pol_actions], dim=1)  # (b, N, h, A)
+        values = _rollout_given(model, z_all, actions.reshape(-1, h, a_dim), generator).reshape(b, -1)
+        values = _sanitize(values, actions)
+        k = min(cfg.num_elites, values.shape[1])
+        elite_v, elite_i = values.topk(k, dim=1)
+        elite_a = actions.gather(1, elite_i[:, :, None, None].expand(-1, -1, h, a_dim))
+        w = torch.softmax(cfg.temperature * (elite_v - elite_v[:, :1]), dim=1)[:, :, None, None]
+        new_mean = (w * elite_a).sum(1)
+        std = (
+            ((w * (elite_a - new_mean[:, None]) ** 2).sum(1)).sqrt().clamp(cfg.exploration_std, cfg.prior_std)
+        )
+        mean = cfg.momentum * mean + (1.0 - cfg.momentum) * new_mean
+    info.candidates = actions[:, :, 0]
+    info.prior_mask = torch.arange(cfg.num_samples, device=z.device) < n_prior
+    info.values["model"] = values
+    if settings.deterministic:
+        out = mean[:, 0]
+    else:
+        pick = torch.multinomial(w[:, :, 0, 0], 1, generator=generator).squeeze(1)
+        out = elite_a[torch.arange(b, device=z.device), pick, 0]
+        out = out + std[:, 0] * torch.randn(b, a_dim, device=z.device, generator=generator)
+    return _invalidate(out.clamp(-1.0, 1.0), elite_v[:, 0] <= _INVALID_VALUE), mean

@@ -1,0 +1,44 @@
+"""Schedules of MoDem-V2 as small pure functions of the env step.
+
+All of them take the *absolute* env step (seeding included), as the official code does, so a
+checkpoint that stores the step reproduces every schedule value on resume.
+"""
+
+from __future__ import annotations
+
+
+def linear(start: float, end: float, step: int, begin: int, duration: int) -> float:
+    """Linear ramp from `start` at step `begin` to `end` at `begin + duration`, held outside."""
+    if duration <= 0:
+        raise ValueError(f"duration: expected > 0, got {duration}")
+    frac = min(max((step - begin) / duration, 0.0), 1.0)
+    return start + frac * (end - start)
+
+
+def agency_alpha(step: int, seed_steps: int, ramp_steps: int, agency_transfer: bool) -> float:
+    """Probability of acting with the planner (Algorithm 1's alpha).
+
+    0 during seeding (the noisy BC policy collects data). With agency transfer it then ramps
+    linearly to 1 over `ramp_steps`; without it the planner takes over at the first online step.
+    """
+    if step < seed_steps:
+        return 0.0
+    if not agency_transfer:
+        return 1.0
+    return linear(0.0, 1.0, step, seed_steps, ramp_steps)
+
+
+def planning_horizon(step: int, start: int, end: int, ramp_steps: int) -> int:
+    """Planning horizon: `start` -> `end` linearly over `ramp_steps` env steps (official: 1 -> 5
+    over 25k), truncated to an int."""
+    return int(min(end, linear(start, end, step, 0, ramp_steps)))
+
+
+def demo_fraction(step: int, start: float = 0.75, end: float = 0.25, ramp_steps: int = 50_000) -> float:
+    """Fraction of each batch drawn from the demonstrations (0.75 -> 0.25, then held)."""
+    return linear(start, end, step, 0, ramp_steps)
+
+
+def exploration_std(step: int, start: float, end: float, ramp_steps: int = 12_500) -> float:
+    """Lower clamp of the final exploration noise (flat at 0.1 with the paper's settings)."""
+    return linear(start, end, step, 0, ramp_steps)

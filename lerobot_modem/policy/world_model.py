@@ -1,0 +1,165 @@
+"""The MoDem-V2 world model: every network of the agent in one module (paper eq. 1).
+
+h   encoder: one conv stack per camera + an MLP over proprioception, fused additively (official)
+d   latent dynamics d(z, a) -> z'
+R   reward R(z, a) -> r
+pi  K actors; pi_0 is the BC actor (frozen after BC), pi_1..pi_{K-1} are learned
+Q   K critics with two heads each (members 2i, 2i+1 belong to critic i)
+
+The BC pair always works on the latent of the BC encoder (`encoder_bc`), the learned pairs on the
+latent of the learned encoder (`encoder`), which starts as a copy of the BC encoder.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+import torch.nn.functional as F  # noqa: N812
+from torch import Tensor, nn
+
+from lerobot_modem.policy.configuration_modem_v2 import ModemV2Config
+from lerobot_modem.policy.layers import (
+    EnsembleLayerNorm,
+    EnsembleLinear,
+    conv_stack,
+    mlp,
+    orthogonal_init,
+    truncated_noise_action,
+)
+
+
+class Encoder(nn.Module):
+    """h(o, s): per-camera conv stacks over frame-stacked RGB(-D) + proprioception, fused by sum."""
+
+    def __init__(self, cfg: ModemV2Config) -> None:
+        super().__init__()
+        self.cameras = cfg.camera_names
+        height, _ = cfg.image_size
+        self.convs = nn.ModuleDict()
+        self.heads = nn.ModuleDict()
+        for cam in self.cameras:
+            channels = sum(cfg.input_features[k].shape[0] for k in cfg.camera_keys(cam)) * cfg.frame_stack
+            net, flat = conv_stack(channels, cfg.num_channels, height, cfg.max_conv_layers)
+            self.convs[cam] = net
+            self.heads[cam] = nn.Linear(flat, cfg.latent_dim)
+        state_dim = sum(cfg.input_features[k].shape[0] for k in cfg.state_keys)
+        self.state = nn.Sequential(
+            nn.Linear(state_dim, cfg.encoder_dim), nn.ELU(), nn.Linear(cfg.encoder_dim, cfg.latent_dim)
+        )
+        self.fuse = nn.Sequential(
+            nn.Linear(cfg.latent_dim, cfg.encoder_dim), nn.ELU(), nn.Linear(cfg.encoder_dim, cfg.latent_dim)
+        )
+        self.apply(orthogonal_init)
+
+    def forward(self, images: dict[str, Tensor], state: Tensor) -> Tensor:
+        """images[cam]: (N, F*C, H, W) in [0, 1]; state: (N, D) normalised -> z: (N, latent)."""
+        x = self.state(state)
+        for cam in self.cameras:
+            x = x + self.heads[cam](self.convs[cam](images[cam]))
+        return self.fuse(x)
+
+
+class WorldModel(nn.Module):
+    def __init__(self, cfg: ModemV2Config) -> None:
+        super().__init__()
+        self.cfg = cfg
+        latent, hidden = cfg.latent_dim, cfg.mlp_dim
+        self.action_dim = cfg.output_features["action"].shape[0]
+        k, a = cfg.ensemble_size, self.action_dim
+        self.encoder_bc = Encoder(cfg)
+        self.encoder = copy.deepcopy(self.encoder_bc)
+        self.dynamics = mlp(latent + a, hidden, latent)
+        self.reward = mlp(latent + a, hidden, 1, zero_last=True)
+        # K actors (member 0 = BC actor).
+        self.pi1 = EnsembleLinear(k, latent, hidden)
+        self.pi2 = EnsembleLinear(k, hidden, hidden)
+        self.pi3 = EnsembleLinear(k, hidden, a)
+        # 2K critic heads: Linear, LayerNorm, Tanh, Linear, ELU, Linear (zero-initialised output).
+        self.q1 = EnsembleLinear(2 * k, latent + a, hidden)
+        self.q1_norm = EnsembleLayerNorm(2 * k, hidden)
+        self.q2 = EnsembleLinear(2 * k, hidden, hidden)
+        self.q3 = EnsembleLinear(2 * k, hidden, 1, zero=True)
+
+    # --- h -------------------------------------------------------------------------------------
+    def encode(self, images: dict[str, Tensor], state: Tensor, which: str) -> Tensor:
+        encoder = self.encoder_bc if which == "bc" else self.encoder
+        return encoder(images, state)
+
+    # --- d, R ----------------------------------------------------------------------------------
+    def next(self, z: Tensor, a: Tensor) -> tuple[Tensor, Tensor]:
+        x = torch.cat([z, a], dim=-1)
+        return self.dynamics(x), self.reward(x).squeeze(-1)
+
+    # --- pi ------------------------------------------------------------------------------------
+    def pi(
+        self,
+        z: Tensor,
+        members: slice = slice(None),
+        std: float = 0.0,
+        generator: torch.Generator | None = None,
+    ) -> Tensor:
+        """Actors `members` on z: (E, N, latent) -> (E, N, A) in [-1, 1] (truncated noise if std>0)."""
+        x = F.elu(self.pi1(z, members))
+        x = F.elu(self.pi2(x, members))
+        mu = torch.tanh(self.pi3(x, members))
+        return truncated_noise_action(mu, std, self.cfg.noise_clip, generator)
+
+    # --- Q -------------------------------------------------------------------------------------
+    def q_heads(self, critics: slice) -> slice:
+        """Head members of critics `critics` (a slice over critic indices, step 1)."""
+        start = 0 if critics.start is None else critics.start
+        stop = self.cfg.ensemble_size if critics.stop is None else critics.stop
+        return slice(2 * start, 2 * stop)
+
+    def q(self, z: Tensor, a: Tensor, heads: slice = slice(None), detach_params: bool = False) -> Tensor:
+        """Critic heads on (z, a): (E, N, latent), (E, N, A) -> (E, N).
+
+        With `detach_params` the critic weights are used as constants, so a loss through Q
+        reaches only the inputs (the actor losses)."""
+        return self._q_from_hidden(self._q1_input(z, a, heads, detach_params), heads, detach_params)
+
+    def q_terminal(self, z: Tensor, a: Tensor, heads: slice) -> Tensor:
+        """Planner form: every head scores several actions at the same latent.
+
+        z: (N, latent); a: (E, J, N, A) -> (E, J, N). The first layer's latent part is computed
+        once per head and broadcast over the J actions (it dominates nothing, but the planner's
+        terminal scoring is its largest cost, so it is not computed J times)."""
+        latent = z.shape[-1]
+        w = self.q1.weight[heads]
+        zw = torch.matmul(z, w[:, :latent])  # (E, N, H)
+        e, j, n, _ = a.shape
+        aw = torch.bmm(a.reshape(e, j * n, -1), w[:, latent:]).reshape(e, j, n, -1)
+        x = aw + (zw + self.q1.bias[heads]).unsqueeze(1)
+        return self._q_from_hidden(x.reshape(e, j * n, -1), heads, False).reshape(e, j, n)
+
+    def _q1_input(self, z: Tensor, a: Tensor, heads: slice, detach: bool) -> Tensor:
+        w, b = self.q1.weight[heads], self.q1.bias[heads]
+        if detach:
+            w, b = w.detach(), b.detach()
+        return torch.baddbmm(b, torch.cat([z, a], dim=-1), w)
+
+    def _q_from_hidden(self, x: Tensor, heads: slice, detach: bool) -> Tensor:
+        def p(t: Tensor) -> Tensor:
+            return t.detach() if detach else t
+
+        x = F.layer_norm(x, (x.shape[-1],)) * p(self.q1_norm.weight[heads]) + p(self.q1_norm.bias[heads])
+        x = torch.tanh(x)
+        x = F.elu(torch.baddbmm(p(self.q2.bias[heads]), x, p(self.q2.weight[heads])))
+        return torch.baddbmm(p(self.q3.bias[heads]), x, p(self.q3.weight[heads])).squeeze(-1)
+
+    # --- parameter groups ---------------------------------------------------------------------
+    def bc_parameters(self) -> list[nn.Parameter]:
+        """Parameters trained by BC: the BC encoder and the BC actor (member 0 of pi)."""
+        return list(self.encoder_bc.parameters()) + [
+            p for p in (self.pi1, self.pi2, self.pi3) for p in p.parameters()
+        ]
+
+    @torch.no_grad()
+    def copy_bc_to_learned(self) -> None:
+        """After BC: the learned encoder and every learned actor start as copies of the BC ones.
+        The critics are not copied (official): they keep their zero-output init."""
+        self.encoder.load_state_dict(self.encoder_bc.state_dict())
+        for layer in (self.pi1, self.pi2, self.pi3):
+            layer.weight[1:] = layer.weight[:1]
+            layer.bias[1:] = layer.bias[:1]

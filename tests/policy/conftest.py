@@ -1,0 +1,65 @@
+"""Small MoDem-V2 configs and batches for fast CPU tests."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from lerobot.configs.types import FeatureType, PolicyFeature
+
+from lerobot_modem.policy import ModemV2Config, ModemV2Policy
+
+IMAGE = 32
+
+
+def features(cameras=("left", "right"), depth=False, state_dim=7, size=IMAGE, action_dim=4):
+    inputs = {}
+    for cam in cameras:
+        inputs[f"observation.images.{cam}"] = PolicyFeature(FeatureType.VISUAL, (3, size, size))
+        if depth:
+            inputs[f"observation.images.{cam}_depth"] = PolicyFeature(FeatureType.VISUAL, (1, size, size))
+    inputs["observation.state"] = PolicyFeature(FeatureType.STATE, (state_dim,))
+    outputs = {"action": PolicyFeature(FeatureType.ACTION, (action_dim,))}
+    return inputs, outputs
+
+
+def tiny_config(method: str = "modem_v2", **overrides) -> ModemV2Config:
+    """Paper semantics at toy widths: same code path, fast on 2 cores."""
+    inputs, outputs = features(**overrides.pop("features", {}))
+    kwargs = dict(
+        method=method,
+        input_features=inputs,
+        output_features=outputs,
+        device="cpu",
+        push_to_hub=False,
+        latent_dim=8,
+        mlp_dim=32,
+        encoder_dim=16,
+        num_channels=4,
+        num_samples=30,
+        num_elites=6,
+        horizon=3,
+    )
+    kwargs.update(overrides)
+    return ModemV2Config(**kwargs)
+
+
+def observation(cfg: ModemV2Config, batch: int = 1, seed: int = 0) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    return {k: torch.rand(batch, *f.shape, generator=g) for k, f in cfg.input_features.items()}
+
+
+def training_batch(cfg: ModemV2Config, batch: int = 4, seed: int = 0) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    t_obs, t_act = len(cfg.observation_delta_indices), len(cfg.action_delta_indices)
+    out = {k: torch.rand(batch, t_obs, *f.shape, generator=g) for k, f in cfg.input_features.items()}
+    a_dim = cfg.output_features["action"].shape[0]
+    out["action"] = torch.rand(batch, t_act, a_dim, generator=g) * 2 - 1
+    if cfg.reward_delta_indices is not None:
+        out["next.reward"] = (torch.rand(batch, t_act, generator=g) > 0.5).float()
+    return out
+
+
+@pytest.fixture
+def policy() -> ModemV2Policy:
+    torch.manual_seed(0)
+    return ModemV2Policy(tiny_config())

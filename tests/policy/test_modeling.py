@@ -1,0 +1,115 @@
+import json
+from types import SimpleNamespace
+
+import pytest
+import torch
+from lerobot.policies.tdmpc.configuration_tdmpc import TDMPCConfig
+
+from lerobot_modem.policy import ModemV2Config, ModemV2Policy
+from tests.policy.conftest import observation, tiny_config, training_batch
+
+
+def test_save_and_load_reproduce_actions_exactly(tmp_path, policy):
+    policy.initialize_learned_from_bc()
+    policy.set_env_step(60_000)  # alpha ~ 0.55: both branches occur
+    policy.eval()
+    policy.save_pretrained(tmp_path)
+    loaded = ModemV2Policy.from_pretrained(tmp_path)
+    assert int(loaded.env_step) == 60_000
+    policy.reset()
+    loaded.reset()
+    for s in range(5):
+        obs = observation(policy.config, batch=2, seed=s)
+        assert torch.equal(policy.select_action(obs), loaded.select_action(obs))
+
+
+def test_checkpoint_of_another_policy_type_is_a_clear_error(tmp_path):
+    cfg = TDMPCConfig(device="cpu", push_to_hub=False)
+    cfg._save_pretrained(tmp_path)
+    with pytest.raises(TypeError, match="'tdmpc' config"):
+        ModemV2Policy.from_pretrained(tmp_path)
+
+
+def test_mismatched_weights_are_an_error(tmp_path, policy):
+    policy.save_pretrained(tmp_path)
+    cfg = json.loads((tmp_path / "config.json").read_text())
+    cfg["mlp_dim"] = 64
+    (tmp_path / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(RuntimeError):
+        ModemV2Policy.from_pretrained(tmp_path)
+
+
+def test_image_key_not_in_config_is_an_error(policy):
+    obs = observation(policy.config)
+    obs["observation.images.front"] = obs.pop("observation.images.left")
+    with pytest.raises(ValueError, match="front.*not in the config"):
+        policy.select_action(obs)
+
+
+def test_missing_camera_is_an_error(policy):
+    obs = observation(policy.config)
+    del obs["observation.images.right"]
+    with pytest.raises(ValueError, match="missing.*right"):
+        policy.select_action(obs)
+
+
+def test_image_of_another_size_is_an_error(policy):
+    obs = observation(policy.config)
+    obs["observation.images.left"] = torch.rand(1, 3, 48, 48)
+    with pytest.raises(ValueError, match="left.*image size"):
+        policy.select_action(obs)
+
+
+def test_world_model_objective_without_reward_is_an_error():
+    cfg = tiny_config(training_objective="world_model")
+    policy = ModemV2Policy(cfg)
+    batch = training_batch(cfg)
+    batch["next.reward"] = 0.0  # what LeRobot's converter inserts when the dataset has no reward
+    with pytest.raises(ValueError, match="next.reward"):
+        policy.forward(batch)
+    meta = SimpleNamespace(features={"observation.state": {}, "action": {}})
+    with pytest.raises(ValueError, match="next.reward"):
+        ModemV2Policy(tiny_config(training_objective="world_model"), dataset_meta=meta)
+
+
+def test_unnormalised_actions_with_identity_mapping_are_an_error():
+    stats = {"action": {"min": torch.tensor([-3.0, 0, 0, 0]), "max": torch.tensor([2.0, 1, 1, 1])}}
+    with pytest.raises(ValueError, match="MIN_MAX"):
+        ModemV2Policy(tiny_config(), dataset_stats=stats)
+
+
+def test_frame_stack_repeats_the_first_frame_after_reset(policy):
+    obs = observation(policy.config)
+    stacked = policy._stack_online(obs)["left"]
+    assert stacked.shape == (1, 6, 32, 32)
+    assert torch.equal(stacked[:, :3], stacked[:, 3:])
+    nxt = observation(policy.config, seed=1)
+    stacked = policy._stack_online(nxt)["left"]
+    assert torch.equal(stacked[:, :3], obs["observation.images.left"])
+    assert torch.equal(stacked[:, 3:], nxt["observation.images.left"])
+
+
+def test_rgbd_cameras_stack_four_channels_per_frame():
+    policy = ModemV2Policy(tiny_config(features=dict(depth=True)))
+    obs = observation(policy.config)
+    assert policy._stack_online(obs)["left"].shape == (1, 8, 32, 32)
+    assert policy.select_action(obs).shape == (1, 4)
+
+
+def test_explore_flag_follows_module_mode(policy):
+    policy.initialize_learned_from_bc()
+    policy.set_env_step(10**6)
+    policy.train()
+    assert not policy.plan_settings(explore=policy.training).deterministic
+    policy.eval()
+    obs = observation(policy.config)
+    policy.reset()
+    a = policy.select_action(obs)
+    policy.reset()
+    assert torch.equal(a, policy.select_action(obs))
+
+
+def test_other_config_class_is_rejected_at_construction():
+    with pytest.raises(TypeError, match="modem_v2"):
+        ModemV2Policy(TDMPCConfig(device="cpu"))
+    assert isinstance(tiny_config(), ModemV2Config)

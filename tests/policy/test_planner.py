@@ -1,0 +1,236 @@
+import pytest
+import torch
+
+from lerobot_modem.policy import ModemV2Policy
+from lerobot_modem.policy.planner import PlannerState, PlanSettings, _rank, _select, plan
+from tests.policy.conftest import observation, tiny_config
+
+
+def make(method="modem_v2", seed=0, **kw):
+    torch.manual_seed(seed)
+    policy = ModemV2Policy(tiny_config(method, **kw))
+    policy.model.copy_bc_to_learned()
+    return policy
+
+
+def inputs(policy, batch=1, seed=0):
+    obs = observation(policy.config, batch, seed)
+    policy.reset()
+    return policy._stack_online(obs), policy._state(obs, None)
+
+
+def set_constant_actors(model, actions):
+    """Actor i outputs exactly actions[i] (tanh of a bias, zero weights)."""
+    with torch.no_grad():
+        model.pi3.weight.zero_()
+        for i, a in enumerate(actions):
+            model.pi3.bias[i, 0] = torch.atanh(torch.as_tensor(a, dtype=torch.float32))
+
+
+class Raise(torch.nn.Module):
+    def forward(self, *args):
+        raise AssertionError("must not be called")
+
+
+def test_alpha_zero_never_calls_the_dynamics():
+    policy = make()
+    policy.model.dynamics = Raise()
+    policy.model.encoder = Raise()  # nor the learned encoder
+    images, state = inputs(policy, batch=3)
+    action, _, info = plan(policy.model, images, state, PlanSettings(alpha=0.0, horizon=3))
+    assert not info.used_model.any() and torch.isfinite(action).all()
+
+
+def test_alpha_one_never_takes_the_bc_branch():
+    policy = make()
+    policy.model.encoder_bc = Raise()
+    images, state = inputs(policy, batch=3)
+    action, _, info = plan(policy.model, images, state, PlanSettings(alpha=1.0, horizon=3))
+    assert info.used_model.all() and action.shape == (3, 4)
+
+
+def test_intermediate_alpha_mixes_branches_per_row():
+    policy = make()
+    images, state = inputs(policy, batch=64)
+    g = torch.Generator().manual_seed(0)
+    _, _, info = plan(policy.model, images, state, PlanSettings(alpha=0.5, horizon=2), generator=g)
+    assert 10 < int(info.used_model.sum()) < 54
+
+
+def test_dynamics_are_rolled_out_for_the_planning_horizon():
+    policy = make()
+    calls = []
+    inner = policy.model.dynamics
+    policy.model.dynamics = type(
+        "Count", (torch.nn.Module,), {"forward": lambda s, x: calls.append(1) or inner(x)}
+    )()
+    images, state = inputs(policy)
+    plan(policy.model, images, state, PlanSettings(alpha=1.0, horizon=2))
+    assert len(calls) == 2
+
+
+def test_policy_centred_samples_split_evenly_over_learned_actors():
+    policy = make(actor_std=0.0)
+    k = policy.config.num_learned
+    actions = [[0.0] * 4] + [[0.1 * (i + 1)] * 4 for i in range(k)]
+    set_constant_actors(policy.model, actions)
+    images, state = inputs(policy)
+    _, _, info = plan(policy.model, images, state, PlanSettings(alpha=1.0, horizon=2, deterministic=True))
+    first = info.candidates[0, :, 0]
+    n = policy.config.num_samples // k
+    for i in range(k):
+        assert torch.allclose(first[i * n : (i + 1) * n], torch.full((n,), 0.1 * (i + 1)), atol=1e-5)
+
+
+@pytest.mark.parametrize("method, expect_own", [("modem_v2", False), ("centering", True)])
+def test_terminal_scoring_excludes_the_own_actor(method, expect_own):
+    policy = make(method, actor_std=0.0)
+    k = policy.config.num_learned
+    codes = [0.0] + [0.1 * (i + 1) for i in range(k)]
+    set_constant_actors(policy.model, [[c] * 4 for c in codes])
+    seen = {}
+    original = policy.model.q_terminal
+
+    def spy(z, a, heads):
+        seen["a"], seen["heads"] = a.clone(), heads
+        return original(z, a, heads)
+
+    policy.model.q_terminal = spy
+    images, state = inputs(policy)
+    plan(policy.model, images, state, PlanSettings(alpha=1.0, horizon=1, deterministic=True))
+    a = seen["a"][..., 0]  # (2(K-1), J, M): the action code each head scored
+    assert seen["heads"] == slice(2, 2 * policy.config.ensemble_size)  # learned critics only
+    for head in range(a.shape[0]):
+        critic = head // 2  # learned critic index (actor codes[critic + 1])
+        scored = {round(float(x), 4) for x in a[head].unique()}
+        own = round(codes[critic + 1], 4)
+        if expect_own:
+            assert scored == {own}  # one learned pair: the exclusion is disabled
+        else:
+            others = {round(c, 4) for j, c in enumerate(codes[1:]) if j != critic}
+            assert scored == others
+
+
+def test_ranking_is_mean_plus_w2_std():
+    policy = make()
+    est = torch.tensor([[1.0, 0.0], [3.0, 0.0]])  # 2 estimates x 2 trajectories
+    ranked = _rank(policy.model, est)
+    std = est.std(0, unbiased=True)
+    assert torch.allclose(ranked, est.mean(0) - 10.0 * std)
+    assert ranked[1] > ranked[0]  # the uncertain trajectory loses despite its higher mean
+    v1 = make("modem_v1")
+    assert torch.allclose(_rank(v1.model, est), est.min(0).values)
+
+
+def test_elites_and_temperature_in_deterministic_selection():
+    policy = make(num_elites=2, temperature=0.5)
+    values = torch.tensor([[0.0, 2.0, 1.0, -5.0]])
+    first = torch.tensor([[[0.0], [1.0], [0.5], [-1.0]]])
+    out = _select(values, first, PlanSettings(deterministic=True), policy.model, None)
+    w = torch.softmax(torch.tensor([0.5 * 0.0, 0.5 * -1.0]), 0)  # elites: value 2 (a=1), value 1 (a=.5)
+    assert torch.allclose(out, (w[0] * 1.0 + w[1] * 0.5).reshape(1, 1))
+
+
+def test_exploration_samples_an_elite_with_noise():
+    policy = make(num_elites=1, exploration_std=0.1)
+    values = torch.tensor([[0.0, 2.0, 1.0]]).repeat(200, 1)
+    first = torch.tensor([[[0.0], [0.5], [0.9]]]).repeat(200, 1, 1)
+    out = _select(
+        values, first, PlanSettings(deterministic=False), policy.model, torch.Generator().manual_seed(0)
+    )
+    assert abs(out.mean().item() - 0.5) < 0.03 and 0.07 < out.std().item() < 0.13
+
+
+def test_v1_draws_95_percent_prior_samples_and_5_percent_policy():
+    policy = make("modem_v1", num_samples=200, num_elites=10, actor_std=0.0)
+    set_constant_actors(policy.model, [[0.0] * 4, [0.3] * 4])
+    images, state = inputs(policy)
+    _, _, info = plan(
+        policy.model,
+        images,
+        state,
+        PlanSettings(alpha=1.0, horizon=2),
+        generator=torch.Generator().manual_seed(1),
+    )
+    prior = info.prior_mask
+    assert int(prior.sum()) == 190 and int((~prior).sum()) == 10
+    cand = info.candidates[0]
+    assert torch.allclose(cand[~prior], torch.full_like(cand[~prior], 0.3), atol=1e-5)
+    # N(0, 2^2) clamped to the box: wide, and a good share at the bounds.
+    assert cand[prior].std() > 0.6 and (cand[prior].abs() == 1.0).float().mean() > 0.3
+
+
+def test_v1_warm_starts_from_the_shifted_previous_mean():
+    policy = make("modem_v1", num_samples=100, num_elites=10)
+    images, state = inputs(policy)
+    settings = PlanSettings(alpha=1.0, horizon=3)
+    g = torch.Generator().manual_seed(0)
+    _, s1, info1 = plan(policy.model, images, state, settings, PlannerState(), g)
+    assert torch.equal(info1.initial_mean, torch.zeros_like(info1.initial_mean))
+    assert s1.mean.shape == (1, policy.config.horizon, 4) and s1.mean.abs().sum() > 0
+    _, s2, info2 = plan(policy.model, images, state, settings, s1, g)
+    expected = torch.cat([s1.mean[:, 1:], torch.zeros_like(s1.mean[:, :1])], 1)[:, :3]
+    assert torch.allclose(info2.initial_mean, expected)
+
+
+def test_deterministic_mode_is_reproducible():
+    a, b = make(seed=3), make(seed=3)
+    for p in (a, b):
+        p.eval()
+        p.set_env_step(10**6)
+    obs = [observation(a.config, 1, seed=s) for s in range(4)]
+    acts = [[p.select_action(o) for o in obs] for p in (a, b)]
+    for x, y in zip(*acts, strict=True):
+        assert torch.equal(x, y)
+    a.reset()  # re-seeded: the episode repeats exactly
+    assert torch.equal(a.select_action(obs[0]), acts[0][0])
+
+
+def test_nan_values_fall_back_to_the_bc_action_and_are_counted():
+    policy = make()
+    with torch.no_grad():
+        policy.model.reward[-1].bias.fill_(float("nan"))
+    images, state = inputs(policy, batch=2)
+    action, _, info = plan(policy.model, images, state, PlanSettings(alpha=1.0, horizon=2))
+    bc = policy.model.pi(policy.model.encode(images, state, "bc")[None], slice(0, 1))[0]
+    assert info.nan_fallbacks == 2 and torch.allclose(action, bc)
+
+
+def test_policy_counts_nan_fallbacks(policy):
+    policy.set_env_step(10**6)
+    with torch.no_grad():
+        policy.model.dynamics[0].weight.fill_(float("inf"))
+    policy.select_action(observation(policy.config))
+    assert int(policy.nan_fallbacks) == 1
+
+
+def test_non_finite_bc_fallback_raises_instead_of_acting():
+    policy = make()
+    with torch.no_grad():
+        for p in policy.model.parameters():
+            p.fill_(float("nan"))
+    images, state = inputs(policy)
+    with pytest.raises(FloatingPointError, match="non-finite"):
+        plan(policy.model, images, state, PlanSettings(alpha=1.0, horizon=2))
+
+
+def test_bfloat16_planning_runs_and_stays_close():
+    policy = make(actor_std=0.0)
+    images, state = inputs(policy)
+    s32 = PlanSettings(alpha=1.0, horizon=2, deterministic=True)
+    s16 = PlanSettings(alpha=1.0, horizon=2, deterministic=True, dtype=torch.bfloat16)
+    _, _, i32 = plan(policy.model, images, state, s32, generator=torch.Generator().manual_seed(0))
+    _, _, i16 = plan(policy.model, images, state, s16, generator=torch.Generator().manual_seed(0))
+    v32, v16 = i32.values["model"], i16.values["model"]
+    assert torch.isfinite(v16).all() and (v32 - v16).abs().max() < 0.05 * (v32.abs().max() + 1)
+
+
+def test_seeding_and_bc_method_act_with_the_bc_actor():
+    for policy in (make(), make("bc")):
+        policy.eval()
+        policy.set_env_step(0 if policy.config.use_planner else 10**6)
+        obs = observation(policy.config)
+        action = policy.select_action(obs)
+        images, state = policy._stack_online(obs), policy._state(obs, None)
+        bc = policy.model.pi(policy.model.encode(images, state, "bc")[None], slice(0, 1))[0]
+        assert torch.allclose(action, bc)

@@ -1,0 +1,37 @@
+import pytest
+
+from lerobot_modem.policy.schedules import agency_alpha, demo_fraction, linear, planning_horizon
+
+
+def test_agency_alpha_is_zero_during_seeding_then_ramps():
+    assert agency_alpha(0, 5000, 100_000, True) == 0.0
+    assert agency_alpha(4999, 5000, 100_000, True) == 0.0
+    assert agency_alpha(5000, 5000, 100_000, True) == 0.0
+    assert agency_alpha(55_000, 5000, 100_000, True) == pytest.approx(0.5)
+    assert agency_alpha(105_000, 5000, 100_000, True) == 1.0
+    assert agency_alpha(500_000, 5000, 100_000, True) == 1.0
+
+
+def test_without_agency_transfer_the_planner_acts_from_the_first_online_step():
+    assert agency_alpha(4999, 5000, 100_000, False) == 0.0
+    assert agency_alpha(5000, 5000, 100_000, False) == 1.0
+
+
+def test_planning_horizon_ramps_one_to_five_over_25k():
+    assert planning_horizon(0, 1, 5, 25_000) == 1
+    assert planning_horizon(5000, 1, 5, 25_000) == 1  # official: H = 1 at the end of seeding
+    assert planning_horizon(12_500, 1, 5, 25_000) == 3
+    assert planning_horizon(25_000, 1, 5, 25_000) == 5
+    assert planning_horizon(10**6, 1, 5, 25_000) == 5
+
+
+def test_demo_fraction_ramps_then_holds():
+    assert demo_fraction(0) == 0.75
+    assert demo_fraction(5000) == pytest.approx(0.70)
+    assert demo_fraction(50_000) == 0.25
+    assert demo_fraction(10**6) == 0.25
+
+
+def test_linear_rejects_a_zero_duration():
+    with pytest.raises(ValueError, match="duration"):
+        linear(0, 1, 0, 0, 0)
