@@ -6,6 +6,8 @@ The safety monitor of the sim envs and the real robot class check against these 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 NUM_ARM_JOINTS = 7
@@ -26,6 +28,11 @@ CONTACT_FORCE_LIMIT = 100.0
 # Franka Hand: each finger travels 0..4 cm; continuous grasp force 70 N.
 GRIPPER_FINGER_TRAVEL = 0.04
 GRIPPER_FORCE_LIMIT = 70.0
+
+# The Franka Hand is mounted at -45 deg about the flange z axis. EE yaw in our action spaces is the
+# yaw of the *flange* frame, as in the official envs (their planar-push yaw range [0.28, 1.28] is
+# centred on pi/4, i.e. a hand aligned with the world axes).
+HAND_MOUNT_YAW = -math.pi / 4
 
 # A comfortable "ready" posture (franka_ros), used as the IK posture bias and as an IK seed.
 READY_JOINT_POSITIONS = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])

@@ -1,0 +1,387 @@
+"""Base gymnasium env for the MoDem-V2 Franka tasks (TASKS.md).
+
+One control step (12.5 Hz) = action pipeline (lerobot_modem.control) -> damped-least-squares IK ->
+per-step joint clip -> 40 physics substeps of 2 ms. Within the step the joint target is ramped
+linearly from the previous target to the new one, as the Franka's own motion generator interpolates
+commands; a target *jump* at the first substep would demand kp * 0.25 rad ~ 220 N m and make every
+ordinary motion a torque violation. The safety monitor runs at every substep.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # mujoco reads it once, at import (assets_render.md §4)
+
+import math
+import time
+from abc import abstractmethod
+from pathlib import Path
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from lerobot_modem.control import ActionPipeline, ActionSpaceSpec, EECommand, normalise_command
+from lerobot_modem.control.franka_limits import GRIPPER_FINGER_TRAVEL, READY_JOINT_POSITIONS
+from lerobot_modem.envs.ik import DampedLeastSquaresIK, hand_down_quat, yaw_of_hand
+from lerobot_modem.envs.safety import SafetyMonitor, StepSafety, safety_info
+
+ASSETS_DIR = Path(__file__).parent / "assets"
+ARM_JOINTS = tuple(f"joint{i}" for i in range(1, 8))
+ARM_ACTUATORS = tuple(f"act_joint{i}" for i in range(1, 8))
+FINGER_JOINTS = ("finger_left", "finger_right")
+FINGER_ACTUATORS = ("act_finger_left", "act_finger_right")
+CAMERAS = ("left", "right", "top", "wrist")
+OBS_TYPES = ("pixels", "state", "pixels_state")
+PHYSICS_TIMESTEP = 0.002
+SUBSTEPS = 40  # 40 x 2 ms = 80 ms = 12.5 Hz, as the official envs
+CONTROL_HZ = 1.0 / (PHYSICS_TIMESTEP * SUBSTEPS)
+# Proprioception (23-D like the official state): arm q (7), gripper opening (1), arm qd (7),
+# gripper opening rate (1), TCP position (3), TCP quaternion w-x-y-z (4).
+AGENT_POS_DIM = 23
+# Fingers are driven slightly past closed so a grasped object is squeezed (kp * 1 cm = 10 N each).
+FINGER_SQUEEZE = 0.01
+
+
+def validate_env_options(
+    obs_type: str,
+    cameras: tuple[str, ...],
+    image_size: int,
+    render_size: int = 224,
+    render_mode: str | None = "rgb_array",
+    torque_penalty: float = 0.0,
+) -> None:
+    """Raise ValueError naming the bad option (shared by the env and its LeRobot EnvConfig)."""
+    if obs_type not in OBS_TYPES:
+        raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
+    unknown = [c for c in cameras if c not in CAMERAS]
+    if unknown or not cameras or len(set(cameras)) != len(cameras):
+        raise ValueError(
+            f"cameras: got {list(cameras)}, expected a non-empty list of distinct names from {CAMERAS}"
+        )
+    for name, size in (("image_size", image_size), ("render_size", render_size)):
+        if not isinstance(size, int | np.integer) or isinstance(size, bool) or not 0 < size <= 2048:
+            raise ValueError(f"{name} must be an int in [1, 2048], got {size!r}")
+    if render_mode not in (None, "rgb_array"):
+        raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
+    if not math.isfinite(torque_penalty) or torque_penalty < 0:
+        raise ValueError(f"torque_penalty must be a finite value >= 0, got {torque_penalty}")
+
+
+class ModemFrankaEnv(gym.Env):
+    """A Franka task with the shared Cartesian action pipeline, IK, cameras and safety monitor.
+
+    Subclasses set the class attributes and implement the task hooks (`_reset_task`,
+    `_object_state`, `_is_solved`).
+
+    Args:
+        obs_type: "pixels" (camera images + proprioception, the paper), "state" (proprioception +
+            privileged object state in `environment_state`, no rendering) or "pixels_state" (both).
+        cameras: camera names for the pixel observation; default: the task's cameras.
+        image_size: square image side in pixels (64 default for CPU, 224 for paper fidelity).
+        depth: also return metric depth (m) per camera under obs["depth"][cam], shape (H, W, 1).
+        render_mode: "rgb_array" (render() returns the first camera at `render_size`) or None.
+        render_size: side of the render() frame.
+        torque_penalty: weight of -||tau_arm|| in the reward (the paper's appendix baseline); 0 = off.
+        fault_on_violation: end the episode (terminated=True) at the first safety violation, as a
+            real Franka reflex would stop the robot.
+        joint_step_limits: per-step joint target clip (rad/step, 7 values); default: the task's.
+        action_spec: replaces the task's action space (e.g. a wider workspace for safety tests).
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": CONTROL_HZ}
+
+    task_key: ClassVar[str]
+    task_description: str
+    action_spec: ClassVar[ActionSpaceSpec]
+    xml_file: ClassVar[str]
+    default_cameras: ClassVar[tuple[str, ...]]
+    episode_length: ClassVar[int]
+    object_state_dim: ClassVar[int]
+    home_ee_position: ClassVar[tuple[float, float, float]]
+    home_ee_yaw: ClassVar[float]
+    default_joint_step_limits: ClassVar[tuple[float, ...]] = (0.15, 0.25, 0.1, 0.25, 0.1, 0.25, 0.2)
+    settle_substeps: ClassVar[int] = 25  # physics run at reset so objects come to rest
+
+    def __init__(
+        self,
+        obs_type: str = "pixels",
+        cameras: tuple[str, ...] | list[str] | None = None,
+        image_size: int = 64,
+        depth: bool = False,
+        render_mode: str | None = "rgb_array",
+        render_size: int = 224,
+        torque_penalty: float = 0.0,
+        fault_on_violation: bool = False,
+        joint_step_limits: tuple[float, ...] | list[float] | None = None,
+        action_spec: ActionSpaceSpec | None = None,
+    ) -> None:
+        if action_spec is not None:
+            if action_spec.dim != type(self).action_spec.dim:
+                raise ValueError(
+                    f"action_spec must keep the task's {type(self).action_spec.dim} action dims, "
+                    f"got {action_spec.dim}"
+                )
+            self.action_spec = action_spec
+        cameras = tuple(self.default_cameras if cameras is None else cameras)
+        validate_env_options(obs_type, cameras, image_size, render_size, render_mode, torque_penalty)
+        steps = self.default_joint_step_limits if joint_step_limits is None else tuple(joint_step_limits)
+        if len(steps) != 7 or min(steps) <= 0:
+            raise ValueError(f"joint_step_limits must be 7 positive values (rad/step), got {steps}")
+
+        self.obs_type, self.cameras, self.image_size, self.depth = obs_type, cameras, int(image_size), depth
+        self.render_mode, self.render_size = render_mode, int(render_size)
+        self.torque_penalty, self.fault_on_violation = float(torque_penalty), bool(fault_on_violation)
+        self.joint_step_limits = np.asarray(steps, dtype=np.float64)
+        self.task = self.task_key  # LeRobot's async vector envs need both string attributes
+
+        self.model = mujoco.MjModel.from_xml_path(str(ASSETS_DIR / self.xml_file))
+        self.model.opt.timestep = PHYSICS_TIMESTEP
+        self.model.vis.global_.offwidth = max(
+            self.model.vis.global_.offwidth, self.image_size, self.render_size
+        )
+        self.model.vis.global_.offheight = max(
+            self.model.vis.global_.offheight, self.image_size, self.render_size
+        )
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self._arm_qpos = m.jnt_qposadr[[m.joint(j).id for j in ARM_JOINTS]]
+        self._arm_dof = m.jnt_dofadr[[m.joint(j).id for j in ARM_JOINTS]]
+        self._finger_qpos = m.jnt_qposadr[[m.joint(j).id for j in FINGER_JOINTS]]
+        self._finger_dof = m.jnt_dofadr[[m.joint(j).id for j in FINGER_JOINTS]]
+        self._arm_act = np.array([m.actuator(a).id for a in ARM_ACTUATORS])
+        self._finger_act = np.array([m.actuator(a).id for a in FINGER_ACTUATORS])
+        self._arm_ctrl_low = m.actuator_ctrlrange[self._arm_act, 0].copy()
+        self._arm_ctrl_high = m.actuator_ctrlrange[self._arm_act, 1].copy()
+        self._tcp = m.site("tcp").id
+
+        self.home_joint_positions = self._solve_home_posture()
+        self.ik = DampedLeastSquaresIK(m, "tcp", ARM_JOINTS, rest_posture=self.home_joint_positions)
+        self.pipeline = ActionPipeline(self.action_spec)
+        self.monitor = SafetyMonitor(m, ARM_ACTUATORS)
+
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(self.action_spec.dim,), dtype=np.float32)
+        self.observation_space = self._make_observation_space()
+        self._renderer: mujoco.Renderer | None = None
+        self._video_renderer: mujoco.Renderer | None = None
+        self._joint_target = self.home_joint_positions.copy()
+        self._elapsed_steps = 0
+        self._command: EECommand | None = None
+        self._last_torque_norm = 0.0
+        self.timings = {"ik": 0.0, "physics": 0.0, "render": 0.0}  # seconds, read by bench_envs.py
+        self._timing = False
+
+    # ----------------------------------------------------------------- task hooks
+    @abstractmethod
+    def _reset_task(self, rng: np.random.Generator) -> None:
+        """Place objects (qpos) for a new episode; the robot is already at its home posture."""
+
+    @abstractmethod
+    def _object_state(self) -> np.ndarray:
+        """Privileged object/goal state (object_state_dim,) for obs_type 'state'."""
+
+    @abstractmethod
+    def _is_solved(self) -> bool:
+        """Task success right now (TASKS.md)."""
+
+    # ----------------------------------------------------------------- gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        super().reset(seed=seed)
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[self._arm_qpos] = self.home_joint_positions
+        d.qpos[self._finger_qpos] = self._finger_target(self.action_spec.gripper_fixed_closure)
+        self._joint_target = self.home_joint_positions.copy()
+        self._set_ctrl(self._joint_target, self.action_spec.gripper_fixed_closure)
+        self._reset_task(self.np_random)
+        mujoco.mj_forward(m, d)
+        for _ in range(self.settle_substeps):  # not monitored: the robot holds still while objects settle
+            mujoco.mj_step(m, d)
+        self.pipeline.reset(self.ee_position, self.ee_yaw)
+        self.monitor.reset()
+        self._elapsed_steps = 0
+        self._command = self.pipeline.previous
+        info = {"is_success": self._is_solved(), **safety_info(StepSafety.none(), self.monitor.episode)}
+        return self._observation(), info
+
+    def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
+        # The pipeline validates shape and finiteness before anything reaches the simulator.
+        command = self.pipeline.step(action, self.ee_position, self.ee_yaw)
+        self._command = command
+        joint_target = self._joint_targets_for(command)
+        safety = self._run_substeps(joint_target, command.gripper)
+        self._elapsed_steps += 1
+        solved = self._is_solved()
+        reward = float(solved) - self.torque_penalty * self._last_torque_norm
+        terminated = self.fault_on_violation and safety.any_fault
+        info = {
+            "is_success": solved,
+            "ik_position_error": self.ik.last_error[0],
+            **safety_info(safety, self.monitor.episode),
+        }
+        return self._observation(), reward, terminated, False, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        if self._video_renderer is None:
+            self._video_renderer = mujoco.Renderer(self.model, self.render_size, self.render_size)
+        self._video_renderer.update_scene(self.data, camera=self.cameras[0])
+        return self._video_renderer.render()
+
+    def close(self) -> None:
+        for renderer in (self._renderer, self._video_renderer):
+            if renderer is not None:
+                renderer.close()
+        self._renderer = self._video_renderer = None
+
+    # ----------------------------------------------------------------- robot state
+    @property
+    def ee_position(self) -> np.ndarray:
+        return self.data.site_xpos[self._tcp].copy()
+
+    @property
+    def ee_yaw(self) -> float:
+        return yaw_of_hand(self.data.site_xmat[self._tcp])
+
+    @property
+    def gripper_opening(self) -> float:
+        """Distance between the fingers (m)."""
+        return float(np.sum(self.data.qpos[self._finger_qpos]))
+
+    @property
+    def elapsed_steps(self) -> int:
+        return self._elapsed_steps
+
+    def normalise(
+        self, position: np.ndarray, yaw: float | None = None, gripper: float | None = None
+    ) -> np.ndarray:
+        """Normalised action for an absolute EE target (for experts and teleoperators)."""
+        spec = self.action_spec
+        command = EECommand(
+            position=np.asarray(position, dtype=np.float64),
+            yaw=spec.fixed_yaw if yaw is None else float(yaw),
+            gripper=spec.gripper_fixed_closure if gripper is None else float(gripper),
+            hand=np.zeros(len(spec.hand_joint_names)),
+        )
+        return normalise_command(command, spec)
+
+    # ----------------------------------------------------------------- internals
+    def _solve_home_posture(self) -> np.ndarray:
+        ik = DampedLeastSquaresIK(
+            self.model, "tcp", ARM_JOINTS, READY_JOINT_POSITIONS, max_iterations=300, tolerance=1e-6
+        )
+        quat = hand_down_quat(self.home_ee_yaw, self.action_spec.roll, self.action_spec.pitch)
+        q = ik.solve(READY_JOINT_POSITIONS, np.asarray(self.home_ee_position), quat)
+        if ik.last_error[0] > 1e-3 or ik.last_error[1] > 1e-2:
+            raise RuntimeError(f"{self.task_key}: home EE pose unreachable (IK error {ik.last_error})")
+        return q
+
+    def _joint_targets_for(self, command: EECommand) -> np.ndarray:
+        t0 = self._clock()
+        quat = hand_down_quat(command.yaw, self.action_spec.roll, self.action_spec.pitch)
+        q_ik = self.ik.solve(self._joint_target, command.position, quat)
+        q_now = self.data.qpos[self._arm_qpos]
+        # Per-step joint clip around the measured joints (official vel_limits['jnt']).
+        q = np.clip(q_ik, q_now - self.joint_step_limits, q_now + self.joint_step_limits)
+        q = np.clip(q, self._arm_ctrl_low, self._arm_ctrl_high)
+        self._add_time("ik", t0)
+        return q
+
+    def _finger_target(self, closure: float) -> np.ndarray:
+        target = (1.0 - closure) * GRIPPER_FINGER_TRAVEL - closure * FINGER_SQUEEZE
+        return np.full(2, target)
+
+    def _set_ctrl(self, arm_target: np.ndarray, closure: float) -> None:
+        self.data.ctrl[self._arm_act] = arm_target
+        self.data.ctrl[self._finger_act] = self._finger_target(closure)
+
+    def _run_substeps(self, joint_target: np.ndarray, closure: float) -> StepSafety:
+        t0 = self._clock()
+        m, d, monitor = self.model, self.data, self.monitor
+        start = self._joint_target
+        torque_sum = np.zeros(7)
+        d.ctrl[self._finger_act] = self._finger_target(closure)
+        for k in range(1, SUBSTEPS + 1):
+            mujoco.mj_step1(m, d)
+            d.ctrl[self._arm_act] = start + (k / SUBSTEPS) * (joint_target - start)
+            monitor.check_before_actuation(d)
+            mujoco.mj_step2(m, d)
+            monitor.check_after_actuation(d)
+            torque_sum += d.actuator_force[self._arm_act]
+        self._joint_target = joint_target
+        self._last_torque_norm = float(np.linalg.norm(torque_sum / SUBSTEPS))
+        self._add_time("physics", t0)
+        return monitor.end_step()
+
+    def _make_observation_space(self) -> spaces.Dict:
+        h = w = self.image_size
+        obs: dict[str, spaces.Space] = {
+            "agent_pos": spaces.Box(-np.inf, np.inf, shape=(AGENT_POS_DIM,), dtype=np.float32)
+        }
+        if self.obs_type in ("pixels", "pixels_state"):
+            obs["pixels"] = spaces.Dict(
+                {c: spaces.Box(0, 255, shape=(h, w, 3), dtype=np.uint8) for c in self.cameras}
+            )
+            if self.depth:
+                obs["depth"] = spaces.Dict(
+                    {c: spaces.Box(0.0, np.inf, shape=(h, w, 1), dtype=np.float32) for c in self.cameras}
+                )
+        if self.obs_type in ("state", "pixels_state"):
+            obs["environment_state"] = spaces.Box(
+                -np.inf, np.inf, shape=(self.object_state_dim,), dtype=np.float32
+            )
+        return spaces.Dict(obs)
+
+    def _proprioception(self) -> np.ndarray:
+        d = self.data
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, d.site_xmat[self._tcp])
+        return np.concatenate(
+            (
+                d.qpos[self._arm_qpos],
+                [np.sum(d.qpos[self._finger_qpos])],
+                d.qvel[self._arm_dof],
+                [np.sum(d.qvel[self._finger_dof])],
+                d.site_xpos[self._tcp],
+                quat,
+            )
+        ).astype(np.float32)
+
+    def _observation(self) -> dict[str, Any]:
+        obs: dict[str, Any] = {"agent_pos": self._proprioception()}
+        if self.obs_type in ("pixels", "pixels_state"):
+            t0 = self._clock()
+            if self._renderer is None:
+                self._renderer = mujoco.Renderer(self.model, self.image_size, self.image_size)
+            renderer = self._renderer
+            obs["pixels"] = {}
+            for cam in self.cameras:
+                renderer.update_scene(self.data, camera=cam)
+                obs["pixels"][cam] = renderer.render().copy()
+            if self.depth:
+                obs["depth"] = {}
+                renderer.enable_depth_rendering()
+                for cam in self.cameras:
+                    renderer.update_scene(self.data, camera=cam)
+                    obs["depth"][cam] = renderer.render()[..., None].astype(np.float32)
+                renderer.disable_depth_rendering()
+            self._add_time("render", t0)
+        if self.obs_type in ("state", "pixels_state"):
+            obs["environment_state"] = self._object_state().astype(np.float32)
+        return obs
+
+    # Timing hooks for scripts/bench_envs.py; off by default so env steps pay nothing.
+    def enable_timing(self, enabled: bool = True) -> None:
+        self._timing = enabled
+        self.timings = {"ik": 0.0, "physics": 0.0, "render": 0.0}
+
+    def _clock(self) -> float:
+        return time.perf_counter() if self._timing else 0.0
+
+    def _add_time(self, key: str, t0: float) -> None:
+        if self._timing:
+            self.timings[key] += time.perf_counter() - t0

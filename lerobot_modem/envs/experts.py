@@ -1,0 +1,129 @@
+"""Scripted, state-based experts (the paper's "hand-coded" demos), one per task.
+
+Each expert reads privileged state from the unwrapped env, emits a normalised action through the
+env's own action space (so demos are in exactly the policy's action units), and adds small
+Gaussian noise from its own generator: deterministic given the seed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+
+from lerobot_modem.envs.planar_push import PlanarPushEnv
+
+
+class ScriptedExpert:
+    """Base class: `reset(seed)` once per episode, then `act(env)` every step."""
+
+    def __init__(self, noise_std: float = 0.02) -> None:
+        self.noise_std = noise_std
+        self.rng = np.random.default_rng()
+
+    def reset(self, seed: int | None = None) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, env: gym.Env) -> np.ndarray:
+        action = self._act(env.unwrapped)
+        noise = self.rng.normal(0.0, self.noise_std, size=action.shape)
+        return np.clip(action + noise, -1.0, 1.0).astype(np.float32)
+
+    def _act(self, env: gym.Env) -> np.ndarray:
+        raise NotImplementedError
+
+
+class PlanarPushExpert(ScriptedExpert):
+    """Get behind the block (seen from the goal), lower the closed fingers, push it to the goal.
+
+    If the block turns or slips sideways so that the fingers are no longer behind it, the expert
+    lifts and re-approaches; it stops pushing once the block is close to the goal.
+    """
+
+    approach_height = 0.92
+    push_height = 0.845  # TCP at the block's mid-height (fingertips 5 mm lower)
+    finger_half_width = 0.012
+    contact_margin = 0.012
+    # How far ahead of the contact point the target is placed while pushing: the official EMA
+    # (cmd = 0.25 new + 0.75 prev) closes a quarter of the gap per step, so this sets the speed.
+    push_lead = 0.1
+    done_distance = 0.015
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        self.phase = "approach"
+
+    def _act(self, env: PlanarPushEnv) -> np.ndarray:
+        obj, goal, ee = env.object_position, env.goal_position, env.ee_position
+        to_goal = goal[:2] - obj[:2]
+        distance = float(np.linalg.norm(to_goal))
+        direction = to_goal / max(distance, 1e-6)
+        # the block's extent along the push direction grows as it turns (half-extents 6 x 2 cm)
+        block_yaw = env.object_yaw
+        local = (
+            direction[0] * math.cos(block_yaw) + direction[1] * math.sin(block_yaw),
+            -direction[0] * math.sin(block_yaw) + direction[1] * math.cos(block_yaw),
+        )
+        extent = 0.06 * abs(local[0]) + 0.02 * abs(local[1])
+        contact_distance = extent + self.finger_half_width + self.contact_margin
+        behind = obj[:2] - direction * contact_distance
+        # lateral offset of the fingers from the block-goal line, and how far behind the block
+        rel = ee[:2] - obj[:2]
+        lateral = abs(rel[0] * direction[1] - rel[1] * direction[0])
+        along = -float(rel @ direction)
+        yaw = 0.78
+        # Near the goal the block-goal direction swings with small offsets: keep pushing there.
+        if self.phase == "push" and distance > 0.06 and (lateral > 0.03 or along < 0.02):
+            self.phase = "approach"
+        if distance < self.done_distance:
+            self.phase = "done"
+        if self.phase == "approach":
+            target = np.array([*behind, self.approach_height])
+            if np.linalg.norm(ee[:2] - behind) < 0.03:
+                self.phase = "descend"
+        elif self.phase == "descend":
+            # aim below the push height so the EMA-filtered command gets there in a few steps
+            target = np.array([*behind, self.push_height - 0.03])
+            if ee[2] < self.push_height + 0.012:
+                self.phase = "push"
+        elif self.phase == "push":
+            lead = min(self.push_lead, distance + 0.03)  # a little overshoot so it arrives
+            target = np.array([*(behind + direction * lead), self.push_height])
+        else:  # done: hold still behind the block
+            target = np.array([*ee[:2], self.push_height])
+        if self.phase == "approach" and ee[2] < self.approach_height - 0.03:
+            target = np.array([*ee[:2], self.approach_height])  # lift first, never sweep the block
+        return env.normalise(target, yaw)
+
+
+EXPERTS: dict[str, type[ScriptedExpert]] = {"planar_push": PlanarPushExpert}
+
+
+def make_expert(task: str, noise_std: float = 0.02) -> ScriptedExpert:
+    try:
+        return EXPERTS[task](noise_std=noise_std)
+    except KeyError:
+        raise ValueError(f"no scripted expert for task '{task}', expected one of {sorted(EXPERTS)}") from None
+
+
+def run_expert_episode(env: gym.Env, expert: ScriptedExpert, seed: int) -> dict[str, float]:
+    """One seeded episode; success = solved at the final step (stricter than 'ever solved')."""
+    expert.reset(seed)
+    env.reset(seed=seed)
+    info: dict = {}
+    ever = False
+    terminated = truncated = False
+    steps = 0
+    while not (terminated or truncated):
+        _, _, terminated, truncated, info = env.step(expert.act(env))
+        ever |= bool(info["is_success"])
+        steps += 1
+        if steps >= env.unwrapped.episode_length:
+            break
+    return {
+        "success": float(info["is_success"]),
+        "ever_success": float(ever),
+        "violations": float(info["safety_episode_violations"]),
+        "steps": float(steps),
+    }
