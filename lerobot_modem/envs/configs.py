@@ -1,0 +1,117 @@
+"""LeRobot `EnvConfig` registrations: `--env.type=modem_<task>` for lerobot-eval / lerobot-train.
+
+Observation keys follow LeRobot (lerobot_api.md §8): `pixels/<cam>` -> `observation.images.<cam>`
+(VISUAL, HWC uint8), `agent_pos` -> `observation.state`, and in the state modes
+`environment_state` -> `observation.environment_state`. Depth (obs["depth"]) is not a LeRobot
+feature; LeRobot's preprocessing ignores it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
+
+from lerobot_modem.envs.base import AGENT_POS_DIM, CONTROL_HZ, ModemFrankaEnv, validate_env_options
+from lerobot_modem.envs.planar_push import PlanarPushEnv
+from lerobot_modem.envs.registration import GYM_NAMESPACE
+
+
+@dataclass
+class ModemEnvConfig(EnvConfig):
+    """Common fields of the MoDem-V2 Franka tasks (not registered itself).
+
+    Attributes:
+        task: gymnasium task name inside the `lerobot_modem` namespace (e.g. "planar_push-v0").
+        fps: control rate (Hz); 12.5 as the official envs (2 ms x 40 substeps).
+        obs_type: "pixels" (paper), "state" (privileged object state, no rendering) or "pixels_state".
+        cameras: cameras in the pixel observation; empty list = the task's default cameras.
+        image_size: square image side (64/96 for CPU, 224 for paper fidelity).
+        depth: also render metric depth under obs["depth"] (not a LeRobot feature).
+        render_size: side of the frames returned by render() (eval videos).
+        episode_length: control steps per episode (TimeLimit).
+        torque_penalty: weight of the -||tau|| reward term (paper appendix baseline); 0 = off.
+        fault_on_violation: end the episode at the first safety violation (Franka reflex).
+    """
+
+    env_class: ClassVar[type[ModemFrankaEnv]]
+
+    task: str | None = None
+    fps: float = CONTROL_HZ
+    obs_type: str = "pixels"
+    cameras: list[str] = field(default_factory=list)
+    image_size: int = 64
+    depth: bool = False
+    render_size: int = 224
+    episode_length: int = 0
+    torque_penalty: float = 0.0
+    fault_on_violation: bool = False
+
+    def __post_init__(self) -> None:
+        env_class = self.env_class
+        if self.task is None:
+            self.task = f"{env_class.task_key}-v0"
+        if not self.cameras:
+            self.cameras = list(env_class.default_cameras)
+        if self.episode_length <= 0:
+            self.episode_length = env_class.episode_length
+        validate_env_options(
+            self.obs_type,
+            tuple(self.cameras),
+            self.image_size,
+            self.render_size,
+            "rgb_array",
+            self.torque_penalty,
+        )
+        features: dict[str, PolicyFeature] = {
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(env_class.action_spec.dim,)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(AGENT_POS_DIM,)),
+        }
+        features_map = {ACTION: ACTION, "agent_pos": OBS_STATE}
+        if self.obs_type in ("pixels", "pixels_state"):
+            for cam in self.cameras:
+                features[f"pixels/{cam}"] = PolicyFeature(
+                    type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3)
+                )
+                features_map[f"pixels/{cam}"] = f"{OBS_IMAGES}.{cam}"
+        if self.obs_type in ("state", "pixels_state"):
+            features["environment_state"] = PolicyFeature(
+                type=FeatureType.ENV, shape=(env_class.object_state_dim,)
+            )
+            features_map["environment_state"] = OBS_ENV_STATE
+        # Derived from the fields above, so a CLI override of obs_type/cameras/size stays consistent.
+        self.features = features
+        self.features_map = features_map
+
+    @property
+    def package_name(self) -> str:
+        return "lerobot_modem.envs"
+
+    @property
+    def gym_id(self) -> str:
+        return f"{GYM_NAMESPACE}/{self.task}"
+
+    @property
+    def gym_kwargs(self) -> dict:
+        return {
+            "obs_type": self.obs_type,
+            "cameras": tuple(self.cameras),
+            "image_size": self.image_size,
+            "depth": self.depth,
+            "render_mode": "rgb_array",
+            "render_size": self.render_size,
+            "torque_penalty": self.torque_penalty,
+            "fault_on_violation": self.fault_on_violation,
+            "max_episode_steps": self.episode_length,
+        }
+
+
+@EnvConfig.register_subclass("modem_planar_push")
+@dataclass
+class ModemPlanarPushEnvConfig(ModemEnvConfig):
+    """Planar push: 5-D action (xyz + yaw cos/sin), right camera, 50 steps."""
+
+    env_class: ClassVar[type[ModemFrankaEnv]] = PlanarPushEnv

@@ -1,0 +1,48 @@
+import numpy as np
+import pytest
+from lerobot.envs.configs import EnvConfig
+from lerobot.envs.factory import make_env
+from lerobot.envs.utils import env_to_policy_features, preprocess_observation
+
+import lerobot_modem.envs  # noqa: F401  (registers env types and gym ids)
+
+
+def test_env_type_registered_with_lerobot_features():
+    cfg = EnvConfig.get_choice_class("modem_planar_push")()
+    assert cfg.type == "modem_planar_push"
+    assert cfg.gym_id == "lerobot_modem/planar_push-v0"
+    assert cfg.features_map["pixels/right"] == "observation.images.right"
+    assert cfg.features_map["agent_pos"] == "observation.state"
+    policy_features = env_to_policy_features(cfg)
+    assert policy_features["observation.images.right"].shape == (3, 64, 64)
+    assert policy_features["observation.state"].shape == (23,)
+    assert policy_features["action"].shape == (5,)
+
+
+def test_make_env_runs_through_lerobot_preprocessing():
+    cfg = EnvConfig.get_choice_class("modem_planar_push")(image_size=32, cameras=["right", "top"])
+    vec = make_env(cfg, n_envs=2)["modem_planar_push"][0]
+    obs, _ = vec.reset(seed=0)
+    batch = preprocess_observation(obs)
+    assert batch["observation.images.top"].shape == (2, 3, 32, 32)
+    assert batch["observation.state"].shape == (2, 23)
+    _, _, _, _, info = vec.step(np.zeros((2, 5), dtype=np.float32))
+    assert "is_success" in info
+    assert vec.call("_max_episode_steps") == (50, 50)
+    assert all(isinstance(t, str) and t for t in vec.call("task_description"))
+    vec.close()
+
+
+def test_state_mode_features():
+    cfg = EnvConfig.get_choice_class("modem_planar_push")(obs_type="state")
+    assert not any(k.startswith("pixels") for k in cfg.features)
+    assert cfg.features_map["environment_state"] == "observation.environment_state"
+    assert cfg.features["environment_state"].shape == (10,)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"), [({"cameras": ["front"]}, "cameras"), ({"image_size": 0}, "image_size")]
+)
+def test_bad_config_names_the_field(kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        EnvConfig.get_choice_class("modem_planar_push")(**kwargs)
