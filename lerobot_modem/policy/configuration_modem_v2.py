@@ -212,7 +212,10 @@ class ModemV2Config(PreTrainedConfig):
     exploration_std: float = 0.1
     """Lower clamp of the final exploration noise added to the planned action while training."""
     planner_dtype: str = "float32"
-    """Dtype of the planner's network evaluations: 'float32' or 'bfloat16' (CPU autocast)."""
+    """Dtype of the planner's network evaluations: 'float32' or 'bfloat16' (a bf16 copy of the
+    weights, refreshed when they change; values are accumulated in float32)."""
+    planner_chunk_rows: int = 1024
+    """Rows per block of the terminal critic scoring (keeps activations in the CPU cache)."""
 
     # --- schedules (pure functions of the env step, see schedules.py) ------------------------
     seed_steps: int = 5000
@@ -281,6 +284,7 @@ class ModemV2Config(PreTrainedConfig):
             f"an int in [1, num_samples={self.num_samples}]",
         )
         need(self.iterations >= 1, "iterations", "an int >= 1")
+        need(self.planner_chunk_rows >= 1, "planner_chunk_rows", "an int >= 1")
         need(0.0 <= self.momentum < 1.0, "momentum", "a float in [0, 1)")
         need(0.0 < self.policy_fraction < 1.0, "policy_fraction", "a float in (0, 1)")
         need(self.actor_std >= 0.0, "actor_std", "a float >= 0")

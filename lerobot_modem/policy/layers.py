@@ -30,6 +30,18 @@ def mlp(in_dim: int, hidden: int, out_dim: int, zero_last: bool = False) -> nn.S
     return net
 
 
+def mlp_forward(net: nn.Sequential, x: Tensor) -> Tensor:
+    """Run an `mlp` with in-place activations when no graph is recorded (planning): the
+    planner is bound by memory traffic of its activations on CPU, not by its matmuls."""
+    inplace = not torch.is_grad_enabled()
+    layers = [m for m in net if isinstance(m, nn.Linear)]
+    for i, layer in enumerate(layers):
+        x = F.linear(x, layer.weight, layer.bias)
+        if i < len(layers) - 1:
+            x = F.elu(x, inplace=inplace)
+    return x
+
+
 class EnsembleLinear(nn.Module):
     """E independent linear layers evaluated with one batched matmul: (E, N, in) -> (E, N, out).
 

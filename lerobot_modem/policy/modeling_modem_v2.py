@@ -25,7 +25,7 @@ from torch import Tensor
 from lerobot_modem.policy.configuration_modem_v2 import ModemV2Config
 from lerobot_modem.policy.layers import default_shift_pad
 from lerobot_modem.policy.objectives import Sequence, augment, bc_loss, world_model_loss
-from lerobot_modem.policy.planner import PlanInfo, PlannerState, PlanSettings, plan
+from lerobot_modem.policy.planner import PlanInfo, PlannerState, PlanSettings, plan, planning_copy
 from lerobot_modem.policy.schedules import agency_alpha, planning_horizon
 from lerobot_modem.policy.world_model import WorldModel
 
@@ -88,7 +88,6 @@ class ModemV2Policy(PreTrainedPolicy):
             alpha=alpha,
             horizon=planning_horizon(step, cfg.horizon_start, cfg.horizon, cfg.horizon_ramp_steps),
             deterministic=not explore,
-            dtype=_DTYPES[cfg.planner_dtype],
         )
 
     @torch.no_grad()
@@ -105,7 +104,7 @@ class ModemV2Policy(PreTrainedPolicy):
         settings = self.plan_settings(explore)
         generator = self._plan_generator(state.device, deterministic=settings.deterministic)
         action, self._planner_state, info = plan(
-            self.model, images, state, settings, self._planner_state, generator
+            self._planning_model(), images, state, settings, self._planner_state, generator
         )
         self.last_plan_info = info
         if info.nan_fallbacks:
@@ -256,6 +255,17 @@ class ModemV2Policy(PreTrainedPolicy):
             x = batch[key]
             parts.append(x if t is None else x[:, t + self.config.frame_stack - 1])
         return torch.cat(parts, dim=-1)
+
+    def _planning_model(self) -> WorldModel:
+        """self.model, or its cached copy in the planner dtype (re-cast after any weight change)."""
+        dtype = _DTYPES[self.config.planner_dtype]
+        if dtype == self.model.dtype:
+            return self.model
+        version = (dtype, self.model.dtype, sum(p._version for p in self.model.parameters()), id(self.model))
+        if getattr(self, "_planning_cache_key", None) != version:
+            self._planning_cache = planning_copy(self.model, dtype)
+            self._planning_cache_key = version
+        return self._planning_cache
 
     def _plan_generator(self, device: torch.device, deterministic: bool) -> torch.Generator | None:
         if not deterministic:

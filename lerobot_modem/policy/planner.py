@@ -22,7 +22,7 @@ non-finite action is replaced by the BC actor's action (counted in `info.nan_fal
 
 from __future__ import annotations
 
-import contextlib
+import copy
 from dataclasses import dataclass, field
 
 import torch
@@ -46,8 +46,6 @@ class PlanSettings:
     horizon: int = 5
     deterministic: bool = False
     """No exploration noise, weighted elite mean instead of a sampled elite."""
-    dtype: torch.dtype = torch.float32
-    """Dtype of the network evaluations (bfloat16 uses CPU/GPU autocast)."""
 
 
 @dataclass
@@ -73,10 +71,12 @@ class PlanInfo:
     values: dict[str, Tensor] = field(default_factory=dict)
 
 
-def _autocast(device: torch.device, dtype: torch.dtype):
-    if dtype == torch.float32:
-        return contextlib.nullcontext()
-    return torch.autocast(device_type=device.type, dtype=dtype)
+def planning_copy(model: WorldModel, dtype: torch.dtype) -> WorldModel:
+    """The model to plan with in `dtype`: the model itself for float32, else a frozen copy whose
+    weights are cast once (cheaper than autocast, which casts every weight at every call)."""
+    if dtype == model.dtype:
+        return model
+    return copy.deepcopy(model).to(dtype).requires_grad_(False)
 
 
 def _rows(images: dict[str, Tensor], state: Tensor, rows: Tensor) -> tuple[dict[str, Tensor], Tensor]:
@@ -95,6 +95,8 @@ def plan(
     """One control step of Algorithm 1 for a batch of B observations -> actions (B, A) in [-1, 1]."""
     cfg = model.cfg
     planner_state = planner_state or PlannerState()
+    images = {k: v.to(model.dtype) for k, v in images.items()}
+    state = state.to(model.dtype)
     batch, device = state.shape[0], state.device
     action = torch.zeros(batch, model.action_dim, device=device)
 
@@ -110,42 +112,41 @@ def plan(
     new_state = PlannerState(mean=planner_state.mean)
     z_bc_cache: dict[str, Tensor] = {}
 
-    with _autocast(device, settings.dtype):
-        if (~use_model).any():
-            rows = ~use_model
-            z_bc = model.encode(*_rows(images, state, rows), which="bc")
-            z_bc_cache["rows"], z_bc_cache["z"] = rows, z_bc
-            if settings.mode == "actor" or not cfg.use_planner:
-                std = 0.0 if settings.deterministic else cfg.actor_std
-                action[rows] = model.pi(z_bc[None], slice(0, 1), std, generator)[0].float()
-            else:
-                action[rows] = _bc_branch(model, z_bc, settings, generator, info)
-        if use_model.any():
-            rows = use_model
-            z = model.encode(*_rows(images, state, rows), which="learned")
-            if cfg.sampling == "policy":
-                action[rows] = _policy_branch(model, z, settings, generator, info)
-            else:
-                prev = planner_state.mean[rows] if planner_state.mean is not None else None
-                action[rows], mean = _gaussian_branch(model, z, prev, settings, generator, info)
-                full = torch.zeros(batch, cfg.horizon, model.action_dim, device=device)
-                if planner_state.mean is not None and planner_state.mean.shape == full.shape:
-                    full.copy_(planner_state.mean)
-                full[rows] = 0.0
-                full[rows, : mean.shape[1]] = mean
-                new_state.mean = full
+    if (~use_model).any():
+        rows = ~use_model
+        z_bc = model.encode(*_rows(images, state, rows), which="bc")
+        z_bc_cache["rows"], z_bc_cache["z"] = rows, z_bc
+        if settings.mode == "actor" or not cfg.use_planner:
+            std = 0.0 if settings.deterministic else cfg.actor_std
+            action[rows] = model.pi(z_bc[None], slice(0, 1), std, generator)[0].float()
+        else:
+            action[rows] = _bc_branch(model, z_bc, settings, generator, info)
+    if use_model.any():
+        rows = use_model
+        z = model.encode(*_rows(images, state, rows), which="learned")
+        if cfg.sampling == "policy":
+            action[rows] = _policy_branch(model, z, settings, generator, info)
+        else:
+            prev = planner_state.mean[rows] if planner_state.mean is not None else None
+            action[rows], mean = _gaussian_branch(model, z, prev, settings, generator, info)
+            full = torch.zeros(batch, cfg.horizon, model.action_dim, device=device)
+            if planner_state.mean is not None and planner_state.mean.shape == full.shape:
+                full.copy_(planner_state.mean)
+            full[rows] = 0.0
+            full[rows, : mean.shape[1]] = mean
+            new_state.mean = full
 
-        bad = ~torch.isfinite(action).all(dim=-1)
-        if bad.any():
-            # The BC actor is the safe fallback: it is what the agent started from.
-            z_bc = model.encode(*_rows(images, state, bad), which="bc")
-            action[bad] = model.pi(z_bc[None], slice(0, 1))[0].float()
-            info.nan_fallbacks = int(bad.sum())
-            if not torch.isfinite(action).all():
-                raise FloatingPointError(
-                    "MoDem-V2 planner: the planned action and the BC fallback are both non-finite; "
-                    "the model weights are broken. Refusing to send an action."
-                )
+    bad = ~torch.isfinite(action).all(dim=-1)
+    if bad.any():
+        # The BC actor is the safe fallback: it is what the agent started from.
+        z_bc = model.encode(*_rows(images, state, bad), which="bc")
+        action[bad] = model.pi(z_bc[None], slice(0, 1))[0].float()
+        info.nan_fallbacks = int(bad.sum())
+        if not torch.isfinite(action).all():
+            raise FloatingPointError(
+                "MoDem-V2 planner: the planned action and the BC fallback are both non-finite; "
+                "the model weights are broken. Refusing to send an action."
+            )
     return action.clamp(-1.0, 1.0), new_state, info
 
 
@@ -215,7 +216,9 @@ def _terminal_estimates(
             [[j for j in range(kl) if j != i] for i in range(kl)], dtype=torch.long, device=z_h.device
         )
     a_heads = a[others].repeat_interleave(2, dim=0)  # (2Kl, J, M, A): heads 2i, 2i+1 -> critic i
-    q = model.q_terminal(z_h, a_heads, heads=model.q_heads(slice(1, None))).float()  # (2Kl, J, M)
+    q = model.q_terminal(
+        z_h, a_heads, model.q_heads(slice(1, None)), cfg.planner_chunk_rows
+    ).float()  # (2Kl, J, M)
     return returns[None] + discount_h * q.max(dim=1).values  # (2Kl, M)
 
 

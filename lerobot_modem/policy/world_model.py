@@ -24,6 +24,7 @@ from lerobot_modem.policy.layers import (
     EnsembleLinear,
     conv_stack,
     mlp,
+    mlp_forward,
     orthogonal_init,
     truncated_noise_action,
 )
@@ -54,10 +55,10 @@ class Encoder(nn.Module):
 
     def forward(self, images: dict[str, Tensor], state: Tensor) -> Tensor:
         """images[cam]: (N, F*C, H, W) in [0, 1]; state: (N, D) normalised -> z: (N, latent)."""
-        x = self.state(state)
+        x = mlp_forward(self.state, state)
         for cam in self.cameras:
             x = x + self.heads[cam](self.convs[cam](images[cam]))
-        return self.fuse(x)
+        return mlp_forward(self.fuse, x)
 
 
 class WorldModel(nn.Module):
@@ -89,7 +90,7 @@ class WorldModel(nn.Module):
     # --- d, R ----------------------------------------------------------------------------------
     def next(self, z: Tensor, a: Tensor) -> tuple[Tensor, Tensor]:
         x = torch.cat([z, a], dim=-1)
-        return self.dynamics(x), self.reward(x).squeeze(-1)
+        return mlp_forward(self.dynamics, x), mlp_forward(self.reward, x).squeeze(-1)
 
     # --- pi ------------------------------------------------------------------------------------
     def pi(
@@ -100,8 +101,9 @@ class WorldModel(nn.Module):
         generator: torch.Generator | None = None,
     ) -> Tensor:
         """Actors `members` on z: (E, N, latent) -> (E, N, A) in [-1, 1] (truncated noise if std>0)."""
-        x = F.elu(self.pi1(z, members))
-        x = F.elu(self.pi2(x, members))
+        inplace = not torch.is_grad_enabled()
+        x = F.elu(self.pi1(z, members), inplace=inplace)
+        x = F.elu(self.pi2(x, members), inplace=inplace)
         mu = torch.tanh(self.pi3(x, members))
         return truncated_noise_action(mu, std, self.cfg.noise_clip, generator)
 
@@ -119,19 +121,31 @@ class WorldModel(nn.Module):
         reaches only the inputs (the actor losses)."""
         return self._q_from_hidden(self._q1_input(z, a, heads, detach_params), heads, detach_params)
 
-    def q_terminal(self, z: Tensor, a: Tensor, heads: slice) -> Tensor:
+    @torch.no_grad()
+    def q_terminal(self, z: Tensor, a: Tensor, heads: slice, chunk_rows: int = 1024) -> Tensor:
         """Planner form: every head scores several actions at the same latent.
 
-        z: (N, latent); a: (E, J, N, A) -> (E, J, N). The first layer's latent part is computed
-        once per head and broadcast over the J actions (it dominates nothing, but the planner's
-        terminal scoring is its largest cost, so it is not computed J times)."""
+        z: (N, latent); a: (E, J, N, A) -> (E, J, N). This is the planner's largest cost
+        (2(K-1) heads x (K-2) actions x N samples through a 512-512 MLP), so it runs head by head
+        in row blocks whose activations stay in the CPU cache, with in-place activations, and
+        the first layer's latent part z @ W_z is computed once per head, not once per action."""
         latent = z.shape[-1]
-        w = self.q1.weight[heads]
-        zw = torch.matmul(z, w[:, :latent])  # (E, N, H)
-        e, j, n, _ = a.shape
-        aw = torch.bmm(a.reshape(e, j * n, -1), w[:, latent:]).reshape(e, j, n, -1)
-        x = aw + (zw + self.q1.bias[heads]).unsqueeze(1)
-        return self._q_from_hidden(x.reshape(e, j * n, -1), heads, False).reshape(e, j, n)
+        e_count, j_count, n, _ = a.shape
+        out = torch.empty(e_count, j_count, n, dtype=z.dtype, device=z.device)
+        block = max(1, chunk_rows // max(n, 1))  # actions per block
+        for e, m in enumerate(range(heads.start, heads.stop)):
+            w1 = self.q1.weight[m]
+            zw = torch.addmm(self.q1.bias[m, 0], z, w1[:latent])  # (N, H)
+            for j0 in range(0, j_count, block):
+                aj = a[e, j0 : j0 + block]  # (jb, N, A)
+                h = torch.matmul(aj, w1[latent:]).add_(zw)  # (jb, N, H)
+                h = F.layer_norm(
+                    h, (h.shape[-1],), self.q1_norm.weight[m, 0], self.q1_norm.bias[m, 0]
+                ).tanh_()
+                h = F.elu_(torch.addmm(self.q2.bias[m, 0], h.reshape(-1, h.shape[-1]), self.q2.weight[m]))
+                q = torch.addmm(self.q3.bias[m, 0], h, self.q3.weight[m])
+                out[e, j0 : j0 + block] = q.reshape(aj.shape[0], n)
+        return out
 
     def _q1_input(self, z: Tensor, a: Tensor, heads: slice, detach: bool) -> Tensor:
         w, b = self.q1.weight[heads], self.q1.bias[heads]
@@ -147,6 +161,10 @@ class WorldModel(nn.Module):
         x = torch.tanh(x)
         x = F.elu(torch.baddbmm(p(self.q2.bias[heads]), x, p(self.q2.weight[heads])))
         return torch.baddbmm(p(self.q3.bias[heads]), x, p(self.q3.weight[heads])).squeeze(-1)
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self.dynamics[0].weight.dtype
 
     # --- parameter groups ---------------------------------------------------------------------
     def bc_parameters(self) -> list[nn.Parameter]:

@@ -20,15 +20,25 @@ def write_dataset(root: Path, repo_id: str = "local/modem_train_test", reward: b
     from lerobot.datasets import LeRobotDataset
 
     features = {
-        "observation.images.left": {"dtype": "image", "shape": (size, size, 3), "names": ["height", "width", "channels"]},
-        "observation.images.right": {"dtype": "image", "shape": (size, size, 3), "names": ["height", "width", "channels"]},
+        "observation.images.left": {
+            "dtype": "image",
+            "shape": (size, size, 3),
+            "names": ["height", "width", "channels"],
+        },
+        "observation.images.right": {
+            "dtype": "image",
+            "shape": (size, size, 3),
+            "names": ["height", "width", "channels"],
+        },
         "observation.state": {"dtype": "float32", "shape": (6,), "names": [f"q{i}" for i in range(6)]},
         "action": {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
         "next.done": {"dtype": "bool", "shape": (1,), "names": None},
     }
     if reward:
         features["next.reward"] = {"dtype": "float32", "shape": (1,), "names": None}
-    ds = LeRobotDataset.create(repo_id=repo_id, fps=10, features=features, root=root, use_videos=False, robot_type="sim")
+    ds = LeRobotDataset.create(
+        repo_id=repo_id, fps=10, features=features, root=root, use_videos=False, robot_type="sim"
+    )
     rng = np.random.default_rng(0)
     for _ in range(3):
         length = 12

@@ -2,7 +2,7 @@ import pytest
 import torch
 
 from lerobot_modem.policy import ModemV2Policy
-from lerobot_modem.policy.planner import PlannerState, PlanSettings, _rank, _select, plan
+from lerobot_modem.policy.planner import PlannerState, PlanSettings, _rank, _select, plan, planning_copy
 from tests.policy.conftest import observation, tiny_config
 
 
@@ -34,7 +34,7 @@ class Raise(torch.nn.Module):
 
 def test_alpha_zero_never_calls_the_dynamics():
     policy = make()
-    policy.model.dynamics = Raise()
+    policy.model.next = Raise().forward  # d(z, a) and R(z, a)
     policy.model.encoder = Raise()  # nor the learned encoder
     images, state = inputs(policy, batch=3)
     action, _, info = plan(policy.model, images, state, PlanSettings(alpha=0.0, horizon=3))
@@ -60,10 +60,8 @@ def test_intermediate_alpha_mixes_branches_per_row():
 def test_dynamics_are_rolled_out_for_the_planning_horizon():
     policy = make()
     calls = []
-    inner = policy.model.dynamics
-    policy.model.dynamics = type(
-        "Count", (torch.nn.Module,), {"forward": lambda s, x: calls.append(1) or inner(x)}
-    )()
+    inner = policy.model.next
+    policy.model.next = lambda z, a: calls.append(1) or inner(z, a)
     images, state = inputs(policy)
     plan(policy.model, images, state, PlanSettings(alpha=1.0, horizon=2))
     assert len(calls) == 2
@@ -91,9 +89,9 @@ def test_terminal_scoring_excludes_the_own_actor(method, expect_own):
     seen = {}
     original = policy.model.q_terminal
 
-    def spy(z, a, heads):
+    def spy(z, a, heads, chunk_rows):
         seen["a"], seen["heads"] = a.clone(), heads
-        return original(z, a, heads)
+        return original(z, a, heads, chunk_rows)
 
     policy.model.q_terminal = spy
     images, state = inputs(policy)
@@ -217,10 +215,11 @@ def test_non_finite_bc_fallback_raises_instead_of_acting():
 def test_bfloat16_planning_runs_and_stays_close():
     policy = make(actor_std=0.0)
     images, state = inputs(policy)
-    s32 = PlanSettings(alpha=1.0, horizon=2, deterministic=True)
-    s16 = PlanSettings(alpha=1.0, horizon=2, deterministic=True, dtype=torch.bfloat16)
-    _, _, i32 = plan(policy.model, images, state, s32, generator=torch.Generator().manual_seed(0))
-    _, _, i16 = plan(policy.model, images, state, s16, generator=torch.Generator().manual_seed(0))
+    settings = PlanSettings(alpha=1.0, horizon=2, deterministic=True)
+    bf16 = planning_copy(policy.model, torch.bfloat16)
+    assert bf16.dtype == torch.bfloat16 and policy.model.dtype == torch.float32
+    _, _, i32 = plan(policy.model, images, state, settings, generator=torch.Generator().manual_seed(0))
+    _, _, i16 = plan(bf16, images, state, settings, generator=torch.Generator().manual_seed(0))
     v32, v16 = i32.values["model"], i16.values["model"]
     assert torch.isfinite(v16).all() and (v32 - v16).abs().max() < 0.05 * (v32.abs().max() + 1)
 
@@ -234,3 +233,12 @@ def test_seeding_and_bc_method_act_with_the_bc_actor():
         images, state = policy._stack_online(obs), policy._state(obs, None)
         bc = policy.model.pi(policy.model.encode(images, state, "bc")[None], slice(0, 1))[0]
         assert torch.allclose(action, bc)
+
+
+def test_policy_refreshes_its_bf16_copy_when_weights_change(policy):
+    policy.config.planner_dtype = "bfloat16"
+    first = policy._planning_model()
+    assert first.dtype == torch.bfloat16 and policy._planning_model() is first
+    with torch.no_grad():
+        policy.model.reward[0].weight.add_(1.0)
+    assert policy._planning_model() is not first
