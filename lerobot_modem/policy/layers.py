@@ -120,7 +120,8 @@ def truncated_noise_action(
     straight-through gradient (so the actor loss still reaches mu at the box edge)."""
     if std <= 0:
         return mu
-    eps = torch.randn(mu.shape, device=mu.device, dtype=mu.dtype, generator=generator)
+    # Drawn in float32 whatever the planner dtype, so a bf16 plan sees the same samples as fp32.
+    eps = torch.randn(mu.shape, device=mu.device, generator=generator).to(mu.dtype)
     a = mu + (std * eps).clamp(-clip, clip)
     bound = 1.0 - 1e-6
     return a + (a.clamp(-bound, bound) - a).detach()
