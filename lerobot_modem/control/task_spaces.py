@@ -3,7 +3,8 @@
 Numbers follow the official envs (modemv2_official.md §3). One deliberate difference: our EE point
 is the Panda-hand TCP between the fingertip pads, while the official Robotiq site sits higher, so
 the lower z bounds are moved down to let the fingertips reach the objects (planar push 0.865 ->
-0.84, bin pick 0.90 -> 0.85); everything else is as published.
+0.84, bin pick 0.90 -> 0.85). Yaw is the flange yaw (franka_limits.HAND_MOUNT_YAW); the bin-pick
+yaw range is shifted to suit our joint-7 limits (see BIN_PICK). Everything else is as published.
 """
 
 from __future__ import annotations
@@ -24,11 +25,14 @@ PLANAR_PUSH = ActionSpaceSpec(
 
 INCLINE_PUSH = ActionSpaceSpec(
     task="incline_push",
-    position_low=(0.315, -0.3, 0.86),
+    position_low=(0.315, -0.3, 0.89),
     position_high=(0.695, 0.275, 1.175),
     yaw_range=None,
-    fixed_yaw=0.0,
-    gripper_fixed_closure=1.0,
+    # hand's long side across the slope, so it clears the bin's top wall (official yaw -2.36 is
+    # the same hand pose up to the gripper's symmetry)
+    fixed_yaw=3 * math.pi / 4,
+    # open fingers, 8 cm apart, push the capsule at two points, so it cannot spin
+    gripper_fixed_closure=0.0,
     max_position_step=(0.15, 0.15, 0.15),
 )
 
@@ -36,7 +40,10 @@ BIN_PICK = ActionSpaceSpec(
     task="bin_pick",
     position_low=(0.368, -0.25, 0.85),
     position_high=(0.72, 0.25, 1.3),
-    yaw_range=(-math.pi, 0.0),
+    # The official [-pi, 0] is in the Robotiq frame; with our hand mounting the pi-wide range that
+    # keeps joint 7 inside its limits for every grasp is [0, pi] (the parallel gripper is symmetric
+    # under a half turn, so any pi-wide range covers all block orientations).
+    yaw_range=(0.0, math.pi),
     has_gripper=True,
     max_position_step=(0.075, 0.075, 0.15),
     # Slower vertical moves near the bin floor (official: 0.075 m/step below z = 1.075).

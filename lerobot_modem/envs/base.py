@@ -42,7 +42,7 @@ CONTROL_HZ = 1.0 / (PHYSICS_TIMESTEP * SUBSTEPS)
 # Proprioception (23-D like the official state): arm q (7), gripper opening (1), arm qd (7),
 # gripper opening rate (1), TCP position (3), TCP quaternion w-x-y-z (4).
 AGENT_POS_DIM = 23
-# Fingers are driven slightly past closed so a grasped object is squeezed (kp * 1 cm = 10 N each).
+# Fingers are driven 1 cm past closed so a grasped object is squeezed rather than just touched.
 FINGER_SQUEEZE = 0.01
 
 

@@ -16,6 +16,8 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 
 from lerobot_modem.envs.base import AGENT_POS_DIM, CONTROL_HZ, ModemFrankaEnv, validate_env_options
+from lerobot_modem.envs.bin_pick import BinPickEnv
+from lerobot_modem.envs.incline_push import InclinePushEnv
 from lerobot_modem.envs.planar_push import PlanarPushEnv
 from lerobot_modem.envs.registration import GYM_NAMESPACE
 
@@ -115,3 +117,19 @@ class ModemPlanarPushEnvConfig(ModemEnvConfig):
     """Planar push: 5-D action (xyz + yaw cos/sin), right camera, 50 steps."""
 
     env_class: ClassVar[type[ModemFrankaEnv]] = PlanarPushEnv
+
+
+@EnvConfig.register_subclass("modem_incline_push")
+@dataclass
+class ModemInclinePushEnvConfig(ModemEnvConfig):
+    """Incline push: 3-D action (xyz), top camera, 50 steps."""
+
+    env_class: ClassVar[type[ModemFrankaEnv]] = InclinePushEnv
+
+
+@EnvConfig.register_subclass("modem_bin_pick")
+@dataclass
+class ModemBinPickEnvConfig(ModemEnvConfig):
+    """Bin pick: 6-D action (xyz + yaw cos/sin + gripper), left + right cameras, 100 steps."""
+
+    env_class: ClassVar[type[ModemFrankaEnv]] = BinPickEnv

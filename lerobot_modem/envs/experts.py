@@ -12,6 +12,9 @@ import math
 import gymnasium as gym
 import numpy as np
 
+from lerobot_modem.control import wrap_angle
+from lerobot_modem.envs.bin_pick import BinPickEnv
+from lerobot_modem.envs.incline_push import InclinePushEnv
 from lerobot_modem.envs.planar_push import PlanarPushEnv
 
 
@@ -97,16 +100,6 @@ class PlanarPushExpert(ScriptedExpert):
         return env.normalise(target, yaw)
 
 
-EXPERTS: dict[str, type[ScriptedExpert]] = {"planar_push": PlanarPushExpert}
-
-
-def make_expert(task: str, noise_std: float = 0.02) -> ScriptedExpert:
-    try:
-        return EXPERTS[task](noise_std=noise_std)
-    except KeyError:
-        raise ValueError(f"no scripted expert for task '{task}', expected one of {sorted(EXPERTS)}") from None
-
-
 def run_expert_episode(env: gym.Env, expert: ScriptedExpert, seed: int) -> dict[str, float]:
     """One seeded episode; success = solved at the final step (stricter than 'ever solved')."""
     expert.reset(seed)
@@ -127,3 +120,98 @@ def run_expert_episode(env: gym.Env, expert: ScriptedExpert, seed: int) -> dict[
         "violations": float(info["safety_episode_violations"]),
         "steps": float(steps),
     }
+
+
+class InclinePushExpert(ScriptedExpert):
+    """Come down behind the capsule (downhill), push it up the slope and hold it at the top wall.
+
+    Works in the bin frame (y down the slope, z normal to the floor), where the push is a straight
+    line at the capsule's centre height.
+    """
+
+    contact_offset = 0.03 + 0.012 + 0.012  # capsule radius + finger half-width + margin
+    clearance = 0.09  # above the capsule while moving over it (bin frame z)
+    push_lead = 0.1
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        self.phase = "approach"
+
+    def _act(self, env: InclinePushEnv) -> np.ndarray:
+        obj = env.to_incline_frame(env.object_position)
+        goal = env.to_incline_frame(env.goal_position)
+        ee = env.to_incline_frame(env.ee_position)
+        behind = np.array([obj[0], obj[1] + self.contact_offset, 0.03])
+        if self.phase == "push" and ee[1] < obj[1] + 0.01:
+            self.phase = "approach"  # the capsule slipped past the fingers
+        if self.phase == "approach":
+            target = behind + np.array([0.0, 0.0, self.clearance])
+            if abs(ee[1] - behind[1]) < 0.02 and abs(ee[0] - behind[0]) < 0.03:
+                self.phase = "descend"
+        elif self.phase == "descend":
+            target = behind - np.array([0.0, 0.0, 0.03])
+            if ee[2] < 0.045:
+                self.phase = "push"
+        else:
+            # drive the contact point past the goal so the capsule stays pressed on the top wall
+            target_y = max(behind[1] - self.push_lead, goal[1] + self.contact_offset - 0.03)
+            target = np.array([obj[0], target_y, 0.03])  # push at the centre: no spin
+        return env.normalise(env.from_incline_frame(target))
+
+
+class BinPickExpert(ScriptedExpert):
+    """Align over the block across its short side, descend, close, lift to the goal and hold.
+
+    Re-aligns if the block is dropped. The official BinPickPolicy uses the same stages.
+    """
+
+    hover_height = 0.98
+    grasp_height = 0.862  # TCP 6 mm above the block centre, fingertips 1.5 cm above the floor
+    close_steps = 4
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        self.phase = "align"
+        self._closing = 0
+
+    def _act(self, env: BinPickEnv) -> np.ndarray:
+        obj, ee = env.object_position, env.ee_position
+        # fingers close along the hand's y axis: align the hand's x with the block's long axis;
+        # the flange yaw is the hand yaw + 45 deg, folded into [0, pi] (the hand is symmetric)
+        yaw = wrap_angle(env.object_yaw + math.pi / 4)
+        if yaw < 0.0:
+            yaw += math.pi
+        yaw_error = abs(wrap_angle(yaw - env.ee_yaw))
+        xy_error = float(np.linalg.norm(ee[:2] - obj[:2]))
+        if self.phase == "lift" and obj[2] < 0.87 and ee[2] > 0.95:
+            self.phase = "align"  # dropped it: start over
+        if self.phase == "align":
+            target, gripper = np.array([obj[0], obj[1], self.hover_height]), 0.0
+            if xy_error < 0.008 and yaw_error < 0.05 and ee[2] < self.hover_height + 0.03:
+                self.phase = "descend"
+        elif self.phase == "descend":
+            target, gripper = np.array([obj[0], obj[1], self.grasp_height - 0.02]), 0.0
+            if ee[2] < self.grasp_height + 0.006:
+                self.phase, self._closing = "close", 0
+        elif self.phase == "close":
+            target, gripper = np.array([obj[0], obj[1], self.grasp_height]), 1.0
+            self._closing += 1
+            if self._closing >= self.close_steps:
+                self.phase = "lift"
+        else:
+            target, gripper = env.goal_position, 1.0
+        return env.normalise(target, yaw, gripper)
+
+
+EXPERTS: dict[str, type[ScriptedExpert]] = {
+    "planar_push": PlanarPushExpert,
+    "incline_push": InclinePushExpert,
+    "bin_pick": BinPickExpert,
+}
+
+
+def make_expert(task: str, noise_std: float = 0.02) -> ScriptedExpert:
+    try:
+        return EXPERTS[task](noise_std=noise_std)
+    except KeyError:
+        raise ValueError(f"no scripted expert for task '{task}', expected one of {sorted(EXPERTS)}") from None

@@ -9,6 +9,8 @@ GYM_NAMESPACE = "lerobot_modem"
 # task key -> (entry point, episode length in control steps); lengths as TASKS.md
 ENV_ENTRY_POINTS: dict[str, tuple[str, int]] = {
     "planar_push": ("lerobot_modem.envs.planar_push:PlanarPushEnv", 50),
+    "incline_push": ("lerobot_modem.envs.incline_push:InclinePushEnv", 50),
+    "bin_pick": ("lerobot_modem.envs.bin_pick:BinPickEnv", 100),
 }
 
 

@@ -62,7 +62,7 @@ def test_gripper_is_binarised():
 
 
 def test_normalise_roundtrip():
-    cmd = EECommand(position=np.array([0.5, 0.1, 1.0]), yaw=-1.0, gripper=1.0, hand=np.zeros(0))
+    cmd = EECommand(position=np.array([0.5, 0.1, 1.0]), yaw=1.0, gripper=1.0, hand=np.zeros(0))
     back = unnormalise_action(normalise_command(cmd, BIN_PICK), BIN_PICK)
     np.testing.assert_allclose(back.position, cmd.position, atol=1e-6)
     assert back.yaw == pytest.approx(cmd.yaw, abs=1e-6) and back.gripper == 1.0
@@ -102,11 +102,11 @@ def test_pipeline_step_limit_and_ema():
 def test_pipeline_slow_zone():
     pipe = ActionPipeline(BIN_PICK)
     low_ee = np.array([0.5, 0.0, 0.9])
-    pipe.reset(low_ee, -1.0)
+    pipe.reset(low_ee, 1.0)
     up = normalise_command(
-        EECommand(position=np.array([0.5, 0.0, 1.3]), yaw=-1.0, gripper=0.0, hand=np.zeros(0)), BIN_PICK
+        EECommand(position=np.array([0.5, 0.0, 1.3]), yaw=1.0, gripper=0.0, hand=np.zeros(0)), BIN_PICK
     )
-    dz = pipe.step(up, low_ee, -1.0).position[2] - low_ee[2]
+    dz = pipe.step(up, low_ee, 1.0).position[2] - low_ee[2]
     assert dz == pytest.approx(0.25 * 0.075)
 
 

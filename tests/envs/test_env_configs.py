@@ -46,3 +46,23 @@ def test_state_mode_features():
 def test_bad_config_names_the_field(kwargs, field):
     with pytest.raises(ValueError, match=field):
         EnvConfig.get_choice_class("modem_planar_push")(**kwargs)
+
+
+@pytest.mark.parametrize(
+    ("env_type", "gym_id", "action_dim", "images"),
+    [
+        ("modem_incline_push", "lerobot_modem/incline_push-v0", 3, ["observation.images.top"]),
+        (
+            "modem_bin_pick",
+            "lerobot_modem/bin_pick-v0",
+            6,
+            ["observation.images.left", "observation.images.right"],
+        ),
+    ],
+)
+def test_other_task_types(env_type, gym_id, action_dim, images):
+    cfg = EnvConfig.get_choice_class(env_type)()
+    assert cfg.gym_id == gym_id
+    features = env_to_policy_features(cfg)
+    assert features["action"].shape == (action_dim,)
+    assert sorted(k for k in features if k.startswith("observation.images")) == images

@@ -10,7 +10,8 @@
 -->
 <mujoco model="panda_gripper">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.002" integrator="implicitfast"/>
+  <!-- elliptic cones + impratio 10: grasped objects do not creep out of the fingers -->
+  <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10"/>
   <visual>
     <global offwidth="256" offheight="256"/>
     <!-- shadows and multisampling cost 20-60x render time on CPU (assets_render.md §3) -->
@@ -28,7 +29,9 @@
         <joint axis="0 1 0" type="slide" range="0 0.04" armature="0.01" damping="5"/>
         <geom type="box" size="0.01 0.006 0.025" pos="0 0.006 0.025" rgba="0.2 0.2 0.2 1"
               friction="1.5 0.01 0.001" condim="4" mass="0.02"/>
-        <general ctrlrange="-0.01 0.04" forcerange="-35 35" gainprm="1000" biasprm="0 -1000 -30"/>
+        <!-- kp * (half block width + 1 cm squeeze) ~ 18 N per finger: a firm grasp that stays well
+             under the 100 N contact-force limit, which counts grasp forces too -->
+        <general ctrlrange="-0.01 0.04" forcerange="-35 35" gainprm="500" biasprm="0 -500 -20"/>
       </default>
     </default>
   </default>

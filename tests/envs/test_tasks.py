@@ -1,0 +1,70 @@
+"""The three gripper tasks through their gym ids: checker, shapes, experts, safety of the experts."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import lerobot_modem.envs  # noqa: F401  (registers the gym ids)
+from lerobot_modem.envs.experts import make_expert, run_expert_episode
+
+# task -> (action dim, default cameras, episode length)
+TASKS = {
+    "planar_push": (5, ("right",), 50),
+    "incline_push": (3, ("top",), 50),
+    "bin_pick": (6, ("left", "right"), 100),
+}
+
+
+@pytest.mark.filterwarnings("ignore:.*Box observation space.*")
+@pytest.mark.parametrize("task", TASKS)
+def test_env_checker_and_shapes(task):
+    dim, cameras, length = TASKS[task]
+    env = gym.make(f"lerobot_modem/{task}-v0", disable_env_checker=True)
+    check_env(env.unwrapped)
+    assert env.spec.max_episode_steps == length
+    assert env.action_space.shape == (dim,)
+    obs, _ = env.reset(seed=0)
+    assert tuple(obs["pixels"]) == cameras
+    assert all(img.shape == (64, 64, 3) and img.dtype == np.uint8 for img in obs["pixels"].values())
+    assert obs["agent_pos"].shape == (23,)
+    assert isinstance(env.unwrapped.task_description, str) and env.unwrapped.task == task
+    env.close()
+
+
+@pytest.mark.parametrize(("task", "episodes"), [("incline_push", 6), ("bin_pick", 4)])
+def test_expert_seeded_sample_succeeds_without_violations(task, episodes):
+    env = gym.make(f"lerobot_modem/{task}-v0", obs_type="state", disable_env_checker=True)
+    expert = make_expert(task)
+    results = [run_expert_episode(env, expert, seed) for seed in range(episodes)]
+    assert sum(r["success"] for r in results) >= episodes - 1
+    assert all(r["violations"] == 0 for r in results)
+    env.close()
+
+
+def test_incline_capsule_is_reset_by_gravity_onto_the_tether():
+    env = gym.make("lerobot_modem/incline_push-v0", obs_type="state", disable_env_checker=True)
+    obs, info = env.reset(seed=0)
+    base = env.unwrapped
+    # the capsule has rolled down to the tether's length (0.4 m) from the goal and is at rest
+    distance = np.linalg.norm(base.object_position - base.goal_position)
+    assert distance == pytest.approx(0.4, abs=0.01)
+    assert not info["is_success"]
+    env.close()
+
+
+def test_bin_pick_gripper_opens_and_closes():
+    env = gym.make("lerobot_modem/bin_pick-v0", obs_type="state", disable_env_checker=True)
+    env.reset(seed=0)
+    base = env.unwrapped
+    opened = base.gripper_opening
+    close = base.normalise(base.ee_position, base.ee_yaw, gripper=1.0)
+    for _ in range(3):
+        env.step(close)
+    assert opened > 0.075 and base.gripper_opening < 0.005
+    env.close()
+
+
+def test_unknown_expert_task():
+    with pytest.raises(ValueError, match="in_hand_reorient"):
+        make_expert("in_hand_reorient")
