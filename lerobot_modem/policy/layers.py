@@ -36,7 +36,7 @@ def mlp_forward(net: nn.Sequential, x: Tensor) -> Tensor:
     inplace = not torch.is_grad_enabled()
     layers = [m for m in net if isinstance(m, nn.Linear)]
     for i, layer in enumerate(layers):
-        x = F.linear(x, layer.weight, layer.bias)
+        x = F.linear(x.to(layer.weight.dtype), layer.weight, layer.bias)
         if i < len(layers) - 1:
             x = F.elu(x, inplace=inplace)
     return x

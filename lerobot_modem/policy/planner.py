@@ -76,7 +76,12 @@ def planning_copy(model: WorldModel, dtype: torch.dtype) -> WorldModel:
     weights are cast once (cheaper than autocast, which casts every weight at every call)."""
     if dtype == model.dtype:
         return model
-    return copy.deepcopy(model).to(dtype).requires_grad_(False)
+    low = copy.deepcopy(model).to(dtype).requires_grad_(False)
+    # The scalar output layers stay float32: rounding a value to bf16 (8 bits) would reorder
+    # near-tied trajectories, and these layers are a negligible share of the FLOPs.
+    low.q3.float()
+    low.reward[-1].float()
+    return low
 
 
 def _rows(images: dict[str, Tensor], state: Tensor, rows: Tensor) -> tuple[dict[str, Tensor], Tensor]:

@@ -131,7 +131,7 @@ class WorldModel(nn.Module):
         the first layer's latent part z @ W_z is computed once per head, not once per action."""
         latent = z.shape[-1]
         e_count, j_count, n, _ = a.shape
-        out = torch.empty(e_count, j_count, n, dtype=z.dtype, device=z.device)
+        out = torch.empty(e_count, j_count, n, dtype=self.q3.weight.dtype, device=z.device)
         block = max(1, chunk_rows // max(n, 1))  # actions per block
         for e, m in enumerate(range(heads.start, heads.stop)):
             w1 = self.q1.weight[m]
@@ -143,7 +143,7 @@ class WorldModel(nn.Module):
                     h, (h.shape[-1],), self.q1_norm.weight[m, 0], self.q1_norm.bias[m, 0]
                 ).tanh_()
                 h = F.elu_(torch.addmm(self.q2.bias[m, 0], h.reshape(-1, h.shape[-1]), self.q2.weight[m]))
-                q = torch.addmm(self.q3.bias[m, 0], h, self.q3.weight[m])
+                q = torch.addmm(self.q3.bias[m, 0], h.to(self.q3.weight.dtype), self.q3.weight[m])
                 out[e, j0 : j0 + block] = q.reshape(aj.shape[0], n)
         return out
 

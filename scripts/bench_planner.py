@@ -1,0 +1,205 @@
+"""Planner latency: MoDem-V2's `select_action` vs LeRobot's built-in TD-MPC, in one run.
+
+Prints ms per action at the paper's configuration (510 samples, H=5, 5 learned pairs + the BC
+pair, 2 RGB-D cameras x 2 frames at 224 px) and at the CPU real-time preset, in float32 and
+bfloat16; the analytical FLOPs per action and the achieved fraction of this machine's measured
+matmul throughput; the bfloat16-vs-float32 error of trajectory values and its effect on the elite
+set; LeRobot's TD-MPC at its default planning config; and the ratios. Ends with key=value lines.
+
+    python scripts/bench_planner.py            # full run (~1-2 min on 2 cores)
+    python scripts/bench_planner.py --smoke    # tiny sizes: checks the script, not the numbers
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+import torch  # noqa: E402
+from lerobot.configs.types import FeatureType, PolicyFeature  # noqa: E402
+from lerobot.policies.tdmpc.configuration_tdmpc import TDMPCConfig  # noqa: E402
+from lerobot.policies.tdmpc.modeling_tdmpc import TDMPCPolicy  # noqa: E402
+
+from lerobot_modem.policy import ModemV2Config, ModemV2Policy  # noqa: E402
+from lerobot_modem.policy.flops import planner_flops  # noqa: E402
+from lerobot_modem.policy.planner import PlanSettings, plan, planning_copy  # noqa: E402
+from lerobot_modem.policy.presets import CPU_REALTIME, visual_features  # noqa: E402
+from lerobot_modem.utils.bench import matmul_gflops, median_ms, print_keys  # noqa: E402
+
+
+def trained_like(policy: ModemV2Policy) -> ModemV2Policy:
+    """Give the zero-initialised reward and critic outputs random weights, so values differ
+    between trajectories as in a trained model (an untrained one ranks ties)."""
+    g = torch.Generator().manual_seed(0)
+    with torch.no_grad():
+        m = policy.model
+        m.reward[-1].weight.copy_(torch.randn(m.reward[-1].weight.shape, generator=g) * 0.05)
+        m.q3.weight.copy_(torch.randn(m.q3.weight.shape, generator=g) * 0.05)
+    policy.initialize_learned_from_bc()
+    return policy.eval()
+
+
+def make_policy(image_size: int, cameras, depth: bool, action_dim: int, **overrides) -> ModemV2Policy:
+    inputs, outputs = visual_features(cameras, image_size, depth, 23, action_dim)
+    cfg = ModemV2Config(
+        input_features=inputs,
+        output_features=outputs,
+        device="cpu",
+        push_to_hub=False,
+        eval_agency_alpha=1.0,  # always the model branch: the expensive one
+        horizon_start=overrides.pop("horizon", 5),
+        **overrides,
+    )
+    torch.manual_seed(0)
+    return trained_like(ModemV2Policy(cfg))
+
+
+def time_select_action(policy: ModemV2Policy, dtype: str, repeats: int) -> float:
+    policy.config.planner_dtype = dtype
+    obs = {k: torch.rand(1, *f.shape) for k, f in policy.config.input_features.items()}
+    policy.reset()
+    return median_ms(lambda: policy.select_action(obs), repeats, warmup=3)
+
+
+def bf16_agreement(policy: ModemV2Policy, seeds: int) -> dict[str, float]:
+    """bf16 vs fp32 on the same samples: max relative error of the trajectory values, mean
+    elite-set overlap, the share of the fp32 elites' softmax weight that bf16 keeps, the
+    fraction of seeds with an identical elite set, and the largest change of the action."""
+    cfg, bf16 = policy.config, planning_copy(policy.model, torch.bfloat16)
+    settings = PlanSettings(alpha=1.0, horizon=cfg.horizon, deterministic=True)
+    errors, overlaps, weight_kept, action_err, unchanged = [], [], [], [], 0
+    for seed in range(seeds):
+        g = torch.Generator().manual_seed(seed)
+        obs = {k: torch.rand(1, *f.shape, generator=g) for k, f in cfg.input_features.items()}
+        policy.reset()
+        images, state = policy._stack_online(obs), policy._state(obs, None)
+        a32, _, i32 = plan(
+            policy.model, images, state, settings, generator=torch.Generator().manual_seed(seed)
+        )
+        a16, _, i16 = plan(bf16, images, state, settings, generator=torch.Generator().manual_seed(seed))
+        action_err.append((a32 - a16).abs().max().item())
+        v32, v16 = i32.values["model"][0], i16.values["model"][0]
+        errors.append(((v16 - v32).abs().max() / v32.abs().max().clamp_min(1e-8)).item())
+        top32 = v32.topk(cfg.num_elites)
+        e32, e16 = top32.indices.tolist(), set(v16.topk(cfg.num_elites).indices.tolist())
+        w32 = torch.softmax(cfg.temperature * (top32.values - top32.values[0]), 0)
+        overlaps.append(len(set(e32) & e16) / cfg.num_elites)
+        weight_kept.append(sum(w.item() for w, i in zip(w32, e32, strict=True) if i in e16))
+        unchanged += set(e32) == e16
+    n = len(errors)
+    return {
+        "bf16_value_max_rel_err": max(errors),
+        "bf16_elite_overlap": sum(overlaps) / n,
+        "bf16_elite_weight_kept": sum(weight_kept) / n,
+        "bf16_elite_set_unchanged_frac": unchanged / n,
+        "bf16_action_max_abs_err": max(action_err),
+    }
+
+
+def tdmpc_ms(repeats: int, image_size: int, smoke: bool) -> float:
+    """LeRobot 0.6.1's TD-MPC (FOWM) select_action at its default planning config."""
+    cfg = TDMPCConfig(
+        input_features={
+            "observation.image": PolicyFeature(FeatureType.VISUAL, (3, image_size, image_size)),
+            "observation.state": PolicyFeature(FeatureType.STATE, (23,)),
+        },
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (6,))},
+        device="cpu",
+        push_to_hub=False,
+    )
+    if smoke:
+        cfg.n_gaussian_samples, cfg.n_pi_samples, cfg.cem_iterations, cfg.n_elites = 16, 4, 1, 4
+    policy = TDMPCPolicy(cfg).eval()
+    obs = {
+        "observation.image": torch.rand(1, 3, image_size, image_size),
+        "observation.state": torch.rand(1, 23),
+    }
+
+    def one():
+        policy.reset()  # a fresh plan each call (no queued actions)
+        policy.select_action(dict(obs))
+
+    return median_ms(one, repeats, warmup=2)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--repeats", type=int, default=15)
+    parser.add_argument("--seeds", type=int, default=20, help="seeded cases for the bf16 agreement")
+    parser.add_argument("--smoke", action="store_true", help="tiny sizes, to test the script itself")
+    args = parser.parse_args()
+    torch.set_num_threads(int(os.environ.get("BENCH_THREADS", torch.get_num_threads())))
+    reps = 2 if args.smoke else args.repeats
+
+    peak = {
+        dt: matmul_gflops(getattr(torch, dt), repeats=3 if args.smoke else 10)
+        for dt in ("float32", "bfloat16")
+    }
+    if args.smoke:
+        paper = make_policy(32, ("left",), False, 6, num_samples=20, num_elites=4, mlp_dim=32, horizon=5)
+        cpu = make_policy(32, ("right",), False, 5, num_samples=12, num_elites=4, mlp_dim=32, ensemble_size=4)
+    else:
+        paper = make_policy(224, ("left", "right"), True, 6)
+        cpu = make_policy(64, ("right",), False, 5, **CPU_REALTIME)
+
+    results: dict[str, float] = {}
+    rows = []
+    for name, policy in (("paper", paper), ("cpu_preset", cpu)):
+        flops = planner_flops(policy.config)
+        for dtype, short in (("float32", "fp32"), ("bfloat16", "bf16")):
+            ms = time_select_action(policy, dtype, reps)
+            achieved = flops / (ms * 1e-3) / 1e9
+            results[f"planner_ms_{name}_{short}"] = ms
+            results[f"matmul_efficiency_{name}_{short}"] = achieved / peak[dtype]
+            rows.append((name, short, ms, flops / 1e9, achieved, achieved / peak[dtype]))
+    agreement = bf16_agreement(paper, 3 if args.smoke else args.seeds)
+    tdmpc = tdmpc_ms(reps if args.smoke else max(5, reps // 2), 64 if args.smoke else 84, args.smoke)
+
+    print(
+        f"\nmeasured matmul throughput: fp32 {peak['float32']:.0f} GFLOP/s, bf16 {peak['bfloat16']:.0f} GFLOP/s"
+    )
+    print(f"{'config':<11} {'dtype':<5} {'ms/action':>10} {'GFLOP':>7} {'GFLOP/s':>8} {'of peak':>8}")
+    for name, short, ms, gflop, achieved, eff in rows:
+        print(f"{name:<11} {short:<5} {ms:>10.1f} {gflop:>7.2f} {achieved:>8.0f} {eff:>8.0%}")
+    print(f"LeRobot TD-MPC select_action (default planning config, one camera): {tdmpc:.1f} ms")
+    best_paper = min(results["planner_ms_paper_fp32"], results["planner_ms_paper_bf16"])
+    print(
+        f"speedup vs TD-MPC: paper config {tdmpc / best_paper:.1f}x, CPU preset fp32 "
+        f"{tdmpc / results['planner_ms_cpu_preset_fp32']:.1f}x"
+    )
+    print(
+        f"bf16 vs fp32 (same samples, {3 if args.smoke else args.seeds} seeds): value error "
+        f"{agreement['bf16_value_max_rel_err']:.2e} (max, relative); elites shared {agreement['bf16_elite_overlap']:.1%}, "
+        f"carrying {agreement['bf16_elite_weight_kept']:.2%} of the softmax weight; identical elite set in "
+        f"{agreement['bf16_elite_set_unchanged_frac']:.0%} of cases (swaps are at the 64th-rank boundary); "
+        f"action change <= {agreement['bf16_action_max_abs_err']:.1e}"
+    )
+    print(
+        f"control period 80 ms: paper bf16 {'meets' if results['planner_ms_paper_bf16'] < 80 else 'MISSES'} it; "
+        f"CPU preset fp32 {'meets' if results['planner_ms_cpu_preset_fp32'] < 40 else 'MISSES'} the 40 ms target\n"
+    )
+    print_keys(
+        {
+            "planner_ms_paper_fp32": results["planner_ms_paper_fp32"],
+            "planner_ms_paper_bf16": results["planner_ms_paper_bf16"],
+            "planner_ms_cpu_preset_fp32": results["planner_ms_cpu_preset_fp32"],
+            "planner_ms_cpu_preset_bf16": results["planner_ms_cpu_preset_bf16"],
+            "lerobot_tdmpc_ms": tdmpc,
+            "speedup_vs_lerobot_tdmpc": tdmpc / best_paper,
+            "speedup_cpu_preset_vs_lerobot_tdmpc": tdmpc / results["planner_ms_cpu_preset_fp32"],
+            "planner_gflop_paper": planner_flops(paper.config) / 1e9,
+            "matmul_gflops_fp32": peak["float32"],
+            "matmul_gflops_bf16": peak["bfloat16"],
+            "matmul_efficiency_fp32": results["matmul_efficiency_paper_fp32"],
+            "matmul_efficiency_bf16": results["matmul_efficiency_paper_bf16"],
+            **agreement,
+        }
+    )
+
+
+if __name__ == "__main__":
+    main()
