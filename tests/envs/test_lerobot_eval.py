@@ -1,0 +1,83 @@
+"""`lerobot-eval --env.type=modem_<task>` end to end with a small MoDem-V2 checkpoint made here."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from lerobot.envs.configs import EnvConfig
+from lerobot.envs.utils import env_to_policy_features
+
+import lerobot_modem.envs  # noqa: F401
+from lerobot_modem.policy import ModemV2Config, ModemV2Policy, make_modem_v2_pre_post_processors
+
+REPO = Path(__file__).resolve().parents[2]
+IMAGE = 32
+
+
+def small_checkpoint(path: Path, env_type: str) -> None:
+    env_cfg = EnvConfig.get_choice_class(env_type)(image_size=IMAGE)
+    features = env_to_policy_features(env_cfg)
+    cfg = ModemV2Config(
+        input_features={k: f for k, f in features.items() if k != "action"},
+        output_features={"action": features["action"]},
+        device="cpu",
+        push_to_hub=False,
+        latent_dim=8,
+        mlp_dim=32,
+        encoder_dim=16,
+        num_channels=4,
+        num_samples=30,
+        num_elites=6,
+        horizon=3,
+    )
+    # state statistics from a short rollout of the real env, as a dataset would provide
+    env = gym.make(env_cfg.gym_id, **{**env_cfg.gym_kwargs, "obs_type": "state"})
+    obs, _ = env.reset(seed=0)
+    states = [obs["agent_pos"]]
+    for _ in range(10):
+        obs, *_ = env.step(env.action_space.sample())
+        states.append(obs["agent_pos"])
+    env.close()
+    states = torch.from_numpy(np.stack(states))
+    stats = {"observation.state": {"mean": states.mean(0), "std": states.std(0) + 1e-3}}
+    policy = ModemV2Policy(cfg)
+    policy.save_pretrained(path)
+    pre, post = make_modem_v2_pre_post_processors(cfg, dataset_stats=stats)
+    pre.save_pretrained(path)
+    post.save_pretrained(path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_type", ["modem_planar_push", "modem_incline_push", "modem_bin_pick"])
+def test_lerobot_eval_runs_our_env_type(tmp_path, env_type):
+    ckpt = tmp_path / "checkpoint"
+    small_checkpoint(ckpt, env_type)
+    out = tmp_path / "eval"
+    env = {**os.environ, "PYTHONPATH": str(REPO), "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1"}
+    cmd = [
+        str(Path(sys.executable).with_name("lerobot-eval")),
+        # until the installed plugin imports lerobot_modem.envs itself, load it explicitly
+        # (importing it imports lerobot_modem, which registers the modem_v2 policy too)
+        "--env.discover_packages_path=lerobot_modem.envs",
+        f"--policy.path={ckpt}",
+        f"--env.type={env_type}",
+        f"--env.image_size={IMAGE}",
+        "--env.episode_length=8",
+        "--eval.n_episodes=2",
+        "--eval.batch_size=2",
+        "--eval.use_async_envs=false",
+        "--policy.device=cpu",
+        f"--output_dir={out}",
+    ]
+    result = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    info = json.loads((out / "eval_info.json").read_text())
+    overall = info["overall"]
+    assert overall["n_episodes"] == 2
+    assert 0.0 <= overall["pc_success"] <= 100.0
