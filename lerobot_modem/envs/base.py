@@ -25,6 +25,7 @@ import numpy as np
 from gymnasium import spaces
 
 from lerobot_modem.control import ActionPipeline, ActionSpaceSpec, EECommand, normalise_command
+from lerobot_modem.control.depth import depth_to_uint8
 from lerobot_modem.control.franka_limits import GRIPPER_FINGER_TRAVEL, READY_JOINT_POSITIONS
 from lerobot_modem.envs.ik import DampedLeastSquaresIK, hand_down_quat, yaw_of_hand
 from lerobot_modem.envs.safety import SafetyMonitor, StepSafety, safety_info
@@ -82,7 +83,9 @@ class ModemFrankaEnv(gym.Env):
             privileged object state in `environment_state`, no rendering) or "pixels_state" (both).
         cameras: camera names for the pixel observation; default: the task's cameras.
         image_size: square image side in pixels (64 default for CPU, 224 for paper fidelity).
-        depth: also return metric depth (m) per camera under obs["depth"][cam], shape (H, W, 1).
+        depth: also render depth per camera: obs["depth"][cam] in metres (float32, (H, W, 1)), and
+            obs["pixels"][f"{cam}_depth"] as uint8 (H, W, 1), linear in metres over
+            control.depth.DEPTH_RANGE_M -- the form LeRobot carries to `observation.images.<cam>_depth`.
         render_mode: "rgb_array" (render() returns the first camera at `render_size`) or None.
         render_size: side of the render() frame.
         torque_penalty: weight of -||tau_arm|| in the reward (the paper's appendix baseline); 0 = off.
@@ -323,9 +326,12 @@ class ModemFrankaEnv(gym.Env):
             "agent_pos": spaces.Box(-np.inf, np.inf, shape=(AGENT_POS_DIM,), dtype=np.float32)
         }
         if self.obs_type in ("pixels", "pixels_state"):
-            obs["pixels"] = spaces.Dict(
-                {c: spaces.Box(0, 255, shape=(h, w, 3), dtype=np.uint8) for c in self.cameras}
-            )
+            pixels = {c: spaces.Box(0, 255, shape=(h, w, 3), dtype=np.uint8) for c in self.cameras}
+            if self.depth:
+                pixels |= {
+                    f"{c}_depth": spaces.Box(0, 255, shape=(h, w, 1), dtype=np.uint8) for c in self.cameras
+                }
+            obs["pixels"] = spaces.Dict(pixels)
             if self.depth:
                 obs["depth"] = spaces.Dict(
                     {c: spaces.Box(0.0, np.inf, shape=(h, w, 1), dtype=np.float32) for c in self.cameras}
@@ -367,7 +373,9 @@ class ModemFrankaEnv(gym.Env):
                 renderer.enable_depth_rendering()
                 for cam in self.cameras:
                     renderer.update_scene(self.data, camera=cam)
-                    obs["depth"][cam] = renderer.render()[..., None].astype(np.float32)
+                    depth = renderer.render()[..., None].astype(np.float32)
+                    obs["depth"][cam] = depth
+                    obs["pixels"][f"{cam}_depth"] = depth_to_uint8(depth)
                 renderer.disable_depth_rendering()
             self._add_time("render", t0)
         if self.obs_type in ("state", "pixels_state"):

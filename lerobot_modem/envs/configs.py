@@ -2,8 +2,9 @@
 
 Observation keys follow LeRobot (lerobot_api.md §8): `pixels/<cam>` -> `observation.images.<cam>`
 (VISUAL, HWC uint8), `agent_pos` -> `observation.state`, and in the state modes
-`environment_state` -> `observation.environment_state`. Depth (obs["depth"]) is not a LeRobot
-feature; LeRobot's preprocessing ignores it.
+`environment_state` -> `observation.environment_state`. With depth on, `pixels/<cam>_depth`
+(uint8, linear in metres, see control.depth) -> `observation.images.<cam>_depth`, the key the
+MoDem-V2 policy fuses with `<cam>` into an RGB-D stack.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ class ModemEnvConfig(EnvConfig):
         obs_type: "pixels" (paper), "state" (privileged object state, no rendering) or "pixels_state".
         cameras: cameras in the pixel observation; empty list = the task's default cameras.
         image_size: square image side (64/96 for CPU, 224 for paper fidelity).
-        depth: also render metric depth under obs["depth"] (not a LeRobot feature).
+        depth: also render depth, as `observation.images.<cam>_depth` (1 channel).
         render_size: side of the frames returned by render() (eval videos).
         episode_length: control steps per episode (TimeLimit).
         torque_penalty: weight of the -||tau|| reward term (paper appendix baseline); 0 = off.
@@ -79,6 +80,11 @@ class ModemEnvConfig(EnvConfig):
                     type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3)
                 )
                 features_map[f"pixels/{cam}"] = f"{OBS_IMAGES}.{cam}"
+                if self.depth:
+                    features[f"pixels/{cam}_depth"] = PolicyFeature(
+                        type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 1)
+                    )
+                    features_map[f"pixels/{cam}_depth"] = f"{OBS_IMAGES}.{cam}_depth"
         if self.obs_type in ("state", "pixels_state"):
             features["environment_state"] = PolicyFeature(
                 type=FeatureType.ENV, shape=(env_class.object_state_dim,)

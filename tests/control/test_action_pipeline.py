@@ -129,3 +129,13 @@ def test_spec_validation():
         ActionSpaceSpec(task="t", position_low=(1, 0, 0), position_high=(0, 1, 1))
     with pytest.raises(ValueError, match="unknown task"):
         action_space_for("nope")
+
+
+def test_depth_encoding_is_linear_in_metres_and_saturates():
+    from lerobot_modem.control.depth import DEPTH_RANGE_M, depth_to_uint8, uint8_to_depth
+
+    depth = np.array([0.0, 1.0, DEPTH_RANGE_M, 10.0, np.inf, np.nan], dtype=np.float32)
+    encoded = depth_to_uint8(depth)
+    assert encoded.dtype == np.uint8
+    np.testing.assert_array_equal(encoded, [0, 102, 255, 255, 255, 255])
+    assert uint8_to_depth(encoded)[1] == pytest.approx(1.0, abs=DEPTH_RANGE_M / 255)

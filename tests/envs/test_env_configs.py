@@ -66,3 +66,14 @@ def test_other_task_types(env_type, gym_id, action_dim, images):
     features = env_to_policy_features(cfg)
     assert features["action"].shape == (action_dim,)
     assert sorted(k for k in features if k.startswith("observation.images")) == images
+
+
+def test_depth_reaches_the_policy_key_the_modem_policy_fuses():
+    cfg = EnvConfig.get_choice_class("modem_bin_pick")(image_size=32, depth=True)
+    assert env_to_policy_features(cfg)["observation.images.left_depth"].shape == (1, 32, 32)
+    vec = make_env(cfg, n_envs=1)["modem_bin_pick"][0]
+    obs, _ = vec.reset(seed=0)
+    batch = preprocess_observation(obs)
+    depth = batch["observation.images.left_depth"]
+    assert depth.shape == (1, 1, 32, 32) and 0.0 < float(depth.mean()) < 1.0
+    vec.close()

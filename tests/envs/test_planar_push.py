@@ -4,6 +4,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import lerobot_modem.envs  # noqa: F401  (registers the gym ids)
+from lerobot_modem.control.depth import DEPTH_RANGE_M, uint8_to_depth
 from lerobot_modem.envs.experts import PlanarPushExpert, run_expert_episode
 from lerobot_modem.envs.planar_push import GOAL, PlanarPushEnv
 
@@ -47,6 +48,11 @@ def test_pixel_observation_keys_shapes_and_depth():
         assert depth.shape == (96, 96, 1) and np.isfinite(depth).all()
     # the right camera is about 1 m from the table: metric depth, not a z-buffer in [0, 1]
     assert 0.5 < float(np.median(obs["depth"]["right"])) < 3.0
+    # the uint8 copy LeRobot carries decodes back to the same metres (1 cm steps)
+    encoded = obs["pixels"]["right_depth"]
+    assert encoded.shape == (96, 96, 1) and encoded.dtype == np.uint8
+    near = obs["depth"]["right"] < DEPTH_RANGE_M
+    np.testing.assert_allclose(uint8_to_depth(encoded)[near], obs["depth"]["right"][near], atol=0.006)
     assert info["is_success"] is False
     assert env.render().shape == (224, 224, 3)
     env.close()
