@@ -35,6 +35,7 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 test: install
+	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -q
 
 test-quick: install

@@ -1,0 +1,49 @@
+"""The benchmarks run (tiny sizes) and end with the machine-readable keys the issues name.
+
+Only the script and its output format are checked here; the numbers are read from a full run,
+never asserted (wall-clock times depend on the machine)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow
+SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
+
+
+def keys_of(script: str, *args: str) -> dict[str, float]:
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPTS / script), *args], capture_output=True, text=True, timeout=600
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    lines = [line for line in proc.stdout.splitlines() if "=" in line and " " not in line]
+    return {k: float(v) for k, v in (line.split("=", 1) for line in lines)}
+
+
+def test_bench_planner_prints_its_keys():
+    keys = keys_of("bench_planner.py", "--smoke")
+    for key in (
+        "planner_ms_paper_fp32",
+        "planner_ms_paper_bf16",
+        "planner_ms_cpu_preset_fp32",
+        "lerobot_tdmpc_ms",
+        "speedup_vs_lerobot_tdmpc",
+        "matmul_efficiency_fp32",
+        "matmul_efficiency_bf16",
+        "bf16_value_max_rel_err",
+        "bf16_elite_overlap",
+    ):
+        assert key in keys and keys[key] >= 0, key
+
+
+def test_bench_update_prints_its_keys():
+    keys = keys_of("bench_update.py", "--smoke")
+    for stem in (
+        "update_ms_modem_v2",
+        "update_ms_modem_v1",
+        "lerobot_tdmpc_update_ms",
+        "speedup_modem_v1_vs_lerobot",
+    ):
+        assert f"{stem}_32" in keys and keys[f"{stem}_32"] > 0
