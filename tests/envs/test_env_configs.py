@@ -77,3 +77,19 @@ def test_depth_reaches_the_policy_key_the_modem_policy_fuses():
     depth = batch["observation.images.left_depth"]
     assert depth.shape == (1, 1, 32, 32) and 0.0 < float(depth.mean()) < 1.0
     vec.close()
+
+
+@pytest.mark.slow
+def test_async_vector_env_workers_have_what_lerobot_needs():
+    # lerobot-eval uses AsyncVectorEnv (forkserver) for batch_size > 1; a missing attribute or an
+    # unpicklable env would kill the workers
+    cfg = EnvConfig.get_choice_class("modem_planar_push")(image_size=32)
+    vec = make_env(cfg, n_envs=2, use_async_envs=True)["modem_planar_push"][0]
+    try:
+        obs, _ = vec.reset(seed=0)
+        assert obs["pixels"]["right"].shape == (2, 32, 32, 3)
+        assert vec.get_attr("task") == ("planar_push", "planar_push")
+        _, _, _, _, info = vec.step(np.zeros((2, 5), dtype=np.float32))
+        assert info["safety_episode_violations"].shape == (2,)
+    finally:
+        vec.close()
