@@ -16,7 +16,6 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # mujoco reads it once, at import (as
 import math
 import time
 from abc import abstractmethod
-from pathlib import Path
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -28,9 +27,9 @@ from lerobot_modem.control import ActionPipeline, ActionSpaceSpec, EECommand, no
 from lerobot_modem.control.depth import depth_to_uint8
 from lerobot_modem.control.franka_limits import GRIPPER_FINGER_TRAVEL, READY_JOINT_POSITIONS
 from lerobot_modem.envs.ik import DampedLeastSquaresIK, hand_down_quat, yaw_of_hand
+from lerobot_modem.envs.mjcf import load_model
 from lerobot_modem.envs.safety import SafetyMonitor, StepSafety, safety_info
 
-ASSETS_DIR = Path(__file__).parent / "assets"
 ARM_JOINTS = tuple(f"joint{i}" for i in range(1, 8))
 ARM_ACTUATORS = tuple(f"act_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("finger_left", "finger_right")
@@ -101,6 +100,7 @@ class ModemFrankaEnv(gym.Env):
     task_description: str
     action_spec: ClassVar[ActionSpaceSpec]
     xml_file: ClassVar[str]
+    end_effector: ClassVar[str] = "gripper"
     default_cameras: ClassVar[tuple[str, ...]]
     episode_length: ClassVar[int]
     object_state_dim: ClassVar[int]
@@ -141,7 +141,7 @@ class ModemFrankaEnv(gym.Env):
         self.joint_step_limits = np.asarray(steps, dtype=np.float64)
         self.task = self.task_key  # LeRobot's async vector envs need both string attributes
 
-        self.model = mujoco.MjModel.from_xml_path(str(ASSETS_DIR / self.xml_file))
+        self.model = load_model(self.xml_file, self.end_effector)
         self.model.opt.timestep = PHYSICS_TIMESTEP
         self.model.vis.global_.offwidth = max(
             self.model.vis.global_.offwidth, self.image_size, self.render_size

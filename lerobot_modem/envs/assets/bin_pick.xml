@@ -1,6 +1,6 @@
 <!-- Bin pick (MoDem-V2 FrankaBinPick): pick a 6" x 2" x 2" block from a bin and lift it 25 cm. -->
 <mujoco model="bin_pick">
-  <include file="panda_gripper.xml"/>
+  <include file="robot.xml"/>  <!-- arm + end effector, from envs/mjcf.py -->
   <include file="scene_common.xml"/>
   <default>
     <default class="bin">

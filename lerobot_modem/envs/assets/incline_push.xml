@@ -6,7 +6,7 @@
   that goal at the official (0.5, -0.22, 1.085).
 -->
 <mujoco model="incline_push">
-  <include file="panda_gripper.xml"/>
+  <include file="robot.xml"/>  <!-- arm + end effector, from envs/mjcf.py -->
   <include file="scene_common.xml"/>
   <worldbody>
     <geom name="table" type="box" pos="0.5 0 0.412" size="0.35 0.6 0.412" rgba="0.55 0.45 0.35 1"/>

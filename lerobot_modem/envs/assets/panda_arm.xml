@@ -1,14 +1,15 @@
 <!--
-  Panda-like arm with a two-finger parallel gripper, written for lerobot-modem from the public Franka
+  Panda-like arm (no end effector), written for lerobot-modem from the public Franka
   kinematics (Craig modified DH, franka docs); primitive geoms only, so CPU rendering stays ~1-3 ms.
-  Base at (0, 0, 0.823) like the official MoDem-V2 scenes. Included by every task scene.
+  Base at (0, 0, 0.823) like the official MoDem-V2 scenes. lerobot_modem.envs.mjcf grafts an end
+  effector (ee_*.xml) onto link7 and serves the result to the task scenes as "robot.xml".
 
   Actuators: position servos written as `general` + affine bias, force = kp*(ctrl - q) - kv*qd,
   force-limited at the Franka torque limits (87 / 12 N m) like the official sim. The safety monitor
   reads kp/kv back from this model and checks the *demanded* torque before that clamp.
   Gravity is compensated by the bodies' gravcomp (the real Franka compensates gravity internally).
 -->
-<mujoco model="panda_gripper">
+<mujoco model="panda_arm">
   <compiler angle="radian" autolimits="true"/>
   <!-- elliptic cones + impratio 10: grasped objects do not creep out of the fingers -->
   <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10"/>
@@ -24,14 +25,6 @@
       <general dyntype="none" biastype="affine" ctrlrange="-2.8973 2.8973" forcerange="-87 87"/>
       <default class="wrist">
         <general forcerange="-12 12"/>
-      </default>
-      <default class="finger">
-        <joint axis="0 1 0" type="slide" range="0 0.04" armature="0.01" damping="5"/>
-        <geom type="box" size="0.01 0.006 0.025" pos="0 0.006 0.025" rgba="0.2 0.2 0.2 1"
-              friction="1.5 0.01 0.001" condim="4" mass="0.02"/>
-        <!-- kp * (half block width + 1 cm squeeze) ~ 18 N per finger: a firm grasp that stays well
-             under the 100 N contact-force limit, which counts grasp forces too -->
-        <general ctrlrange="-0.01 0.04" forcerange="-35 35" gainprm="500" biasprm="0 -500 -20"/>
       </default>
     </default>
   </default>
@@ -52,18 +45,7 @@
                   <geom fromto="0 0 0 0.088 0 0" size="0.045"/>
                   <body name="link7" pos="0.088 0 0" quat="1 1 0 0" gravcomp="1"><joint name="joint7"/>
                     <geom type="cylinder" size="0.045 0.03" pos="0 0 0.06"/>
-                    <body name="hand" pos="0 0 0.107" quat="0.9238795 0 0 -0.3826834" gravcomp="1">
-                      <geom type="box" size="0.025 0.1 0.03" pos="0 0 0.03"/>
-                      <camera name="wrist" pos="0.05 0 0.0" xyaxes="0 1 0 1 0 0" fovy="75"/>
-                      <!-- TCP between the fingertip pads, 5 mm above the tips -->
-                      <site name="tcp" pos="0 0 0.1034" size="0.005" group="4"/>
-                      <body name="left_finger" pos="0 0 0.0584" gravcomp="1">
-                        <joint name="finger_left" class="finger"/><geom class="finger"/>
-                      </body>
-                      <body name="right_finger" pos="0 0 0.0584" quat="0 0 0 1" gravcomp="1">
-                        <joint name="finger_right" class="finger"/><geom class="finger"/>
-                      </body>
-                    </body>
+                    <site name="flange" pos="0 0 0.107" size="0.005" group="4"/>
                   </body>
                 </body>
               </body>
@@ -73,11 +55,6 @@
       </body>
     </body>
   </worldbody>
-  <contact>
-    <exclude body1="link7" body2="hand"/>
-    <exclude body1="link6" body2="hand"/>
-    <exclude body1="left_finger" body2="right_finger"/>
-  </contact>
   <actuator>
     <!-- kp as the official MoDem-V2 Franka sim (870 / 120); kv near critical damping for our inertias -->
     <general class="panda" name="act_joint1" joint="joint1" gainprm="870" biasprm="0 -870 -80"/>
@@ -87,7 +64,5 @@
     <general class="wrist" name="act_joint5" joint="joint5" gainprm="120" biasprm="0 -120 -8"/>
     <general class="wrist" name="act_joint6" joint="joint6" gainprm="120" biasprm="0 -120 -8" ctrlrange="-0.0175 3.7525"/>
     <general class="wrist" name="act_joint7" joint="joint7" gainprm="120" biasprm="0 -120 -6"/>
-    <general class="finger" name="act_finger_left" joint="finger_left"/>
-    <general class="finger" name="act_finger_right" joint="finger_right"/>
   </actuator>
 </mujoco>
