@@ -33,15 +33,14 @@ from lerobot_modem.envs.safety import SafetyMonitor, StepSafety, safety_info
 ARM_JOINTS = tuple(f"joint{i}" for i in range(1, 8))
 ARM_ACTUATORS = tuple(f"act_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("finger_left", "finger_right")
-FINGER_ACTUATORS = ("act_finger_left", "act_finger_right")
 CAMERAS = ("left", "right", "top", "wrist")
 OBS_TYPES = ("pixels", "state", "pixels_state")
 PHYSICS_TIMESTEP = 0.002
 SUBSTEPS = 40  # 40 x 2 ms = 80 ms = 12.5 Hz, as the official envs
 CONTROL_HZ = 1.0 / (PHYSICS_TIMESTEP * SUBSTEPS)
-# Proprioception (23-D like the official state): arm q (7), gripper opening (1), arm qd (7),
-# gripper opening rate (1), TCP position (3), TCP quaternion w-x-y-z (4).
-AGENT_POS_DIM = 23
+# Proprioception: arm q (7), end-effector q, arm qd (7), end-effector qd, TCP position (3), TCP
+# quaternion w-x-y-z (4). The gripper contributes its opening and opening rate (23-D in all, like the
+# official state); the 10-DoF hand its joint positions and velocities (41-D, official too).
 # Fingers are driven 1 cm past closed so a grasped object is squeezed rather than just touched.
 FINGER_SQUEEZE = 0.01
 
@@ -101,6 +100,7 @@ class ModemFrankaEnv(gym.Env):
     action_spec: ClassVar[ActionSpaceSpec]
     xml_file: ClassVar[str]
     end_effector: ClassVar[str] = "gripper"
+    home_hand_positions: ClassVar[tuple[float, ...]] = ()  # hand joints at reset (dmanus only)
     default_cameras: ClassVar[tuple[str, ...]]
     episode_length: ClassVar[int]
     object_state_dim: ClassVar[int]
@@ -153,10 +153,13 @@ class ModemFrankaEnv(gym.Env):
         m = self.model
         self._arm_qpos = m.jnt_qposadr[[m.joint(j).id for j in ARM_JOINTS]]
         self._arm_dof = m.jnt_dofadr[[m.joint(j).id for j in ARM_JOINTS]]
-        self._finger_qpos = m.jnt_qposadr[[m.joint(j).id for j in FINGER_JOINTS]]
-        self._finger_dof = m.jnt_dofadr[[m.joint(j).id for j in FINGER_JOINTS]]
+        ee_joints = FINGER_JOINTS if self.end_effector == "gripper" else self.action_spec.hand_joint_names
+        ee_joint_ids = [m.joint(j).id for j in ee_joints]
+        self._ee_qpos = m.jnt_qposadr[ee_joint_ids]
+        self._ee_dof = m.jnt_dofadr[ee_joint_ids]
+        self._ee_range = m.jnt_range[ee_joint_ids].copy()
         self._arm_act = np.array([m.actuator(a).id for a in ARM_ACTUATORS])
-        self._finger_act = np.array([m.actuator(a).id for a in FINGER_ACTUATORS])
+        self._ee_act = np.array([m.actuator(f"act_{j}").id for j in ee_joints])
         self._arm_ctrl_low = m.actuator_ctrlrange[self._arm_act, 0].copy()
         self._arm_ctrl_high = m.actuator_ctrlrange[self._arm_act, 1].copy()
         self._tcp = m.site("tcp").id
@@ -196,14 +199,17 @@ class ModemFrankaEnv(gym.Env):
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         d.qpos[self._arm_qpos] = self.home_joint_positions
-        d.qpos[self._finger_qpos] = self._finger_target(self.action_spec.gripper_fixed_closure)
+        home_hand = np.asarray(self.home_hand_positions, dtype=np.float64)
+        ee_target = self._end_effector_target(self.action_spec.gripper_fixed_closure, home_hand)
+        d.qpos[self._ee_qpos] = np.clip(ee_target, self._ee_range[:, 0], self._ee_range[:, 1])
         self._joint_target = self.home_joint_positions.copy()
-        self._set_ctrl(self._joint_target, self.action_spec.gripper_fixed_closure)
+        d.ctrl[self._arm_act] = self._joint_target
+        d.ctrl[self._ee_act] = ee_target
         self._reset_task(self.np_random)
         mujoco.mj_forward(m, d)
         for _ in range(self.settle_substeps):  # not monitored: the robot holds still while objects settle
             mujoco.mj_step(m, d)
-        self.pipeline.reset(self.ee_position, self.ee_yaw)
+        self.pipeline.reset(self.ee_position, self.ee_yaw, hand=home_hand)
         self.monitor.reset()
         self._elapsed_steps = 0
         self._command = self.pipeline.previous
@@ -215,7 +221,7 @@ class ModemFrankaEnv(gym.Env):
         command = self.pipeline.step(action, self.ee_position, self.ee_yaw)
         self._command = command
         joint_target = self._joint_targets_for(command)
-        safety = self._run_substeps(joint_target, command.gripper)
+        safety = self._run_substeps(joint_target, self._end_effector_target(command.gripper, command.hand))
         self._elapsed_steps += 1
         solved = self._is_solved()
         reward = float(solved) - self.torque_penalty * self._last_torque_norm
@@ -252,15 +258,26 @@ class ModemFrankaEnv(gym.Env):
 
     @property
     def gripper_opening(self) -> float:
-        """Distance between the fingers (m)."""
-        return float(np.sum(self.data.qpos[self._finger_qpos]))
+        """Distance between the fingers (m); gripper tasks only."""
+        if self.end_effector != "gripper":
+            raise AttributeError(f"{self.task_key} has no parallel gripper")
+        return float(np.sum(self.data.qpos[self._ee_qpos]))
+
+    @property
+    def hand_positions(self) -> np.ndarray:
+        """End-effector joint positions (the 2 finger slides, or the 10 hand joints)."""
+        return self.data.qpos[self._ee_qpos].copy()
 
     @property
     def elapsed_steps(self) -> int:
         return self._elapsed_steps
 
     def normalise(
-        self, position: np.ndarray, yaw: float | None = None, gripper: float | None = None
+        self,
+        position: np.ndarray,
+        yaw: float | None = None,
+        gripper: float | None = None,
+        hand: np.ndarray | None = None,
     ) -> np.ndarray:
         """Normalised action for an absolute EE target (for experts and teleoperators)."""
         spec = self.action_spec
@@ -268,7 +285,7 @@ class ModemFrankaEnv(gym.Env):
             position=np.asarray(position, dtype=np.float64),
             yaw=spec.fixed_yaw if yaw is None else float(yaw),
             gripper=spec.gripper_fixed_closure if gripper is None else float(gripper),
-            hand=np.zeros(len(spec.hand_joint_names)),
+            hand=np.asarray(self.home_hand_positions if hand is None else hand, dtype=np.float64),
         )
         return normalise_command(command, spec)
 
@@ -294,20 +311,19 @@ class ModemFrankaEnv(gym.Env):
         self._add_time("ik", t0)
         return q
 
-    def _finger_target(self, closure: float) -> np.ndarray:
-        target = (1.0 - closure) * GRIPPER_FINGER_TRAVEL - closure * FINGER_SQUEEZE
-        return np.full(2, target)
+    def _end_effector_target(self, closure: float, hand: np.ndarray) -> np.ndarray:
+        """Servo targets of the end effector: both finger slides, or the hand joints."""
+        if self.end_effector == "gripper":
+            return np.full(2, (1.0 - closure) * GRIPPER_FINGER_TRAVEL - closure * FINGER_SQUEEZE)
+        return np.clip(hand, self._ee_range[:, 0], self._ee_range[:, 1])
 
-    def _set_ctrl(self, arm_target: np.ndarray, closure: float) -> None:
-        self.data.ctrl[self._arm_act] = arm_target
-        self.data.ctrl[self._finger_act] = self._finger_target(closure)
-
-    def _run_substeps(self, joint_target: np.ndarray, closure: float) -> StepSafety:
+    def _run_substeps(self, joint_target: np.ndarray, ee_target: np.ndarray) -> StepSafety:
         t0 = self._clock()
         m, d, monitor = self.model, self.data, self.monitor
         start = self._joint_target
         torque_sum = np.zeros(7)
-        d.ctrl[self._finger_act] = self._finger_target(closure)
+        # The end effector is not ramped (the official hand commands are not smoothed either).
+        d.ctrl[self._ee_act] = ee_target
         for k in range(1, SUBSTEPS + 1):
             mujoco.mj_step1(m, d)
             d.ctrl[self._arm_act] = start + (k / SUBSTEPS) * (joint_target - start)
@@ -323,7 +339,7 @@ class ModemFrankaEnv(gym.Env):
     def _make_observation_space(self) -> spaces.Dict:
         h = w = self.image_size
         obs: dict[str, spaces.Space] = {
-            "agent_pos": spaces.Box(-np.inf, np.inf, shape=(AGENT_POS_DIM,), dtype=np.float32)
+            "agent_pos": spaces.Box(-np.inf, np.inf, shape=(self.agent_pos_dim(),), dtype=np.float32)
         }
         if self.obs_type in ("pixels", "pixels_state"):
             pixels = {c: spaces.Box(0, 255, shape=(h, w, 3), dtype=np.uint8) for c in self.cameras}
@@ -342,6 +358,15 @@ class ModemFrankaEnv(gym.Env):
             )
         return spaces.Dict(obs)
 
+    @classmethod
+    def agent_pos_dim(cls) -> int:
+        ee = 1 if cls.end_effector == "gripper" else len(cls.action_spec.hand_joint_names)
+        return 2 * (7 + ee) + 7
+
+    def _ee_proprio(self, values: np.ndarray) -> np.ndarray:
+        # the two finger slides move together: their sum is the opening (and opening rate)
+        return np.array([values.sum()]) if self.end_effector == "gripper" else values
+
     def _proprioception(self) -> np.ndarray:
         d = self.data
         quat = np.zeros(4)
@@ -349,9 +374,9 @@ class ModemFrankaEnv(gym.Env):
         return np.concatenate(
             (
                 d.qpos[self._arm_qpos],
-                [np.sum(d.qpos[self._finger_qpos])],
+                self._ee_proprio(d.qpos[self._ee_qpos]),
                 d.qvel[self._arm_dof],
-                [np.sum(d.qvel[self._finger_dof])],
+                self._ee_proprio(d.qvel[self._ee_dof]),
                 d.site_xpos[self._tcp],
                 quat,
             )

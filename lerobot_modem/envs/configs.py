@@ -16,7 +16,7 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 
-from lerobot_modem.envs.base import AGENT_POS_DIM, CONTROL_HZ, ModemFrankaEnv, validate_env_options
+from lerobot_modem.envs.base import CONTROL_HZ, ModemFrankaEnv, validate_env_options
 from lerobot_modem.envs.bin_pick import BinPickEnv
 from lerobot_modem.envs.incline_push import InclinePushEnv
 from lerobot_modem.envs.planar_push import PlanarPushEnv
@@ -71,7 +71,7 @@ class ModemEnvConfig(EnvConfig):
         )
         features: dict[str, PolicyFeature] = {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(env_class.action_spec.dim,)),
-            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(AGENT_POS_DIM,)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(env_class.agent_pos_dim(),)),
         }
         features_map = {ACTION: ACTION, "agent_pos": OBS_STATE}
         if self.obs_type in ("pixels", "pixels_state"):
