@@ -4,6 +4,7 @@ Importing this package registers every type we ship with LeRobot's registries (p
 `modem_v2`, and — as they land — env types `modem_<task>`, robots and teleoperators).
 """
 
+import lerobot_modem.envs  # noqa: F401  (gymnasium ids + `--env.type=modem_<task>`)
 from lerobot_modem.policy import (  # noqa: F401
     ModemV2Config,
     ModemV2Policy,

@@ -56,6 +56,8 @@ class ModemV2Policy(PreTrainedPolicy):
         self.register_buffer("env_step", torch.zeros((), dtype=torch.long))
         self.register_buffer("update_count", torch.zeros((), dtype=torch.long))
         self.register_buffer("nan_fallbacks", torch.zeros((), dtype=torch.long))
+        # The objective forward() optimises: the config's, until the online engine changes phase.
+        self.objective = config.training_objective
         self.train_encoder = True
         self.train_actors = True
         self.last_plan_info: PlanInfo | None = None
@@ -128,7 +130,7 @@ class ModemV2Policy(PreTrainedPolicy):
         pad = (
             cfg.random_shift_pad if cfg.random_shift_pad is not None else default_shift_pad(cfg.image_size[0])
         )
-        if cfg.training_objective == "bc":
+        if self.objective == "bc":
             images = augment(self._stack_window(batch, 0), pad, self.training)
             valid = ~batch.get(f"{ACTION}_is_pad", torch.zeros_like(action[..., 0], dtype=torch.bool))[:, 0]
             loss = bc_loss(self.model, images, self._state(batch, 0), action[:, 0], valid.float())
@@ -184,7 +186,7 @@ class ModemV2Policy(PreTrainedPolicy):
         """'bc' (phase 1), 'initial_fit' (model fit on frozen BC features) or 'online'."""
         if phase not in ("bc", "initial_fit", "online"):
             raise ValueError(f"phase: expected 'bc', 'initial_fit' or 'online', got {phase!r}")
-        self.config.training_objective = "bc" if phase == "bc" else "world_model"
+        self.objective = "bc" if phase == "bc" else "world_model"
         self.train_encoder = self.train_actors = phase != "initial_fit"
         # The BC encoder stays frozen after BC; member 0 of the actor ensemble gets no gradient
         # from the world-model objective (see objectives.py), so it stays fixed too.

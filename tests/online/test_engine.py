@@ -1,0 +1,128 @@
+"""The online engine end to end at tiny scale on the simulated planar push."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from lerobot_modem.envs import ModemPlanarPushEnvConfig
+from lerobot_modem.online.config import DemoConfig, EvalConfig, OnlineConfig
+from lerobot_modem.online.engine import train
+from lerobot_modem.policy import ModemV2Config, ModemV2Policy
+from lerobot_modem.policy.schedules import agency_alpha, demo_fraction, planning_horizon
+
+pytestmark = pytest.mark.slow
+
+
+def tiny(out, total=200, **kw) -> OnlineConfig:
+    return OnlineConfig(
+        env=ModemPlanarPushEnvConfig(image_size=32),
+        policy=ModemV2Config(
+            device="cpu", push_to_hub=False, latent_dim=16, mlp_dim=32, encoder_dim=32, num_channels=8,
+            num_samples=30, num_elites=6, horizon=3, ensemble_size=3,
+            seed_steps=100, agency_ramp_steps=100, horizon_ramp_steps=100,
+        ),
+        demos=DemoConfig(num_episodes=2, fraction_steps=400),
+        eval=EvalConfig(freq=100, episodes=2),
+        output_dir=out, total_steps=total, bc_steps=5, initial_fit_updates=4, batch_size=8, save_freq=100,
+        **kw,
+    )  # fmt: skip
+
+
+def read_log(out):
+    with (out / "train_log.csv").open() as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("online") / "run"
+    return out, train(tiny(out))
+
+
+def test_all_phases_run_and_schedules_follow_the_env_step(run):
+    out, result = run
+    rows = read_log(out)
+    assert [r["phase"] for r in rows] == ["seeding", "online", "online", "online"]
+    for row in rows:
+        start = int(row["env_step"]) - 50  # alpha and H are fixed at the episode start
+        assert float(row["alpha"]) == pytest.approx(agency_alpha(start, 100, 100, True))
+        assert int(row["horizon"]) == planning_horizon(start, 1, 3, 100)
+        assert float(row["demo_fraction"]) == pytest.approx(
+            demo_fraction(int(row["env_step"]), 0.75, 0.25, 400)
+        )
+    assert float(rows[-1]["alpha"]) == 0.5 and int(rows[-1]["horizon"]) == 3
+    # online updates: UTD 1 (50 per episode) after the initial fit of 4 updates
+    assert [int(r["updates"]) for r in rows] == [5 + 0, 5 + 4, 5 + 54, 5 + 104]
+
+
+def test_batches_mix_demos_at_the_scheduled_fraction(run):
+    out, _ = run
+    for row in read_log(out)[2:]:
+        expected = round(8 * demo_fraction(int(row["env_step"]), 0.75, 0.25, 400)) / 8
+        assert float(row["demo_batch_fraction"]) == pytest.approx(expected)
+
+
+def test_priorities_change_after_updates(run):
+    out, _ = run
+    state = np.load(out / "checkpoints" / "last" / "training_state" / "replay_online.npz")
+    valid = state["priority"][state["priority"] > 0]
+    assert len(valid) > 0 and len(np.unique(valid)) > 10  # new data starts at one max priority
+
+
+def test_evaluation_log_plot_and_checkpoint(run):
+    out, result = run
+    evals = json.loads((out / "eval_log.json").read_text())
+    assert [e["env_step"] for e in evals] == [0, 100, 200]
+    assert evals[0]["planner"] == "actor" and evals[-1]["planner"] == "plan"
+    for e in evals:
+        assert e["mode"] == "deterministic" and len(e["violations_per_episode"]) == 2
+        assert 0.0 <= e["success_rate"] <= 1.0
+    assert result["plot"].exists() and result["plot"].stat().st_size > 5000
+    policy = ModemV2Policy.from_pretrained(out / "checkpoints" / "last" / "pretrained_model")
+    assert int(policy.env_step) == 200
+    assert (out / "checkpoints" / "last" / "pretrained_model" / "policy_preprocessor.json").exists()
+
+
+def test_resume_continues_the_same_run(run):
+    out, _ = run
+    before = np.load(out / "checkpoints" / "last" / "training_state" / "replay_online.npz")
+    result = train(tiny(out, total=250, resume=True))
+    rows = read_log(out)
+    assert [int(r["env_step"]) for r in rows][-2:] == [200, 250]
+    assert result["state"].episodes == 5
+    after = np.load(out / "checkpoints" / "last" / "training_state" / "replay_online.npz")
+    assert int(after["size"]) == int(before["size"]) + 50
+    assert np.array_equal(after["episode_start"][: int(before["size"])], before["episode_start"])
+
+
+def test_resume_with_another_config_is_refused(run):
+    out, _ = run
+    cfg = tiny(out, total=300, resume=True)
+    cfg.batch_size = 16
+    with pytest.raises(ValueError, match="another config.*batch_size"):
+        train(cfg)
+
+
+def test_existing_output_dir_without_resume_is_refused(run):
+    out, _ = run
+    with pytest.raises(FileExistsError, match="resume"):
+        train(tiny(out))
+
+
+def test_policy_for_another_action_size_is_refused(tmp_path):
+    from lerobot_modem.envs import ModemInclinePushEnvConfig
+
+    cfg = tiny(tmp_path / "run")
+    cfg.env = ModemInclinePushEnvConfig(image_size=32)  # 3-D action
+    cfg.policy.input_features = {}
+    from lerobot.configs.types import FeatureType, PolicyFeature
+
+    cfg.policy.input_features = {
+        "observation.images.top": PolicyFeature(FeatureType.VISUAL, (3, 32, 32)),
+        "observation.state": PolicyFeature(FeatureType.STATE, (23,)),
+    }
+    cfg.policy.output_features = {"action": PolicyFeature(FeatureType.ACTION, (5,))}
+    with pytest.raises(ValueError, match="action size 5 != env action size 3"):
+        train(cfg)

@@ -1,0 +1,101 @@
+import numpy as np
+import pytest
+
+from lerobot_modem.online.replay import Episode, EpisodeReplay
+
+H, F = 3, 2
+
+
+def episode(length: int, offset: float) -> Episode:
+    t = np.arange(length, dtype=np.float32) + offset
+    return Episode(
+        images={
+            "observation.images.cam": np.full((length, 4, 4, 3), 0, np.uint8)
+            + (t[:, None, None, None] % 250).astype(np.uint8)
+        },
+        state=np.stack([t, t], 1),
+        action=np.stack([t, -t], 1),
+        reward=(t % 2).astype(np.float32),
+    )
+
+
+def make(directory=None, capacity=100) -> EpisodeReplay:
+    r = EpisodeReplay({"observation.images.cam": (4, 4, 3)}, 2, 2, capacity, H, F, directory=directory)
+    r.add_episode(episode(10, 0))
+    r.add_episode(episode(8, 100))
+    r.add_episode(episode(12, 200))
+    return r
+
+
+def test_windows_never_cross_an_episode_boundary():
+    r = make()
+    arrays, starts, _ = r.sample(2000, np.random.default_rng(0))
+    episode_of = r.episode_start[arrays["obs_rows"]]
+    assert (episode_of == episode_of[:, :1]).all()
+    # actions of a window belong to the start's episode and stay in it
+    assert (np.floor(arrays["action"][:, :, 0] / 100) == np.floor(arrays["action"][:, :1, 0] / 100)).all()
+    assert arrays["action"].shape == (2000, H, 2) and arrays["state"].shape == (2000, F - 1 + H + 1, 2)
+    # the last H rows of every episode are never window starts
+    assert not np.isin(starts, [7, 8, 9, 15, 16, 17, 27, 28, 29]).any()
+    assert set(np.unique(starts)) == set(range(0, 7)) | set(range(10, 15)) | set(range(18, 27))
+
+
+def test_frame_stack_repeats_the_episode_start():
+    r = make()
+    window = r.window(np.array([10, 11]))
+    assert window["state"][0, :, 0].tolist() == [100, 100, 101, 102, 103]
+    assert window["state"][1, :, 0].tolist() == [100, 101, 102, 103, 104]
+    assert window["image:observation.images.cam"].shape == (2, 5, 4, 4, 3)
+
+
+def test_sampling_follows_priorities_and_weights_correct_for_it():
+    r = make()
+    starts = np.flatnonzero(r.priority[: r.size] > 0)
+    r.update_priorities(starts, np.where(starts == 3, 100.0, 1.0))
+    _, sampled, weights = r.sample(20_000, np.random.default_rng(1))
+    share = np.mean(sampled == 3)
+    expected = 100**0.6 / (100**0.6 + (len(starts) - 1))
+    assert abs(share - expected) < 0.02
+    assert np.allclose(weights[sampled == 3].max(), weights.min()) and weights.max() == 1.0
+
+
+def test_new_episodes_get_the_max_priority():
+    r = make()
+    r.update_priorities(np.array([0, 1]), np.array([5.0, 2.0]))
+    r.add_episode(episode(6, 300))
+    assert r.priority[30:33].tolist() == [5.0, 5.0, 5.0] and r.priority[33:36].tolist() == [0, 0, 0]
+
+
+def test_uniform_sampling_ignores_priorities():
+    r = make()
+    r.update_priorities(np.array([0]), np.array([1e6]))
+    _, sampled, _ = r.sample(5000, np.random.default_rng(2), uniform=True)
+    assert np.mean(sampled == 0) < 0.1
+
+
+def test_bad_input_is_rejected():
+    r = make(capacity=35)
+    with pytest.raises(ValueError, match="capacity"):
+        r.add_episode(episode(10, 400))
+    with pytest.raises(ValueError, match="horizon"):
+        r.add_episode(episode(3, 0))
+    with pytest.raises(ValueError, match="finite"):
+        r.update_priorities(np.array([0]), np.array([np.nan]))
+    empty = EpisodeReplay({"observation.images.cam": (4, 4, 3)}, 2, 2, 10, H, F)
+    with pytest.raises(ValueError, match="no complete window"):
+        empty.sample(1, np.random.default_rng(0))
+
+
+def test_disk_backed_replay_resumes_from_its_state(tmp_path):
+    r = make(tmp_path)
+    assert (tmp_path / "images_0.bin").exists()
+    r.update_priorities(np.array([2]), np.array([7.0]))
+    saved = r.state_dict()
+    r.add_episode(episode(9, 500))  # appended after the checkpoint: dropped on resume
+    reopened = EpisodeReplay({"observation.images.cam": (4, 4, 3)}, 2, 2, 100, H, F, directory=tmp_path)
+    reopened.load_state_dict(saved)
+    assert len(reopened) == 30 and reopened.num_episodes == 3 and reopened.priority[2] == 7.0
+    assert np.array_equal(reopened.state[:30], r.state[:30])
+    assert np.array_equal(
+        reopened.images["observation.images.cam"][:30], r.images["observation.images.cam"][:30]
+    )
