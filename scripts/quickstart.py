@@ -36,10 +36,10 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--output-dir", default="outputs/quickstart")
-    parser.add_argument("--online-steps", type=int, default=750, help="env steps after seeding")
+    parser.add_argument("--online-steps", type=int, default=600, help="env steps after seeding")
     parser.add_argument("--seed-steps", type=int, default=500)
     parser.add_argument("--eval-episodes", type=int, default=10)
-    parser.add_argument("--batch-size", type=int, default=64)
+    parser.add_argument("--batch-size", type=int, default=32)
     parser.add_argument("--image-size", type=int, default=64)
     args = parser.parse_args()
 
@@ -62,7 +62,7 @@ def main() -> None:
         replay=ReplayConfig(),
         output_dir=out,
         total_steps=total,
-        initial_fit_updates=args.seed_steps // 2,
+        initial_fit_updates=args.seed_steps // 4,
         batch_size=args.batch_size,
         save_freq=total,
     )

@@ -120,7 +120,7 @@ def load_demo_episodes(
     Clear errors for what the world model needs: rewards and every camera the policy uses."""
     from lerobot.datasets import LeRobotDataset
 
-    ds = LeRobotDataset(repo_id, root=root, return_uint8=True)
+    ds = LeRobotDataset(repo_id, root=root, return_uint8=True, video_backend="pyav")
     missing = [k for k in [*image_keys, OBS_STATE, ACTION, REWARD] if k not in ds.meta.features]
     if missing:
         raise ValueError(
