@@ -50,12 +50,27 @@ class EvalConfig:
 
 
 @dataclass
+class OnlineDatasetConfig:
+    """Where online episodes go: a LeRobotDataset, written as each episode ends."""
+
+    repo_id: str | None = None
+    """Default: local/<env type>_online (set a hub id, e.g. user/planar_push_online, to push)."""
+    root: str | None = None
+    """Default: <output_dir>/online_dataset."""
+    push_to_hub: bool = False
+    push_every: int = 10
+    """Push (in the background, with retries) every this many episodes, and at the end."""
+    private: bool | None = None
+
+
+@dataclass
 class OnlineConfig:
     env: EnvConfig | None = None
     policy: PreTrainedConfig | None = None
     demos: DemoConfig = field(default_factory=DemoConfig)
     replay: ReplayConfig = field(default_factory=ReplayConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
+    dataset: OnlineDatasetConfig = field(default_factory=OnlineDatasetConfig)
     output_dir: Path | None = None
     seed: int = 1
     total_steps: int = 200_000
@@ -95,6 +110,8 @@ class OnlineConfig:
                 raise ValueError(f"{name}: expected > 0, got {getattr(self, name)}")
         if self.eval.freq <= 0 or self.eval.episodes <= 0:
             raise ValueError("eval: expected freq > 0 and episodes > 0")
+        if self.dataset.push_every <= 0:
+            raise ValueError(f"dataset.push_every: expected > 0 episodes, got {self.dataset.push_every}")
         if self.demos.num_episodes <= 0:
             raise ValueError(f"demos.num_episodes: expected > 0, got {self.demos.num_episodes}")
 

@@ -17,6 +17,10 @@ from lerobot.utils.constants import ACTION, DONE, OBS_IMAGES, OBS_STATE, REWARD,
 from lerobot_modem.online.replay import Episode
 
 SAFETY = "safety_violation"
+BRANCH = "policy_branch"
+"""Which part of the agent chose the step's action: 0 the BC actor (seeding, `bc`), 1 the BC
+branch of the planner, 2 the model branch, 3 a scripted expert (demos)."""
+BRANCH_CODES = {"actor": 0, "bc": 1, "model": 2, "expert": 3}
 
 
 def dataset_features(image_shapes: dict[str, tuple[int, int, int]], state_dim: int, action_dim: int) -> dict:
@@ -32,7 +36,32 @@ def dataset_features(image_shapes: dict[str, tuple[int, int, int]], state_dim: i
     features[DONE] = {"dtype": "bool", "shape": (1,), "names": None}
     features[SUCCESS] = {"dtype": "bool", "shape": (1,), "names": None}
     features[SAFETY] = {"dtype": "bool", "shape": (1,), "names": None}
+    features[BRANCH] = {"dtype": "int64", "shape": (1,), "names": None}
     return features
+
+
+def step_frame(
+    images: dict[str, np.ndarray],
+    state: np.ndarray,
+    action: np.ndarray,
+    reward: float,
+    done: bool,
+    info: dict,
+    branch: str,
+    task: str,
+) -> dict:
+    """One dataset row (LeRobot's convention: o_t, a_t, r_t after a_t)."""
+    return {
+        **images,
+        OBS_STATE: np.asarray(state, dtype=np.float32),
+        ACTION: np.asarray(action, dtype=np.float32),
+        REWARD: np.array([reward], dtype=np.float32),
+        DONE: np.array([done]),
+        SUCCESS: np.array([bool(info["is_success"])]),
+        SAFETY: np.array([bool(info["safety_violation"])]),
+        BRANCH: np.array([BRANCH_CODES[branch]], dtype=np.int64),
+        "task": task,
+    }  # fmt: skip
 
 
 def observation_images(obs: dict, image_keys: list[str]) -> dict[str, np.ndarray]:
@@ -90,17 +119,11 @@ def record_expert_demos(
             done = terminated or truncated
             success = bool(info["is_success"])
             frames.append(
-                {
-                    **observation_images(obs, image_keys),
-                    OBS_STATE: obs["agent_pos"].astype(np.float32),
-                    ACTION: np.asarray(action, dtype=np.float32),
-                    REWARD: np.array([reward], dtype=np.float32),
-                    DONE: np.array([done]),
-                    SUCCESS: np.array([success]),
-                    SAFETY: np.array([bool(info["safety_violation"])]),
-                    "task": task_description,
-                }
-            )
+                step_frame(
+                    observation_images(obs, image_keys), obs["agent_pos"], action, reward, done, info, "expert",
+                    task_description,
+                )
+            )  # fmt: skip
             obs = next_obs
         if not success:
             continue  # failed demos are excluded (paper)
@@ -113,11 +136,11 @@ def record_expert_demos(
 
 
 def load_demo_episodes(
-    repo_id: str, root: str | Path | None, image_keys: list[str], num_episodes: int
+    repo_id: str, root: str | Path | None, image_keys: list[str], num_episodes: int, first: int = 0
 ) -> tuple[list[Episode], dict]:
-    """Episodes (uint8 frames) and the dataset stats of a demo LeRobotDataset, offline from `root`.
-
-    Clear errors for what the world model needs: rewards and every camera the policy uses."""
+    """Episodes first .. first+num_episodes-1 (uint8 frames) and the stats of a LeRobotDataset,
+    offline from `root`. Clear errors for what the world model needs: rewards and every camera
+    the policy uses."""
     from lerobot.datasets import LeRobotDataset
 
     ds = LeRobotDataset(repo_id, root=root, return_uint8=True, video_backend="pyav")
@@ -134,7 +157,7 @@ def load_demo_episodes(
     columns = ds.hf_dataset.with_format(None)
     episode_index = np.asarray(columns["episode_index"])
     episodes = []
-    for ep in np.unique(episode_index)[:num_episodes]:
+    for ep in np.unique(episode_index)[first : first + num_episodes]:
         rows = np.flatnonzero(episode_index == ep)
         items = [ds[int(i)] for i in rows]
         images = {k: np.stack([_hwc_uint8(item[k]) for item in items]) for k in image_keys}

@@ -31,7 +31,14 @@ from lerobot.utils.constants import ACTION, OBS_STATE, REWARD
 from tqdm import tqdm
 
 from lerobot_modem.online.config import OnlineConfig
-from lerobot_modem.online.demos import load_demo_episodes, observation_images, record_expert_demos
+from lerobot_modem.online.dataset_sync import EpisodeDatasetWriter, HubSync, lerobot_push
+from lerobot_modem.online.demos import (
+    dataset_features,
+    load_demo_episodes,
+    observation_images,
+    record_expert_demos,
+    step_frame,
+)
 from lerobot_modem.online.replay import Episode, EpisodeReplay
 from lerobot_modem.policy import ModemV2Config, ModemV2Policy, make_modem_v2_pre_post_processors
 from lerobot_modem.policy.modeling_modem_v2 import PER_WEIGHTS
@@ -49,6 +56,7 @@ class RunState:
     updates: int = 0
     phase: str = "bc"  # bc -> seeding -> online (the initial fit happens at the seeding->online edge)
     train_violations: int = 0
+    dataset_episodes: int = 0
     evals: list[dict] = field(default_factory=list)
 
 
@@ -90,6 +98,13 @@ def sample_mixed(
 def policy_observation(obs: dict, preprocessor) -> dict[str, torch.Tensor]:
     batch = preprocess_observation({k: v for k, v in obs.items() if k != "depth"})
     return preprocessor(batch)
+
+
+def last_branch(policy: ModemV2Policy, explore: bool) -> str:
+    """Which part of the agent chose the last action (recorded with every online step)."""
+    if policy.plan_settings(explore).mode == "actor":
+        return "actor"
+    return "model" if bool(policy.last_plan_info.used_model[0]) else "bc"
 
 
 def act(policy: ModemV2Policy, obs: dict, preprocessor, postprocessor, explore: bool) -> np.ndarray:
@@ -338,6 +353,23 @@ def train(cfg: OnlineConfig) -> dict:
         **replay_args,
     )
 
+    dataset_repo = cfg.dataset.repo_id or f"local/{cfg.env.type}_online"
+    writer = EpisodeDatasetWriter(
+        Path(cfg.dataset.root) if cfg.dataset.root else out / "online_dataset",
+        dataset_repo,
+        dataset_features(shapes, state_dim, action_dim),
+        cfg.env.fps,
+        robot_type="franka_sim",
+    )
+    sync = None
+    if cfg.dataset.push_to_hub:
+        sync = HubSync(
+            writer,
+            cfg.dataset.push_every,
+            lerobot_push(dataset_repo, cfg.dataset.private),
+            out / ".hub_staging",
+        )
+
     state = RunState()
     episode_length = cfg.env.episode_length
     bc_steps = cfg.bc_steps if cfg.bc_steps is not None else 2 * cfg.demos.num_episodes * episode_length
@@ -396,6 +428,26 @@ def train(cfg: OnlineConfig) -> dict:
         torch.set_rng_state(rng_state["torch"])
         rng.bit_generator.state = rng_state["replay"]
         random.setstate(rng_state["python"])
+        on_disk = (
+            json.loads((writer.root / "meta" / "info.json").read_text())["total_episodes"]
+            if writer.exists
+            else 0
+        )
+        if on_disk > state.dataset_episodes:
+            # Episodes that reached the dataset after the last checkpoint are real interaction:
+            # nothing is thrown away, they go into the replay and the step count.
+            extra, _ = load_demo_episodes(
+                dataset_repo,
+                writer.root,
+                image_keys,
+                on_disk - state.dataset_episodes,
+                first=state.dataset_episodes,
+            )
+            for episode in extra:
+                online.add_episode(episode)
+                state.env_step += len(episode)
+                state.episodes += 1
+            state.dataset_episodes = on_disk
         log.info("resumed %s at env step %d (%d episodes)", out, state.env_step, state.episodes)
     else:
         # --- phase 1: BC ---------------------------------------------------------------------
@@ -418,12 +470,21 @@ def train(cfg: OnlineConfig) -> dict:
         obs, info = env.reset(seed=cfg.seed + 7919 * (state.episodes + 1))
         policy.reset()
         rows: dict[str, list] = {"state": [], "action": [], "reward": [], **{k: [] for k in image_keys}}
+        frames: list[dict] = []
+        task = env.unwrapped.task_description
         done, ret, t0 = False, 0.0, time.perf_counter()
         while not done:
             action = act(policy, obs, pre, post, explore=True)
+            branch = last_branch(policy, explore=True)
             next_obs, reward, terminated, truncated, info = env.step(action)
-            for key, frame in observation_images(obs, image_keys).items():
+            images = observation_images(obs, image_keys)
+            for key, frame in images.items():
                 rows[key].append(frame)
+            frames.append(
+                step_frame(
+                    images, obs["agent_pos"], action, reward, terminated or truncated, info, branch, task
+                )
+            )
             rows["state"].append(obs["agent_pos"])
             rows["action"].append(action)
             rows["reward"].append(reward)
@@ -440,6 +501,9 @@ def train(cfg: OnlineConfig) -> dict:
                     reward=np.asarray(rows["reward"], dtype=np.float32),
                 )
             )
+        state.dataset_episodes = writer.write_episode(frames)
+        if sync is not None:
+            sync.episode_written(state.dataset_episodes)
         state.env_step += length
         state.episodes += 1
         violations = int(info["safety_episode_violations"])
@@ -484,10 +548,16 @@ def train(cfg: OnlineConfig) -> dict:
             save_checkpoint(cfg, policy, pre, post, optimizer, state, demos, online, rng)
             next_save += cfg.save_freq
     progress.close()
+    if sync is not None:
+        if not sync.flush(state.dataset_episodes, timeout=120):
+            log.warning(
+                "the final hub push did not finish; the dataset is complete on disk at %s", writer.root
+            )
+        sync.close()
     plot = plot_run(state, train_log, out / "plots" / "success_and_safety.png")
     env.close()
     eval_env.close()
-    return {"state": state, "plot": plot, "policy": policy}
+    return {"state": state, "plot": plot, "policy": policy, "dataset": writer.root, "hub_sync": sync}
 
 
 def main() -> None:
