@@ -52,8 +52,40 @@ BIN_PICK = ActionSpaceSpec(
     max_yaw_step=0.5,
 )
 
+# 10-DoF three-finger hand (D'Manus-like): thumb ADB/MCP/PIP/DIP, index ADB/MCP/PIP, pinky ADB/MCP/PIP.
+HAND_JOINT_NAMES = (
+    "tf_adb",
+    "tf_mcp",
+    "tf_pip",
+    "tf_dip",
+    "ff_adb",
+    "ff_mcp",
+    "ff_pip",
+    "pf_adb",
+    "pf_mcp",
+    "pf_pip",
+)
+_ADB, _MCP, _FLEX = (-0.75, 0.57), (-0.2, 2.14), (0.0, 2.0)
+_HAND_RANGES = (_ADB, _MCP, _FLEX, _FLEX, _ADB, _MCP, _FLEX, _ADB, _MCP, _FLEX)
+
+IN_HAND_REORIENT = ActionSpaceSpec(
+    task="in_hand_reorient",
+    position_low=(0.368, -0.25, 0.86),
+    position_high=(0.72, 0.25, 1.3),
+    # Official: [-pi, pi] in its own frame. Joint 7 (+-2.9 rad) cannot turn a full circle, so ours
+    # is the widest range it reaches around our home posture.
+    yaw_range=(-1.2, 4.3),
+    hand_joint_names=HAND_JOINT_NAMES,
+    hand_joint_low=tuple(r[0] for r in _HAND_RANGES),
+    hand_joint_high=tuple(r[1] for r in _HAND_RANGES),
+    max_position_step=(0.075, 0.075, 0.15),
+    max_position_step_slow=(0.075, 0.075, 0.075),
+    slow_below_z=0.95,
+    max_yaw_step=0.5,
+)
+
 TASK_ACTION_SPACES: dict[str, ActionSpaceSpec] = {
-    spec.task: spec for spec in (PLANAR_PUSH, INCLINE_PUSH, BIN_PICK)
+    spec.task: spec for spec in (PLANAR_PUSH, INCLINE_PUSH, BIN_PICK, IN_HAND_REORIENT)
 }
 
 

@@ -18,6 +18,7 @@ from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 
 from lerobot_modem.envs.base import CONTROL_HZ, ModemFrankaEnv, validate_env_options
 from lerobot_modem.envs.bin_pick import BinPickEnv
+from lerobot_modem.envs.in_hand_reorient import InHandReorientEnv
 from lerobot_modem.envs.incline_push import InclinePushEnv
 from lerobot_modem.envs.planar_push import PlanarPushEnv
 from lerobot_modem.envs.registration import GYM_NAMESPACE
@@ -139,3 +140,11 @@ class ModemBinPickEnvConfig(ModemEnvConfig):
     """Bin pick: 6-D action (xyz + yaw cos/sin + gripper), left + right cameras, 100 steps."""
 
     env_class: ClassVar[type[ModemFrankaEnv]] = BinPickEnv
+
+
+@EnvConfig.register_subclass("modem_in_hand_reorient")
+@dataclass
+class ModemInHandReorientEnvConfig(ModemEnvConfig):
+    """In-hand reorient: 15-D action (xyz + yaw cos/sin + 10 hand joints), left + right cameras, 150 steps."""
+
+    env_class: ClassVar[type[ModemFrankaEnv]] = InHandReorientEnv

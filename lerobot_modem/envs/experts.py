@@ -14,6 +14,7 @@ import numpy as np
 
 from lerobot_modem.control import wrap_angle
 from lerobot_modem.envs.bin_pick import BinPickEnv
+from lerobot_modem.envs.in_hand_reorient import BOTTOM_OFFSET, NECK_OFFSET, InHandReorientEnv
 from lerobot_modem.envs.incline_push import InclinePushEnv
 from lerobot_modem.envs.planar_push import PlanarPushEnv
 
@@ -203,10 +204,116 @@ class BinPickExpert(ScriptedExpert):
         return env.normalise(target, yaw, gripper)
 
 
+# Hand poses in the action's joint order (tf_adb, tf_mcp, tf_pip, tf_dip, ff_adb, ff_mcp, ff_pip,
+# pf_adb, pf_mcp, pf_pip). The pinky stays curled out of the way; thumb and index pinch.
+HAND_OPEN = np.array([0.0, -0.2, 0.0, 0.0, 0.0, -0.2, 0.0, 0.0, 1.0, 0.8])
+HAND_PINCH = np.array([0.0, 0.5, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 1.0, 0.8])
+# the official end pose (MCPs); thumb and index spread apart (abduction) so they pass each other
+HAND_END = np.array([-0.6, 0.75, 0.0, 0.0, 0.5, 1.0, 0.0, 0.0, 0.75, 0.3])
+
+
+class InHandReorientExpert(ScriptedExpert):
+    """Pinch the bottle's neck, lift it so it swings upright about the pinch, set it down, let go,
+    lift clear and close into the end pose.
+
+    Thumb and index close along the hand's y axis, so the hand's x axis is aligned with the bottle;
+    the pinch (point contacts, little torsional friction) is a pivot about that y axis.
+    """
+
+    hover_height = 0.98
+    lift_height = 1.15
+    finish_height = 1.075
+    pinch_offset = 0.028  # thumb and index sit at hand x = 0.028: centre them on the neck
+    pinch_steps = 6
+    release_steps = 5
+    # the ball fingertips' centres are 1 cm below the TCP: pinch with them at the neck's equator,
+    # so only the balls touch (two points, a clean pivot), never the phalanges above them
+    tip_below_tcp = 0.01
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        self.phase = "align"
+        self._count = 0
+        self._grasp_xy: np.ndarray | None = None
+        self._yaw: float | None = None
+
+    def _choose_yaw(self, heading: float, env: InHandReorientEnv) -> tuple[float, np.ndarray]:
+        low, high = env.action_spec.yaw_range
+        for hand_heading in (heading, heading + math.pi):
+            yaw = hand_heading + math.pi / 4  # flange yaw = hand yaw - HAND_MOUNT_YAW
+            yaw = low + (yaw - low) % (2 * math.pi)
+            if yaw <= high:
+                return yaw, np.array([math.cos(hand_heading), math.sin(hand_heading)])
+        raise AssertionError("a pi-wide set of headings always fits the yaw range")
+
+    def _act(self, env: InHandReorientEnv) -> np.ndarray:
+        obj, ee, axis = env.object_position, env.ee_position, env.object_axis
+        self._count += 1
+        if self.phase in ("align", "descend"):
+            heading = math.atan2(axis[1], axis[0])
+            self._yaw, hand_x = self._choose_yaw(heading, env)
+            neck = obj + axis * NECK_OFFSET
+            self._grasp_xy = neck[:2] - self.pinch_offset * hand_x
+            self._neck_z = float(neck[2])
+        xy, yaw = self._grasp_xy, self._yaw
+        if self.phase == "align":
+            target, hand = np.array([*xy, self.hover_height]), HAND_OPEN
+            yaw_error = abs(wrap_angle(yaw - env.ee_yaw))
+            if np.linalg.norm(ee[:2] - xy) < 0.006 and yaw_error < 0.05 and ee[2] < self.hover_height + 0.03:
+                self.phase = "descend"
+        elif self.phase == "descend":
+            target, hand = np.array([*xy, self._neck_z + self.tip_below_tcp - 0.015]), HAND_OPEN
+            if ee[2] < self._neck_z + self.tip_below_tcp + 0.004:
+                self.phase, self._count = "pinch", 0
+        elif self.phase == "pinch":
+            # close gradually: fingers that slam shut knock the lying bottle round before both touch
+            closing = min(self._count / self.pinch_steps, 1.0)
+            target = np.array([*xy, self._neck_z + self.tip_below_tcp])
+            hand = HAND_OPEN + closing * (HAND_PINCH - HAND_OPEN)
+            if self._count >= self.pinch_steps + 2:
+                self.phase, self._count = "lift", 0
+        elif self.phase == "lift":
+            # lift and wait for the bottle to swing upright about the pinch
+            target, hand = np.array([*xy, self.lift_height]), HAND_PINCH
+            settled = axis[2] > 0.985 and np.linalg.norm(env.data.qvel[-3:]) < 0.5
+            if ee[2] > self.lift_height - 0.02 and (settled or self._count >= 40):
+                self.phase, self._count = "lower", 0
+        elif self.phase == "lower":
+            # bottle bottom = pinch - (neck offset + half body): first down to 4 cm above the floor,
+            # wait for any swing to die out, then creep down and stop 3 mm above the floor, so the
+            # released bottle drops flat onto its base instead of landing tilted
+            set_down = 0.83 + NECK_OFFSET + BOTTOM_OFFSET + self.tip_below_tcp + 0.003
+            hand = HAND_PINCH
+            if ee[2] > set_down + 0.045:
+                # steadily, not in one jump: a jerk sets the pinched bottle swinging
+                target = np.array([*xy, max(set_down + 0.04, ee[2] - 0.05)])
+            elif axis[2] < 0.99 and self._count < 40:
+                target = np.array([*xy, set_down + 0.04])  # hold until it hangs straight again
+            else:
+                target = np.array([*xy, max(set_down, ee[2] - 0.02)])
+                if abs(ee[2] - set_down) < 0.003 or self._count >= 60:
+                    self.phase, self._count = "release", 0
+        elif self.phase == "release":
+            opening = min(self._count / self.release_steps, 1.0)  # gently: do not flick it over
+            target, hand = np.array([*xy, ee[2]]), HAND_PINCH + opening * (HAND_OPEN - HAND_PINCH)
+            if self._count >= self.release_steps + 2:
+                self.phase, self._count = "retreat", 0
+        elif self.phase == "retreat":
+            target, hand = np.array([*xy, self.finish_height]), HAND_OPEN
+            if ee[2] > self.finish_height - 0.012:
+                self.phase = "finish"
+        else:
+            target, hand = np.array([*xy, self.finish_height]), HAND_END
+        if self.phase in ("lift", "lower") and obj[2] < 0.87 and ee[2] > 1.0:
+            self.phase = "align"  # dropped it: start over
+        return env.normalise(target, yaw, hand=hand)
+
+
 EXPERTS: dict[str, type[ScriptedExpert]] = {
     "planar_push": PlanarPushExpert,
     "incline_push": InclinePushExpert,
     "bin_pick": BinPickExpert,
+    "in_hand_reorient": InHandReorientExpert,
 }
 
 

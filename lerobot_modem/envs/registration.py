@@ -11,6 +11,7 @@ ENV_ENTRY_POINTS: dict[str, tuple[str, int]] = {
     "planar_push": ("lerobot_modem.envs.planar_push:PlanarPushEnv", 50),
     "incline_push": ("lerobot_modem.envs.incline_push:InclinePushEnv", 50),
     "bin_pick": ("lerobot_modem.envs.bin_pick:BinPickEnv", 100),
+    "in_hand_reorient": ("lerobot_modem.envs.in_hand_reorient:InHandReorientEnv", 150),
 }
 
 

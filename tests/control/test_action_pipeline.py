@@ -23,7 +23,30 @@ def test_task_dims_match_tasks_md():
     assert PLANAR_PUSH.dim == 5 and PLANAR_PUSH.names == ("x", "y", "z", "yaw_cos", "yaw_sin")
     assert INCLINE_PUSH.dim == 3
     assert BIN_PICK.dim == 6 and BIN_PICK.names[-1] == "gripper"
-    assert set(TASK_ACTION_SPACES) == {"planar_push", "incline_push", "bin_pick"}
+    assert set(TASK_ACTION_SPACES) == {"planar_push", "incline_push", "bin_pick", "in_hand_reorient"}
+    hand = TASK_ACTION_SPACES["in_hand_reorient"]
+    assert hand.dim == 15 and hand.names[5:] == (
+        "tf_adb",
+        "tf_mcp",
+        "tf_pip",
+        "tf_dip",
+        "ff_adb",
+        "ff_mcp",
+        "ff_pip",
+        "pf_adb",
+        "pf_mcp",
+        "pf_pip",
+    )
+
+
+def test_hand_joints_unnormalise_over_their_ranges():
+    hand = TASK_ACTION_SPACES["in_hand_reorient"]
+    action = np.zeros(15)
+    action[3] = 1.0
+    action[5:] = -1.0
+    np.testing.assert_allclose(unnormalise_action(action, hand).hand, hand.hand_joint_low)
+    action[5:] = 1.0
+    np.testing.assert_allclose(unnormalise_action(action, hand).hand, hand.hand_joint_high)
 
 
 def test_franka_limit_constants():

@@ -54,7 +54,9 @@ def small_checkpoint(path: Path, env_type: str) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("env_type", ["modem_planar_push", "modem_incline_push", "modem_bin_pick"])
+@pytest.mark.parametrize(
+    "env_type", ["modem_planar_push", "modem_incline_push", "modem_bin_pick", "modem_in_hand_reorient"]
+)
 def test_lerobot_eval_runs_our_env_type(tmp_path, env_type):
     ckpt = tmp_path / "checkpoint"
     small_checkpoint(ckpt, env_type)

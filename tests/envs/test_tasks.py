@@ -13,6 +13,7 @@ TASKS = {
     "planar_push": (5, ("right",), 50),
     "incline_push": (3, ("top",), 50),
     "bin_pick": (6, ("left", "right"), 100),
+    "in_hand_reorient": (15, ("left", "right"), 150),
 }
 
 
@@ -27,7 +28,7 @@ def test_env_checker_and_shapes(task):
     obs, _ = env.reset(seed=0)
     assert tuple(obs["pixels"]) == cameras
     assert all(img.shape == (64, 64, 3) and img.dtype == np.uint8 for img in obs["pixels"].values())
-    assert obs["agent_pos"].shape == (23,)
+    assert obs["agent_pos"].shape == ((41,) if task == "in_hand_reorient" else (23,))
     assert isinstance(env.unwrapped.task_description, str) and env.unwrapped.task == task
     env.close()
 
@@ -66,5 +67,32 @@ def test_bin_pick_gripper_opens_and_closes():
 
 
 def test_unknown_expert_task():
-    with pytest.raises(ValueError, match="in_hand_reorient"):
-        make_expert("in_hand_reorient")
+    with pytest.raises(ValueError, match="bin_pick"):
+        make_expert("in_hand_reorient_v2")
+
+
+def test_in_hand_reorient_success_needs_upright_bottle_end_pose_and_lift():
+    env = gym.make("lerobot_modem/in_hand_reorient-v0", obs_type="state", disable_env_checker=True)
+    env.reset(seed=0)
+    base = env.unwrapped
+    assert base.object_axis[2] < 0.1  # reset lying on its side
+    assert not base._is_solved()
+    # stand the bottle up by hand: still not solved until the hand is in the end pose and lifted
+    qpos = base.data.qpos
+    adr = base._obj_qpos
+    qpos[adr : adr + 7] = [0.5, 0.0, 0.88 + 0.001, 1.0, 0.0, 0.0, 0.0]
+    import mujoco
+
+    mujoco.mj_forward(base.model, base.data)
+    assert base.object_axis[2] > 0.999 and not base._is_solved()
+    env.close()
+
+
+@pytest.mark.slow
+def test_in_hand_reorient_expert_seeded_sample():
+    env = gym.make("lerobot_modem/in_hand_reorient-v0", obs_type="state", disable_env_checker=True)
+    expert = make_expert("in_hand_reorient")
+    results = [run_expert_episode(env, expert, seed) for seed in range(6)]
+    assert sum(r["success"] for r in results) >= 4
+    assert all(r["violations"] == 0 for r in results)
+    env.close()
