@@ -38,9 +38,6 @@ OBS_TYPES = ("pixels", "state", "pixels_state")
 PHYSICS_TIMESTEP = 0.002
 SUBSTEPS = 40  # 40 x 2 ms = 80 ms = 12.5 Hz, as the official envs
 CONTROL_HZ = 1.0 / (PHYSICS_TIMESTEP * SUBSTEPS)
-# Proprioception: arm q (7), end-effector q, arm qd (7), end-effector qd, TCP position (3), TCP
-# quaternion w-x-y-z (4). The gripper contributes its opening and opening rate (23-D in all, like the
-# official state); the 10-DoF hand its joint positions and velocities (41-D, official too).
 # Fingers are driven 1 cm past closed so a grasped object is squeezed rather than just touched.
 FINGER_SQUEEZE = 0.01
 
@@ -360,6 +357,10 @@ class ModemFrankaEnv(gym.Env):
 
     @classmethod
     def agent_pos_dim(cls) -> int:
+        """Proprioception size: arm q (7), end-effector q, arm qd (7), end-effector qd, TCP position (3),
+        TCP quaternion w-x-y-z (4). The gripper contributes its opening and opening rate (23-D in all,
+        like the official state); the 10-DoF hand its joint positions and velocities (41-D, also official).
+        """
         ee = 1 if cls.end_effector == "gripper" else len(cls.action_spec.hand_joint_names)
         return 2 * (7 + ee) + 7
 

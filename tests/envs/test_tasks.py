@@ -1,6 +1,7 @@
 """The three gripper tasks through their gym ids: checker, shapes, experts, safety of the experts."""
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -81,8 +82,6 @@ def test_in_hand_reorient_success_needs_upright_bottle_end_pose_and_lift():
     qpos = base.data.qpos
     adr = base._obj_qpos
     qpos[adr : adr + 7] = [0.5, 0.0, 0.88 + 0.001, 1.0, 0.0, 0.0, 0.0]
-    import mujoco
-
     mujoco.mj_forward(base.model, base.data)
     assert base.object_axis[2] > 0.999 and not base._is_solved()
     env.close()
