@@ -558,24 +558,3 @@ def train(cfg: OnlineConfig) -> dict:
     env.close()
     eval_env.close()
     return {"state": state, "plot": plot, "policy": policy, "dataset": writer.root, "hub_sync": sync}
-
-
-def main() -> None:
-    """`lerobot-modem-train`: draccus CLI in LeRobot's style."""
-    from lerobot.configs import parser
-    from lerobot.utils.import_utils import register_third_party_plugins
-
-    import lerobot_modem  # noqa: F401  (registers the policy and the env types)
-
-    register_third_party_plugins()
-    logging.basicConfig(level=logging.INFO)
-
-    @parser.wrap()
-    def _run(cfg: OnlineConfig) -> None:
-        result = train(cfg)
-        last = result["state"].evals[-1]
-        print(
-            f"final success {last['success_rate']:.2f}, violations {last['violations_total']}; plot {result['plot']}"
-        )
-
-    _run()

@@ -20,12 +20,25 @@ def frames(length: int, offset: int) -> list[dict]:
         info = {"is_success": t == length - 1, "safety_violation": t == 2}
         image = np.full((16, 16, 3), (offset + t) % 255, np.uint8)
         state = np.full(23, offset + t, np.float32)
-        out.append(step_frame({KEY: image}, state, np.zeros(5, np.float32), float(t > 3), t == length - 1, info, "model", "push"))
+        out.append(
+            step_frame(
+                {KEY: image},
+                state,
+                np.zeros(5, np.float32),
+                float(t > 3),
+                t == length - 1,
+                info,
+                "model",
+                "push",
+            )
+        )
     return out
 
 
 def writer(root: Path) -> EpisodeDatasetWriter:
-    return EpisodeDatasetWriter(root, "user/online", dataset_features({KEY: (16, 16, 3)}, 23, 5), 12.5, "franka_sim")
+    return EpisodeDatasetWriter(
+        root, "user/online", dataset_features({KEY: (16, 16, 3)}, 23, 5), 12.5, "franka_sim"
+    )
 
 
 def test_each_episode_leaves_a_loadable_dataset(tmp_path):
@@ -69,7 +82,9 @@ class FakeHub:
                 root = Path(folder_path)
                 for path in root.rglob("*"):
                     rel = path.relative_to(root).as_posix()
-                    if path.is_file() and not any(fnmatch.fnmatch(rel, p + "*") for p in ignore_patterns or []):
+                    if path.is_file() and not any(
+                        fnmatch.fnmatch(rel, p + "*") for p in ignore_patterns or []
+                    ):
                         target = hub.remote / repo_id / rel
                         target.parent.mkdir(parents=True, exist_ok=True)
                         shutil.copy2(path, target)
@@ -118,7 +133,9 @@ def test_pushed_files_match_the_dataset(tmp_path, fake_hub):
 def test_a_failed_push_is_retried_and_nothing_is_lost(tmp_path, fake_hub):
     fake_hub.failures = 2
     w = writer(tmp_path / "ds")
-    sync = HubSync(w, every=1, push=lerobot_push("user/online", None), staging=tmp_path / "stage", retry_seconds=0.05)
+    sync = HubSync(
+        w, every=1, push=lerobot_push("user/online", None), staging=tmp_path / "stage", retry_seconds=0.05
+    )
     for i in range(3):
         sync.episode_written(w.write_episode(frames(6, 10 * i)))  # never blocks on the failing hub
     assert sync.flush(3, timeout=60)
