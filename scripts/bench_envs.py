@@ -66,11 +66,11 @@ def main(argv: list[str] | None = None) -> dict[tuple[str, int], dict]:
     results = {(task, px): bench(task, px, args.steps) for task in args.tasks for px in args.sizes}
     print(f"\nEnv steps/s with rendering ({args.steps} steps each); ms per step split by cost")
     print(
-        f"{'task':<14} {'px':>4} {'cams':>4} {'steps/s':>8} {'physics':>8} {'render':>8} {'ik':>6} {'other':>6}"
+        f"{'task':<18} {'px':>4} {'cams':>4} {'steps/s':>8} {'physics':>8} {'render':>8} {'ik':>6} {'other':>6}"
     )
     for (task, px), r in results.items():
         print(
-            f"{task:<14} {px:>4} {r['cameras']:>4} {r['steps_per_s']:>8.0f} {r['physics']:>8.2f}"
+            f"{task:<18} {px:>4} {r['cameras']:>4} {r['steps_per_s']:>8.0f} {r['physics']:>8.2f}"
             f" {r['render']:>8.2f} {r['ik']:>6.2f} {r['other']:>6.2f}"
         )
     print()

@@ -55,11 +55,11 @@ def main(argv: list[str] | None = None) -> dict[str, dict]:
     table = {task: bench_task(task, args.episodes, args.seed) for task in args.tasks}
     print(f"\nScripted experts, {args.episodes} seeded episodes per task (seeds {args.seed}..)")
     print(
-        f"{'task':<14} {'success':>8} {'ever':>6} {'viol/ep':>8} {'eps w/ viol':>12} {'steps/s':>8}  failed seeds"
+        f"{'task':<18} {'success':>8} {'ever':>6} {'viol/ep':>8} {'eps w/ viol':>12} {'steps/s':>8}  failed seeds"
     )
     for task, row in table.items():
         print(
-            f"{task:<14} {row['success']:>8.2f} {row['ever_success']:>6.2f} {row['violations_per_episode']:>8.2f}"
+            f"{task:<18} {row['success']:>8.2f} {row['ever_success']:>6.2f} {row['violations_per_episode']:>8.2f}"
             f" {row['episodes_with_violations']:>12.2f} {row['steps_per_s']:>8.0f}  {row['failed_seeds'][:10]}"
         )
     print()

@@ -221,7 +221,9 @@ class InHandReorientExpert(ScriptedExpert):
     """
 
     hover_height = 0.98
-    lift_height = 1.15
+    # just high enough for the swinging bottle to clear the floor (pinch 14.5 cm above its bottom):
+    # it swings upright close to where it is set down, with no long descent to shake it loose
+    lift_height = 1.015
     finish_height = 1.075
     pinch_offset = 0.028  # thumb and index sit at hand x = 0.028: centre them on the neck
     pinch_steps = 6

@@ -24,6 +24,8 @@
       <freejoint name="object"/>
       <geom name="bottle_body" type="cylinder" size="0.035 0.05" mass="0.08" rgba="0.2 0.6 0.85 1"/>
       <geom name="bottle_neck" type="cylinder" size="0.015 0.035" pos="0 0 0.085" mass="0.015" rgba="0.2 0.6 0.85 1"/>
+      <!-- the cap is no wider than the neck, so it slips past the pinching fingertips as the bottle
+           swings upright about them -->
       <geom name="bottle_cap" type="cylinder" size="0.014 0.006" pos="0 0 0.126" mass="0.005" rgba="0.9 0.1 0.1 1"/>
     </body>
   </worldbody>
