@@ -31,85 +31,38 @@ PRESET_FLAGS = (
     "torque_penalty",
 )
 
+_MIN = (1.0, 0.0, 0.0)  # rank by the min of the estimates (TD-MPC / MoDem)
+_MEAN_STD = (0.0, 1.0, -10.0)  # mean - 10 std: pessimism under ensemble disagreement (MoDem-V2)
+
+
+def _preset(
+    sampling: str,
+    agency_transfer: bool,
+    ensemble_size: int,
+    ranking: tuple[float, float, float],
+    use_planner: bool = True,
+    torque_penalty: float = 0.0,
+) -> dict[str, object]:
+    w_min, w_mean, w_std = ranking
+    return dict(
+        sampling=sampling, agency_transfer=agency_transfer, ensemble_size=ensemble_size,
+        value_min_weight=w_min, value_mean_weight=w_mean, value_std_weight=w_std,
+        use_planner=use_planner, torque_penalty=torque_penalty,
+    )  # fmt: skip
+
+
+# One row per line of ALGORITHM.md's method table.
 METHOD_PRESETS: dict[str, dict[str, object]] = {
-    # Original MoDem: 95% N(0, 2^2) prior samples + 5% policy rollouts, MPPI with warm start,
-    # planner from the first online step, one learned pair ranked by the min of its two heads.
-    "modem_v1": dict(
-        sampling="gaussian",
-        agency_transfer=False,
-        ensemble_size=2,
-        value_min_weight=1.0,
-        value_mean_weight=0.0,
-        value_std_weight=0.0,
-        use_planner=True,
-        torque_penalty=0.0,
-    ),
-    # Ablation: policy-centred sampling alone.
-    "centering": dict(
-        sampling="policy",
-        agency_transfer=False,
-        ensemble_size=2,
-        value_min_weight=1.0,
-        value_mean_weight=0.0,
-        value_std_weight=0.0,
-        use_planner=True,
-        torque_penalty=0.0,
-    ),
-    # Ablation: policy-centred sampling + agency transfer.
-    "schedule": dict(
-        sampling="policy",
-        agency_transfer=True,
-        ensemble_size=2,
-        value_min_weight=1.0,
-        value_mean_weight=0.0,
-        value_std_weight=0.0,
-        use_planner=True,
-        torque_penalty=0.0,
-    ),
-    # Ablation: policy-centred sampling + actor-critic ensemble with mean - 10 std.
-    "ensemble": dict(
-        sampling="policy",
-        agency_transfer=False,
-        ensemble_size=6,
-        value_min_weight=0.0,
-        value_mean_weight=1.0,
-        value_std_weight=-10.0,
-        use_planner=True,
-        torque_penalty=0.0,
-    ),
-    # The full method: all three safety ingredients.
-    "modem_v2": dict(
-        sampling="policy",
-        agency_transfer=True,
-        ensemble_size=6,
-        value_min_weight=0.0,
-        value_mean_weight=1.0,
-        value_std_weight=-10.0,
-        use_planner=True,
-        torque_penalty=0.0,
-    ),
-    # Behaviour cloning only: the BC actor acts, no planner.
-    "bc": dict(
-        sampling="policy",
-        agency_transfer=False,
-        ensemble_size=2,
-        value_min_weight=1.0,
-        value_mean_weight=0.0,
-        value_std_weight=0.0,
-        use_planner=False,
-        torque_penalty=0.0,
-    ),
+    # Original MoDem: 95% N(0, 2^2) prior + 5% policy samples, MPPI with warm start, planner from
+    # the first online step, one learned pair ranked by the min of its two heads.
+    "modem_v1": _preset("gaussian", False, 2, _MIN),
+    "centering": _preset("policy", False, 2, _MIN),  # policy-centred sampling alone
+    "schedule": _preset("policy", True, 2, _MIN),  # + agency transfer
+    "ensemble": _preset("policy", False, 6, _MEAN_STD),  # + actor-critic ensemble, mean - 10 std
+    "modem_v2": _preset("policy", True, 6, _MEAN_STD),  # all three safety ingredients
+    "bc": _preset("policy", False, 2, _MIN, use_planner=False),  # the BC actor acts, no planner
     # The paper's appendix baseline: MoDem with a torque penalty in the reward (sweep c).
-    "modem_v1_torque_penalty": dict(
-        sampling="gaussian",
-        agency_transfer=False,
-        ensemble_size=2,
-        value_min_weight=1.0,
-        value_mean_weight=0.0,
-        value_std_weight=0.0,
-        use_planner=True,
-        torque_penalty=0.01,
-    ),
+    "modem_v1_torque_penalty": _preset("gaussian", False, 2, _MIN, torque_penalty=0.01),
 }
 
 SAMPLING_MODES = ("policy", "gaussian")

@@ -4,22 +4,15 @@ from __future__ import annotations
 
 import pytest
 import torch
-from lerobot.configs.types import FeatureType, PolicyFeature
 
 from lerobot_modem.policy import ModemV2Config, ModemV2Policy
+from lerobot_modem.policy.presets import visual_features
 
 IMAGE = 32
 
 
 def features(cameras=("left", "right"), depth=False, state_dim=7, size=IMAGE, action_dim=4):
-    inputs = {}
-    for cam in cameras:
-        inputs[f"observation.images.{cam}"] = PolicyFeature(FeatureType.VISUAL, (3, size, size))
-        if depth:
-            inputs[f"observation.images.{cam}_depth"] = PolicyFeature(FeatureType.VISUAL, (1, size, size))
-    inputs["observation.state"] = PolicyFeature(FeatureType.STATE, (state_dim,))
-    outputs = {"action": PolicyFeature(FeatureType.ACTION, (action_dim,))}
-    return inputs, outputs
+    return visual_features(tuple(cameras), size, depth, state_dim, action_dim)
 
 
 def tiny_config(method: str = "modem_v2", **overrides) -> ModemV2Config:
