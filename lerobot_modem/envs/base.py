@@ -234,7 +234,7 @@ class ModemFrankaEnv(gym.Env):
         if self.render_mode is None:
             return None
         if self._video_renderer is None:
-            self._video_renderer = mujoco.Renderer(self.model, self.render_size, self.render_size)
+            self._video_renderer = self._make_renderer(self.render_size)
         self._video_renderer.update_scene(self.data, camera=self.cameras[0])
         return self._video_renderer.render()
 
@@ -388,7 +388,7 @@ class ModemFrankaEnv(gym.Env):
         if self.obs_type in ("pixels", "pixels_state"):
             t0 = self._clock()
             if self._renderer is None:
-                self._renderer = mujoco.Renderer(self.model, self.image_size, self.image_size)
+                self._renderer = self._make_renderer(self.image_size)
             renderer = self._renderer
             obs["pixels"] = {}
             for cam in self.cameras:
@@ -407,6 +407,17 @@ class ModemFrankaEnv(gym.Env):
         if self.obs_type in ("state", "pixels_state"):
             obs["environment_state"] = self._object_state().astype(np.float32)
         return obs
+
+    def _make_renderer(self, size: int) -> mujoco.Renderer:
+        try:
+            return mujoco.Renderer(self.model, size, size)
+        except mujoco.FatalError as e:
+            raise RuntimeError(
+                "cannot create an offscreen OpenGL context: mujoco reads MUJOCO_GL once, when it is "
+                "first imported, so set MUJOCO_GL=egl (or osmesa) before anything imports mujoco "
+                f"(now {os.environ.get('MUJOCO_GL')!r}, possibly set too late); obs_type='state' "
+                "needs no rendering"
+            ) from e
 
     # Timing hooks for scripts/bench_envs.py; off by default so env steps pay nothing.
     def enable_timing(self, enabled: bool = True) -> None:
