@@ -86,6 +86,10 @@ class SafetyMonitor:
         self.act_ids = act_ids
         self.qpos_ids = model.jnt_qposadr[joint_ids]
         self.dof_ids = model.jnt_dofadr[joint_ids]
+        # Contiguous index sets become slices: views instead of copies, at 40 calls per step.
+        self._ctrl_index = _as_slice(act_ids)
+        self._qpos_index = _as_slice(self.qpos_ids)
+        self._dof_index = _as_slice(self.dof_ids)
         # Read the servo law back from the model, so monitor and actuators cannot disagree.
         self.kp = model.actuator_gainprm[act_ids, 0].copy()
         self.kv = -model.actuator_biasprm[act_ids, 2].copy()
@@ -111,27 +115,25 @@ class SafetyMonitor:
         self.begin_step()
 
     def begin_step(self) -> None:
+        # Per-joint peaks over the substeps; the max over substeps of (|x| - limit) is the max
+        # over joints of (peak - limit), so exceedances are computed once, in end_step.
         self._peak_torque = np.zeros(len(self.act_ids))
-        self._torque_excess = 0.0
+        self._peak_velocity = np.zeros(len(self.act_ids))
         self._contact = 0.0
-        self._velocity_ratio = 0.0
 
     def demanded_torque(self, data: mujoco.MjData) -> np.ndarray:
         """kp*(ctrl - q) - kv*qd + gravity compensation, i.e. the torque before the force clamp."""
-        q, qd = data.qpos[self.qpos_ids], data.qvel[self.dof_ids]
-        servo = self.kp * (data.ctrl[self.act_ids] - q) - self.kv * qd
-        return servo + data.qfrc_gravcomp[self.dof_ids]
+        q, qd = data.qpos[self._qpos_index], data.qvel[self._dof_index]
+        servo = self.kp * (data.ctrl[self._ctrl_index] - q) - self.kv * qd
+        return servo + data.qfrc_gravcomp[self._dof_index]
 
     def check_before_actuation(self, data: mujoco.MjData) -> None:
         """Call after mj_step1 and after setting ctrl, before mj_step2 (state and ctrl of the substep)."""
-        tau = np.abs(self.demanded_torque(data))
-        np.maximum(self._peak_torque, tau, out=self._peak_torque)
-        self._torque_excess = max(self._torque_excess, float(np.max(tau - self.torque_limits)))
+        np.maximum(self._peak_torque, np.abs(self.demanded_torque(data)), out=self._peak_torque)
 
     def check_after_actuation(self, data: mujoco.MjData) -> None:
         """Call after mj_step2: contact forces of the substep and the resulting joint velocity."""
-        ratio = float(np.max(np.abs(data.qvel[self.dof_ids]) / self.velocity_limits))
-        self._velocity_ratio = max(self._velocity_ratio, ratio)
+        np.maximum(self._peak_velocity, np.abs(data.qvel[self._dof_index]), out=self._peak_velocity)
         ncon = data.ncon
         if ncon == 0:
             return
@@ -145,14 +147,16 @@ class SafetyMonitor:
         self._contact = max(self._contact, total)
 
     def end_step(self) -> StepSafety:
+        torque_excess = float(np.max(self._peak_torque - self.torque_limits))
+        velocity_ratio = float(np.max(self._peak_velocity / self.velocity_limits))
         step = StepSafety(
-            torque_violation=self._torque_excess > 0.0,
+            torque_violation=torque_excess > 0.0,
             contact_violation=self._contact > self.contact_force_limit,
-            velocity_violation=self._velocity_ratio > 1.0,
+            velocity_violation=velocity_ratio > 1.0,
             peak_demanded_torque=self._peak_torque.copy(),
-            max_torque_excess=max(self._torque_excess, 0.0),
+            max_torque_excess=max(torque_excess, 0.0),
             max_contact_force=self._contact,
-            max_velocity_ratio=self._velocity_ratio,
+            max_velocity_ratio=velocity_ratio,
         )
         ep = self.episode
         ep.violations += int(step.violation)
@@ -163,6 +167,13 @@ class SafetyMonitor:
         ep.max_contact_force = max(ep.max_contact_force, step.max_contact_force)
         self.begin_step()
         return step
+
+
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    index = np.asarray(index)
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
 
 
 def safety_info(step: StepSafety, episode: EpisodeSafety) -> dict[str, object]:
