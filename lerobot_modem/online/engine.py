@@ -41,7 +41,7 @@ from lerobot_modem.online.demos import (
 )
 from lerobot_modem.online.replay import Episode, EpisodeReplay
 from lerobot_modem.policy import ModemV2Config, ModemV2Policy, make_modem_v2_pre_post_processors
-from lerobot_modem.policy.modeling_modem_v2 import PER_WEIGHTS
+from lerobot_modem.policy.modeling_modem_v2 import BC_LATENTS, PER_WEIGHTS
 from lerobot_modem.policy.schedules import demo_fraction
 
 log = logging.getLogger(__name__)
@@ -93,6 +93,23 @@ def sample_mixed(
         start += n
     merged = {k: np.concatenate([a[k] for a in arrays]) for k in arrays[0]}
     return merged, parts, np.concatenate(weights), n_demo
+
+
+def fill_bc_latents(
+    policy: ModemV2Policy, pre, replay: EpisodeReplay, start: int, stop: int, chunk: int = 256
+) -> None:
+    """Cache the frozen BC encoder's latent of every observation row in [start, stop)."""
+    for first in range(start, stop, chunk):
+        rows = np.arange(first, min(first + chunk, stop))
+        stack = replay.frame_stack_rows(rows)
+        arrays = {f"image:{k}": np.asarray(v[stack]) for k, v in replay.images.items()}
+        arrays.update(
+            state=np.asarray(replay.state[stack]),
+            action=np.zeros((len(rows), 1, replay.action.shape[1]), np.float32),
+        )
+        arrays["reward"] = np.zeros((len(rows), 1), np.float32)
+        batch = pre(replay_batch(arrays, replay.image_keys))
+        replay.bc_latent[rows] = policy.bc_latents(batch).float().cpu().numpy()
 
 
 def policy_observation(obs: dict, preprocessor) -> dict[str, torch.Tensor]:
@@ -265,6 +282,10 @@ def train(cfg: OnlineConfig) -> dict:
         raise FileExistsError(
             f"output_dir {out} exists; pass --resume=true to continue that run, or a new folder"
         )
+    if cfg.resume and not cfg.replay.on_disk:
+        raise ValueError(
+            "resume: needs --replay.on_disk=true (an in-memory replay does not survive the stop)"
+        )
     if cfg.resume and not last.exists():
         raise FileNotFoundError(f"resume: no checkpoint under {out / 'checkpoints'}")
     out.mkdir(parents=True, exist_ok=True)
@@ -338,7 +359,11 @@ def train(cfg: OnlineConfig) -> dict:
     shapes = {k: demo_episodes[0].images[k].shape[1:] for k in image_keys}
     state_dim, action_dim = demo_episodes[0].state.shape[1], demo_episodes[0].action.shape[1]
     replay_args = dict(
-        horizon=horizon, frame_stack=frames, alpha=cfg.replay.per_alpha, beta=cfg.replay.per_beta
+        horizon=horizon,
+        frame_stack=frames,
+        alpha=cfg.replay.per_alpha,
+        beta=cfg.replay.per_beta,
+        latent_dim=policy.config.latent_dim,
     )
     demos = EpisodeReplay(shapes, state_dim, action_dim, sum(map(len, demo_episodes)), **replay_args)
     for episode in demo_episodes:
@@ -385,6 +410,8 @@ def train(cfg: OnlineConfig) -> dict:
         arrays, parts, weights, n_demo = sample_mixed(demos, online, cfg.batch_size, fraction, rng)
         batch = pre(replay_batch(arrays, image_keys))
         batch[PER_WEIGHTS] = torch.from_numpy(weights)
+        if policy.objective == "world_model":
+            batch[BC_LATENTS] = torch.from_numpy(arrays["bc_latent"])
         policy.train()
         loss, info = policy.forward(batch)
         optimizer.zero_grad(set_to_none=True)
@@ -421,6 +448,7 @@ def train(cfg: OnlineConfig) -> dict:
         saved = json.loads((last / "training_state" / "run_state.json").read_text())
         state = RunState(**saved)
         online.load_state_dict(dict(np.load(last / "training_state" / "replay_online.npz")))
+        fill_bc_latents(policy, pre, demos, 0, len(demos))
         demos.load_state_dict(dict(np.load(last / "training_state" / "replay_demos.npz")))
         optimizer = make_optimizer("online" if state.env_step >= pcfg.seed_steps else "initial_fit")
         optimizer.load_state_dict(torch.load(last / "training_state" / "optimizer.pt", weights_only=False))
@@ -445,6 +473,7 @@ def train(cfg: OnlineConfig) -> dict:
             )
             for episode in extra:
                 online.add_episode(episode)
+                fill_bc_latents(policy, pre, online, len(online) - len(episode), len(online))
                 state.env_step += len(episode)
                 state.episodes += 1
             state.dataset_episodes = on_disk
@@ -457,6 +486,7 @@ def train(cfg: OnlineConfig) -> dict:
                 info = update(optimizer, 1.0)
             log.info("BC done: loss %.4f after %d steps", info["bc_loss"] if bc_steps else math.nan, bc_steps)
         policy.initialize_learned_from_bc()
+        fill_bc_latents(policy, pre, demos, 0, len(demos))
         state.phase = "seeding"
         optimizer = make_optimizer("initial_fit")
         record_eval()
@@ -493,6 +523,7 @@ def train(cfg: OnlineConfig) -> dict:
             obs = next_obs
         length = len(rows["action"])
         if length > horizon:
+            first_row = len(online)
             online.add_episode(
                 Episode(
                     images={k: np.stack(rows[k]) for k in image_keys},
@@ -501,6 +532,7 @@ def train(cfg: OnlineConfig) -> dict:
                     reward=np.asarray(rows["reward"], dtype=np.float32),
                 )
             )
+            fill_bc_latents(policy, pre, online, first_row, len(online))
         state.dataset_episodes = writer.write_episode(frames)
         if sync is not None:
             sync.episode_written(state.dataset_episodes)

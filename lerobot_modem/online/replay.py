@@ -52,6 +52,7 @@ class EpisodeReplay:
         directory: str | Path | None = None,
         alpha: float = 0.6,
         beta: float = 0.4,
+        latent_dim: int | None = None,
     ) -> None:
         if capacity <= 0:
             raise ValueError(f"capacity: expected > 0 steps, got {capacity}")
@@ -66,6 +67,11 @@ class EpisodeReplay:
         self.state = self._array("state", (capacity, state_dim), np.float32)
         self.action = self._array("action", (capacity, action_dim), np.float32)
         self.reward = self._array("reward", (capacity,), np.float32)
+        # Latents of the frozen BC encoder per row (MoDem-V2's BC critic trains on them): stored
+        # once when a row enters the replay instead of re-encoding every window at every update.
+        self.bc_latent = (
+            None if latent_dim is None else self._array("bc_latent", (capacity, latent_dim), np.float32)
+        )
         self.episode_start = np.zeros(capacity, dtype=np.int64)  # first row of each row's episode
         self.priority = np.zeros(capacity, dtype=np.float64)  # 0 = not a valid window start
         self.size = 0
@@ -148,7 +154,14 @@ class EpisodeReplay:
         out["action"] = np.asarray(self.action[act_rows])
         out["reward"] = np.asarray(self.reward[act_rows])
         out["obs_rows"] = obs_rows
+        if self.bc_latent is not None:
+            out["bc_latent"] = np.asarray(self.bc_latent[starts[:, None] + np.arange(h + 1)[None]])
         return out
+
+    def frame_stack_rows(self, rows: np.ndarray) -> np.ndarray:
+        """The frame-stack rows of observation rows `rows` (clamped to their episode start)."""
+        stack = rows[:, None] + np.arange(-(self.frame_stack - 1), 1)[None]
+        return np.maximum(stack, self.episode_start[rows][:, None])
 
     def update_priorities(self, starts: np.ndarray, priorities: np.ndarray) -> None:
         priorities = np.asarray(priorities, dtype=np.float64).reshape(-1)
@@ -160,7 +173,8 @@ class EpisodeReplay:
 
     # ------------------------------------------------------------------ checkpoints
     def flush(self) -> None:
-        for arr in (*self.images.values(), self.state, self.action, self.reward):
+        arrays = (*self.images.values(), self.state, self.action, self.reward, self.bc_latent)
+        for arr in arrays:
             if isinstance(arr, np.memmap):
                 arr.flush()
 

@@ -29,8 +29,11 @@ from lerobot_modem.policy.planner import PlanInfo, PlannerState, PlanSettings, p
 from lerobot_modem.policy.schedules import agency_alpha, planning_horizon
 from lerobot_modem.policy.world_model import WorldModel
 
-# Optional batch key the online engine sets after preprocessing: PER importance weights (B,).
+# Optional batch keys the online engine sets after preprocessing: PER importance weights (B,),
+# and the frozen BC encoder's latents of the window's observations (B, H+1, latent), cached per
+# replay row (the BC encoder never changes after BC, so they need not be recomputed).
 PER_WEIGHTS = "modem_v2.per_weights"
+BC_LATENTS = "modem_v2.bc_latents"
 
 _DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 
@@ -154,11 +157,27 @@ class ModemV2Policy(PreTrainedPolicy):
                 # Window index cfg.frame_stack - 1 + t + 1 is the observation after action t.
                 valid = valid & ~obs_pad[:, cfg.frame_stack : cfg.frame_stack + horizon]
         seq = Sequence(images, state, action.transpose(0, 1), reward.transpose(0, 1), valid.transpose(0, 1))
+        bc_latents = batch.get(BC_LATENTS)
+        if bc_latents is not None:
+            bc_latents = bc_latents.transpose(0, 1)
         loss, info = world_model_loss(
-            self.model, self.model_target, seq, batch.get(PER_WEIGHTS), self.train_encoder, self.train_actors
+            self.model,
+            self.model_target,
+            seq,
+            batch.get(PER_WEIGHTS),
+            self.train_encoder,
+            self.train_actors,
+            bc_latents=bc_latents,
         )
         self._last_priority = info.pop("priority")
         return loss, {k: v.item() for k, v in info.items()}
+
+    @torch.no_grad()
+    def bc_latents(self, batch: dict[str, Tensor]) -> Tensor:
+        """z_bc of the last frame stack of each window (B, T >= frame_stack, ...) -> (B, latent),
+        unaugmented (what the engine caches per replay row)."""
+        t = batch[OBS_STATE].shape[1] - self.config.frame_stack
+        return self.model.encode(self._stack_window(batch, t), self._state(batch, t), which="bc")
 
     @property
     def last_priorities(self) -> Tensor:

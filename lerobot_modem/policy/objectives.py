@@ -95,15 +95,19 @@ def world_model_loss(
     weights: Tensor | None,
     train_encoder: bool,
     train_actors: bool,
+    bc_latents: Tensor | None = None,
 ) -> tuple[Tensor, dict[str, Tensor]]:
     """The MoDem-V2 model objective (+ actor losses). Returns (loss, info with per-sample
-    'priority' for PER)."""
+    'priority' for PER). `bc_latents` (H+1, B, L): the frozen BC encoder's latents of the
+    window, when cached by the caller (else computed here, from the augmented frames)."""
     cfg = model.cfg
     k, horizon, b = cfg.ensemble_size, seq.action.shape[0], seq.action.shape[1]
     flat_images = _flat(seq.images)
     flat_state = seq.state.reshape(-1, seq.state.shape[-1])
     with torch.no_grad():
-        z_bc = model.encode(flat_images, flat_state, which="bc").reshape(horizon + 1, b, -1)
+        if bc_latents is None:
+            bc_latents = model.encode(flat_images, flat_state, which="bc").reshape(horizon + 1, b, -1)
+        z_bc = bc_latents
         next_z = target.encode(
             {c: v[b:] for c, v in flat_images.items()}, flat_state[b:], which="learned"
         ).reshape(horizon, b, -1)

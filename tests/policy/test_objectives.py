@@ -146,3 +146,21 @@ def test_ema_update_every_second_step():
     policy.update()
     expected = before + 0.01 * (policy.model.reward[0].weight - before)
     assert torch.allclose(policy.model_target.reward[0].weight, expected)
+
+
+def test_cached_bc_latents_give_the_same_loss():
+    from lerobot_modem.policy.modeling_modem_v2 import BC_LATENTS
+
+    policy = make()
+    policy.set_phase("online")
+    policy.eval()  # no augmentation: the cache holds unaugmented latents
+    batch = training_batch(policy.config)
+    h = policy.config.horizon
+    z = [policy.model.encode(policy._stack_window(batch, t), policy._state(batch, t), "bc") for t in range(h + 1)]
+    window = {k: v[:, -policy.config.frame_stack :] for k, v in batch.items() if k.startswith("observation")}
+    assert torch.allclose(policy.bc_latents(window), z[-1])
+    torch.manual_seed(0)
+    direct, _ = policy.forward(dict(batch))
+    torch.manual_seed(0)
+    cached, _ = policy.forward({**batch, BC_LATENTS: torch.stack(z, 1).detach()})
+    assert torch.allclose(direct, cached)
