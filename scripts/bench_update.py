@@ -3,7 +3,9 @@
 One update = world-model forward over H=5 subtrajectories (+ actor losses), backward, grad-norm
 clip, Adam step and the EMA `update()`, at batch 256, for 64 px and 224 px images. Setup shared
 by all three (TD-MPC takes a single camera): one RGB camera, 23-D proprioception, 6-D action.
-Ours stacks 2 frames (the paper's default). Ends with key=value lines.
+Ours stacks 2 frames (the paper's default) and gets the frozen BC encoder's latents from the
+replay cache, as the online engine feeds it (the BC encoder never changes after BC, so its
+latents are computed once per stored frame, not at every update). Ends with key=value lines.
 
     python scripts/bench_update.py                 # full run (several minutes at 224 px)
     python scripts/bench_update.py --sizes 64      # one size
@@ -23,6 +25,7 @@ from lerobot.policies.tdmpc.configuration_tdmpc import TDMPCConfig  # noqa: E402
 from lerobot.policies.tdmpc.modeling_tdmpc import TDMPCPolicy  # noqa: E402
 
 from lerobot_modem.policy import ModemV2Config, ModemV2Policy  # noqa: E402
+from lerobot_modem.policy.modeling_modem_v2 import BC_LATENTS  # noqa: E402
 from lerobot_modem.policy.presets import visual_features  # noqa: E402
 from lerobot_modem.utils.bench import median_ms, print_keys  # noqa: E402
 
@@ -50,6 +53,7 @@ def ours(method: str, size: int, batch: int, smoke: bool):
     data = {k: torch.rand(batch, t_obs, *f.shape) for k, f in inputs.items()}
     data["action"] = torch.rand(batch, HORIZON, ACTION_DIM) * 2 - 1
     data["next.reward"] = (torch.rand(batch, HORIZON) > 0.5).float()
+    data[BC_LATENTS] = torch.randn(batch, HORIZON + 1, cfg.latent_dim)
     return policy, data
 
 
