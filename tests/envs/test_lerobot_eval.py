@@ -1,5 +1,6 @@
 """`lerobot-eval --env.type=modem_<task>` end to end with a small MoDem-V2 checkpoint made here."""
 
+import importlib.metadata
 import json
 import os
 import subprocess
@@ -58,15 +59,18 @@ def small_checkpoint(path: Path, env_type: str) -> None:
     "env_type", ["modem_planar_push", "modem_incline_push", "modem_bin_pick", "modem_in_hand_reorient"]
 )
 def test_lerobot_eval_runs_our_env_type(tmp_path, env_type):
+    # No plugin flags: LeRobot imports the installed `lerobot_policy_modem_v2` distribution, which
+    # imports lerobot_modem and with it the env types, exactly as for a user.
+    try:
+        importlib.metadata.distribution("lerobot_policy_modem_v2")
+    except importlib.metadata.PackageNotFoundError:
+        pytest.skip("lerobot_policy_modem_v2 is not installed (`make install`)")
     ckpt = tmp_path / "checkpoint"
     small_checkpoint(ckpt, env_type)
     out = tmp_path / "eval"
     env = {**os.environ, "PYTHONPATH": str(REPO), "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1"}
     cmd = [
         str(Path(sys.executable).with_name("lerobot-eval")),
-        # until the installed plugin imports lerobot_modem.envs itself, load it explicitly
-        # (importing it imports lerobot_modem, which registers the modem_v2 policy too)
-        "--env.discover_packages_path=lerobot_modem.envs",
         f"--policy.path={ckpt}",
         f"--env.type={env_type}",
         f"--env.image_size={IMAGE}",
