@@ -277,13 +277,13 @@ class InHandReorientExpert(ScriptedExpert):
         elif self.phase == "lift":
             # lift and wait for the bottle to swing upright about the pinch
             target, hand = np.array([*xy, self.lift_height]), HAND_PINCH
-            settled = axis[2] > 0.985 and np.linalg.norm(env.data.qvel[-3:]) < 0.5
+            settled = axis[2] > 0.985 and np.linalg.norm(env.object_angular_velocity) < 0.5
             if ee[2] > self.lift_height - 0.02 and (settled or self._count >= 40):
                 self.phase, self._count = "lower", 0
         elif self.phase == "lower":
-            # bottle bottom = pinch - (neck offset + half body): first down to 4 cm above the floor,
-            # wait for any swing to die out, then creep down and stop 3 mm above the floor, so the
-            # released bottle drops flat onto its base instead of landing tilted
+            # bottle bottom = pinch - (neck offset + half body). From higher up, descend steadily to
+            # 4 cm above the set-down height; wait there until the bottle hangs straight; then creep
+            # down and stop 3 mm above the floor, so the released bottle drops flat onto its base
             set_down = 0.83 + NECK_OFFSET + BOTTOM_OFFSET + self.tip_below_tcp + 0.003
             hand = HAND_PINCH
             if ee[2] > set_down + 0.045:

@@ -43,6 +43,7 @@ class InHandReorientEnv(ModemFrankaEnv):
         super().__init__(**kwargs)
         self._obj_qpos = int(self.model.jnt_qposadr[self.model.joint("object").id])
         self._obj_body = self.model.body("object").id
+        self._obj_dof = int(self.model.jnt_dofadr[self.model.joint("object").id])
         names = self.action_spec.hand_joint_names
         self._mcp = {f: names.index(f"{f}_mcp") for f in ("tf", "ff", "pf")}
 
@@ -64,6 +65,11 @@ class InHandReorientEnv(ModemFrankaEnv):
     def object_axis(self) -> np.ndarray:
         """Unit vector from the bottle's bottom to its cap (world frame)."""
         return self.data.xmat[self._obj_body].reshape(3, 3)[:, 2].copy()
+
+    @property
+    def object_angular_velocity(self) -> np.ndarray:
+        """Bottle angular velocity (rad/s, the free joint's rotational part)."""
+        return self.data.qvel[self._obj_dof + 3 : self._obj_dof + 6].copy()
 
     def _object_state(self) -> np.ndarray:
         d = self.data
