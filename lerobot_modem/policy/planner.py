@@ -115,12 +115,10 @@ def plan(
         use_model = torch.rand(batch, device=device, generator=generator) < settings.alpha
     info = PlanInfo(used_model=use_model)
     new_state = PlannerState(mean=planner_state.mean)
-    z_bc_cache: dict[str, Tensor] = {}
 
     if (~use_model).any():
         rows = ~use_model
         z_bc = model.encode(*_rows(images, state, rows), which="bc")
-        z_bc_cache["rows"], z_bc_cache["z"] = rows, z_bc
         if settings.mode == "actor" or not cfg.use_planner:
             std = 0.0 if settings.deterministic else cfg.actor_std
             action[rows] = model.pi(z_bc[None], slice(0, 1), std, generator)[0].float()
@@ -132,7 +130,8 @@ def plan(
         if cfg.sampling == "policy":
             action[rows] = _policy_branch(model, z, settings, generator, info)
         else:
-            prev = planner_state.mean[rows] if planner_state.mean is not None else None
+            warm = planner_state.mean is not None and planner_state.mean.shape[0] == batch
+            prev = planner_state.mean[rows] if warm else None
             action[rows], mean = _gaussian_branch(model, z, prev, settings, generator, info)
             full = torch.zeros(batch, cfg.horizon, model.action_dim, device=device)
             if planner_state.mean is not None and planner_state.mean.shape == full.shape:
