@@ -26,7 +26,7 @@ from gymnasium import spaces
 from lerobot_modem.control import ActionPipeline, ActionSpaceSpec, EECommand, normalise_command
 from lerobot_modem.control.depth import depth_to_uint8
 from lerobot_modem.control.franka_limits import GRIPPER_FINGER_TRAVEL, READY_JOINT_POSITIONS
-from lerobot_modem.envs.ik import DampedLeastSquaresIK, hand_down_quat, yaw_of_hand
+from lerobot_modem.envs.ik import DampedLeastSquaresIK, canonical_quat, hand_down_quat, yaw_of_hand
 from lerobot_modem.envs.mjcf import load_model
 from lerobot_modem.envs.safety import SafetyMonitor, StepSafety, safety_info
 
@@ -162,6 +162,9 @@ class ModemFrankaEnv(gym.Env):
         self._tcp = m.site("tcp").id
 
         self.home_joint_positions = self._solve_home_posture()
+        spec = self.action_spec
+        mid_yaw = 0.5 * sum(spec.yaw_range) if spec.yaw_range is not None else spec.fixed_yaw
+        self._quat_reference = hand_down_quat(mid_yaw, spec.roll, spec.pitch)
         self.ik = DampedLeastSquaresIK(m, "tcp", ARM_JOINTS, rest_posture=self.home_joint_positions)
         self.pipeline = ActionPipeline(self.action_spec)
         self.monitor = SafetyMonitor(m, ARM_ACTUATORS)
@@ -358,7 +361,7 @@ class ModemFrankaEnv(gym.Env):
     @classmethod
     def agent_pos_dim(cls) -> int:
         """Proprioception size: arm q (7), end-effector q, arm qd (7), end-effector qd, TCP position (3),
-        TCP quaternion w-x-y-z (4). The gripper contributes its opening and opening rate (23-D in all,
+        TCP quaternion w-x-y-z (4, sign chosen to be continuous over the task's yaw range). The gripper contributes its opening and opening rate (23-D in all,
         like the official state); the 10-DoF hand its joint positions and velocities (41-D, also official).
         """
         ee = 1 if cls.end_effector == "gripper" else len(cls.action_spec.hand_joint_names)
@@ -372,6 +375,7 @@ class ModemFrankaEnv(gym.Env):
         d = self.data
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, d.site_xmat[self._tcp])
+        quat = canonical_quat(quat, self._quat_reference)
         return np.concatenate(
             (
                 d.qpos[self._arm_qpos],

@@ -26,6 +26,17 @@ def hand_down_quat(yaw: float, roll: float = math.pi, pitch: float = 0.0) -> np.
     return quat
 
 
+def canonical_quat(quat: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """q or -q (the same rotation), whichever lies on the reference's side.
+
+    With the hand pointing down the quaternion's w is ~0, so MuJoCo's own sign choice flips
+    between q and -q as the yaw changes: a jump in the observation for the same pose. Choosing the
+    side of a reference pose in the middle of the task's yaw range makes it continuous over that
+    range.
+    """
+    return -quat if float(np.dot(quat, reference)) < 0.0 else quat
+
+
 def yaw_of_hand(xmat: np.ndarray) -> float:
     """Flange yaw from the TCP rotation (valid while the hand points roughly down), in [-pi, pi)."""
     xmat = np.asarray(xmat).reshape(3, 3)

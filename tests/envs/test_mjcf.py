@@ -36,3 +36,25 @@ def test_robot_at_home_touches_nothing(task):
 def test_unknown_end_effector():
     with pytest.raises(ValueError, match="end_effector"):
         robot_xml("suction_cup")
+
+
+@pytest.mark.parametrize("task", ["planar_push", "bin_pick", "in_hand_reorient"])
+def test_observed_tcp_quaternion_is_continuous_over_the_yaw_range(task):
+    import mujoco
+    import numpy as np
+
+    from lerobot_modem.control import action_space_for
+    from lerobot_modem.envs.ik import canonical_quat, hand_down_quat
+
+    spec = action_space_for(task)
+    reference = hand_down_quat(0.5 * sum(spec.yaw_range))
+    previous = None
+    for yaw in np.linspace(*spec.yaw_range, 200):
+        # what the env does: MuJoCo's quaternion of the TCP rotation, then the canonical sign
+        mat, quat = np.zeros(9), np.zeros(4)
+        mujoco.mju_quat2Mat(mat, hand_down_quat(yaw))
+        mujoco.mju_mat2Quat(quat, mat)
+        quat = canonical_quat(quat, reference)
+        if previous is not None:
+            assert np.dot(quat, previous) > 0.99  # no sign flip between neighbouring yaws
+        previous = quat
