@@ -15,6 +15,7 @@ reopens the files and drops whatever was appended after the checkpoint.
 
 from __future__ import annotations
 
+import mmap
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -141,7 +142,17 @@ class EpisodeReplay:
         probs = p[starts] / cdf[-1]
         weights = (self.num_valid * probs) ** (-self.beta)
         weights = weights / weights.max()
-        return self.window(starts), starts, weights.astype(np.float32)
+        window = self.window(starts)
+        self._release_frame_pages()
+        return window, starts, weights.astype(np.float32)
+
+    def _release_frame_pages(self) -> None:
+        """Unmap the frame pages a sample touched: they stay in the OS page cache (cheap to read
+        again) but leave this process's RSS, which therefore does not grow with the replay."""
+        for arr in self.images.values():
+            handle = getattr(arr, "_mmap", None)
+            if handle is not None and hasattr(handle, "madvise"):
+                handle.madvise(mmap.MADV_DONTNEED)
 
     def window(self, starts: np.ndarray) -> dict[str, np.ndarray]:
         """The rows of the windows starting at `starts`; frames before an episode start repeat it."""

@@ -47,3 +47,8 @@ def test_bench_update_prints_its_keys():
         "speedup_modem_v1_vs_lerobot",
     ):
         assert f"{stem}_32" in keys and keys[f"{stem}_32"] > 0
+
+
+def test_bench_replay_prints_its_keys(tmp_path):
+    keys = keys_of("bench_replay.py", "--smoke", "--dir", str(tmp_path / "replay"))
+    assert keys["replay_samples_per_s"] > 0 and keys["replay_rss_gb_2000"] > 0
