@@ -3,7 +3,9 @@
 Each task runs with its default cameras (bin pick has two) in `pixels` mode, driven by its scripted
 expert so that contacts are realistic. The split comes from the env's own timers: physics (40
 substeps incl. the safety monitor), render (all cameras), IK, and the rest (action pipeline,
-observation assembly, Python). One process; llvmpipe uses every core unless LP_NUM_THREADS is set.
+observation assembly, Python), all wall-clock ms per step; "cpu ms" is the process CPU time per step
+(all threads), which other jobs on the machine disturb less. One process; llvmpipe uses every core
+unless LP_NUM_THREADS is set.
 Ends with `steps_per_s_<task>_<px>=...` lines. Target: >= 150 steps/s at 96 px with one camera.
 
     python scripts/bench_envs.py                 # 300 steps per (task, size)
@@ -37,7 +39,7 @@ def bench(task: str, size: int, steps: int) -> dict[str, float]:
     env.step(expert.act(env))  # warm-up: creates the renderer
     base.enable_timing()
     done, episode = 0, 0
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     while done < steps:
         _, _, terminated, truncated, _ = env.step(expert.act(env))
         done += 1
@@ -46,12 +48,19 @@ def bench(task: str, size: int, steps: int) -> dict[str, float]:
             expert.reset(episode)
             env.reset(seed=episode)  # resets are timed too: they are part of collecting data
     elapsed = time.perf_counter() - start
+    cpu = time.process_time() - cpu_start
     timings = dict(base.timings)
     env.close()
     ms = {k: 1e3 * v / done for k, v in timings.items()}
     total_ms = 1e3 * elapsed / done
     ms["other"] = max(total_ms - sum(ms.values()), 0.0)
-    return {"steps_per_s": done / elapsed, "cameras": len(base.cameras), "total_ms": total_ms, **ms}
+    return {
+        "steps_per_s": done / elapsed,
+        "cameras": len(base.cameras),
+        "total_ms": total_ms,
+        "cpu_ms": 1e3 * cpu / done,
+        **ms,
+    }
 
 
 def main(argv: list[str] | None = None) -> dict[tuple[str, int], dict]:
@@ -67,11 +76,12 @@ def main(argv: list[str] | None = None) -> dict[tuple[str, int], dict]:
     print(f"\nEnv steps/s with rendering ({args.steps} steps each); ms per step split by cost")
     print(
         f"{'task':<18} {'px':>4} {'cams':>4} {'steps/s':>8} {'physics':>8} {'render':>8} {'ik':>6} {'other':>6}"
+        f" {'cpu ms':>7}"
     )
     for (task, px), r in results.items():
         print(
             f"{task:<18} {px:>4} {r['cameras']:>4} {r['steps_per_s']:>8.0f} {r['physics']:>8.2f}"
-            f" {r['render']:>8.2f} {r['ik']:>6.2f} {r['other']:>6.2f}"
+            f" {r['render']:>8.2f} {r['ik']:>6.2f} {r['other']:>6.2f} {r['cpu_ms']:>7.2f}"
         )
     print()
     for (task, px), r in results.items():
