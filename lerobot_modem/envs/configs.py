@@ -36,7 +36,7 @@ class ModemEnvConfig(EnvConfig):
         image_size: square image side (64/96 for CPU, 224 for paper fidelity).
         depth: also render depth, as `observation.images.<cam>_depth` (1 channel).
         render_size: side of the frames returned by render() (eval videos).
-        episode_length: control steps per episode (TimeLimit).
+        episode_length: control steps per episode (TimeLimit); 0 = the task's (TASKS.md).
         torque_penalty: weight of the -||tau|| reward term (paper appendix baseline); 0 = off.
         fault_on_violation: end the episode at the first safety violation (Franka reflex).
     """
@@ -56,11 +56,18 @@ class ModemEnvConfig(EnvConfig):
 
     def __post_init__(self) -> None:
         env_class = self.env_class
+        expected_task = f"{env_class.task_key}-v0"
         if self.task is None:
-            self.task = f"{env_class.task_key}-v0"
+            self.task = expected_task
+        if self.task != expected_task:
+            raise ValueError(
+                f"task: env type {self.type!r} runs gym task {expected_task!r}, got {self.task!r}"
+            )
         if not self.cameras:
             self.cameras = list(env_class.default_cameras)
-        if self.episode_length <= 0:
+        if self.episode_length < 0:
+            raise ValueError(f"episode_length must be >= 1 (or 0 for the task's), got {self.episode_length}")
+        if self.episode_length == 0:
             self.episode_length = env_class.episode_length
         validate_env_options(
             self.obs_type,

@@ -41,7 +41,14 @@ def test_state_mode_features():
 
 
 @pytest.mark.parametrize(
-    ("kwargs", "field"), [({"cameras": ["front"]}, "cameras"), ({"image_size": 0}, "image_size")]
+    ("kwargs", "field"),
+    [
+        ({"cameras": ["front"]}, "cameras"),
+        ({"image_size": 0}, "image_size"),
+        ({"obs_type": "rgbd"}, "obs_type"),
+        ({"task": "bin_pick-v0"}, "task"),
+        ({"episode_length": -5}, "episode_length"),
+    ],
 )
 def test_bad_config_names_the_field(kwargs, field):
     with pytest.raises(ValueError, match=field):
