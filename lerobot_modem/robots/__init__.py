@@ -1,1 +1,21 @@
-"""robots layer (see PRODUCT.md layout)."""
+"""Real robots as LeRobot `Robot`s (HARDWARE.md): importing this package registers their types.
+
+`--robot.type=modem_franka` (Franka arm + Franka Hand via franky-control) and
+`--robot.type=modem_dmanus` (10-DoF D'Manus hand on a Dynamixel bus).
+"""
+
+from lerobot_modem.robots.dmanus import DMANUS_MOTOR_IDS, ModemDManus, ModemDManusConfig
+from lerobot_modem.robots.franka import PROPRIOCEPTION_NAMES, ModemFranka, ModemFrankaConfig
+from lerobot_modem.robots.safety import FaultRecord, SafetyLog, SafetyStopError
+
+__all__ = [
+    "DMANUS_MOTOR_IDS",
+    "ModemDManus",
+    "ModemDManusConfig",
+    "PROPRIOCEPTION_NAMES",
+    "FaultRecord",
+    "ModemFranka",
+    "ModemFrankaConfig",
+    "SafetyLog",
+    "SafetyStopError",
+]

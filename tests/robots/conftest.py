@@ -1,0 +1,72 @@
+"""Fixtures for the real-robot tests: franka-sim for the whole session, robots built against it."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import pytest
+
+from lerobot_modem.robots import ModemFranka, ModemFrankaConfig
+from tests.robots.franka_sim import FrankaSim
+
+
+@pytest.fixture(scope="session")
+def franka_sim_host(tmp_path_factory):
+    """Start franka-sim on 127.0.0.1 (built on first use), stop it by PID at the end."""
+    sim = FrankaSim(tmp_path_factory.mktemp("franka_sim"))
+    # libfranka's 1 kHz client loop runs in this process; on hardware it gets a real-time kernel,
+    # here at least a higher priority than whatever else loads the machine (root only).
+    raised = _raise_priority()
+    try:
+        yield sim.start()
+    finally:
+        sim.stop()
+        if raised:
+            os.nice(10)
+
+
+def _raise_priority() -> bool:
+    try:
+        os.nice(-10)
+    except PermissionError:
+        return False
+    return True
+
+
+def sim_franka_config(host: str, calibration_dir, **overrides) -> ModemFrankaConfig:
+    """A modem_franka config for franka-sim.
+
+    franka-sim reports link7 as its EE (10.7 cm above the flange, no hand mount rotation), so the
+    TCP is 0.107 + 0.1034 m further along z and turned by the Franka Hand's -45 deg; the base is
+    placed so that the home TCP lies inside the bin-pick workspace.
+    """
+    fields = dict(
+        task="bin_pick",
+        robot_ip=host,
+        realtime="ignore",
+        ee_to_tcp_translation=[0.0, 0.0, 0.2104],
+        ee_to_tcp_yaw=-math.pi / 4,
+        base_position=[0.2, 0.0, 0.55],
+        home_on_connect=True,
+        calibration_dir=calibration_dir,
+        id="sim",
+    )
+    fields.update(overrides)
+    return ModemFrankaConfig(**fields)
+
+
+@pytest.fixture(scope="module")
+def franka(franka_sim_host, tmp_path_factory):
+    robot = ModemFranka(sim_franka_config(franka_sim_host, tmp_path_factory.mktemp("calibration")))
+    robot.connect()
+    yield robot
+    if robot.is_connected:
+        robot.disconnect()
+
+
+@pytest.fixture
+def homed_franka(franka):
+    """The module's robot back at home (franka-sim's pose persists across tests and connections)."""
+    franka.home()
+    yield franka

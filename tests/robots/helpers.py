@@ -1,0 +1,51 @@
+"""Helpers for the modem_franka tests against franka-sim: normalised targets, TCP readout, 12.5 Hz loop."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from lerobot_modem.control import action_space_for, wrap_angle
+from lerobot_modem.robots import ModemFranka
+
+SPEC = action_space_for("bin_pick")
+PERIOD = 0.08  # 12.5 Hz
+
+# franka-sim checks the FCI limits on finite differences of the commanded signal in real time; on
+# a loaded 2-core machine a late cycle now and then reads as a jerk spike just above the limit and
+# trips a reflex. The robot counts and recovers those like any fault, so a test of normal operation
+# allows this many recovered faults; a systematic fault (every step) exhausts the recovery budget
+# and raises SafetyStopError, which fails the test.
+JITTER_FAULTS = 2
+
+
+def normalised(position, yaw: float, gripper: float = -1.0) -> dict[str, float]:
+    low, high = np.asarray(SPEC.position_low), np.asarray(SPEC.position_high)
+    xyz = 2.0 * (np.asarray(position) - low) / (high - low) - 1.0
+    values = [*xyz, math.cos(yaw), math.sin(yaw), gripper]
+    return dict(zip(SPEC.names, values, strict=True))
+
+
+def tcp(obs: dict) -> tuple[np.ndarray, np.ndarray]:
+    position = np.array([obs["tcp.x"], obs["tcp.y"], obs["tcp.z"]])
+    quat = np.array([obs["tcp.qw"], obs["tcp.qx"], obs["tcp.qy"], obs["tcp.qz"]])
+    return position, quat
+
+
+def yaw_of(quat_wxyz: np.ndarray) -> float:
+    w, x, y, z = quat_wxyz  # hand pointing down: R = Rz(yaw - pi/4) Rx(pi)
+    r00, r10 = 1 - 2 * (y * y + z * z), 2 * (x * y + w * z)
+    return wrap_angle(math.atan2(r10, r00) + math.pi / 4)
+
+
+def run_at_12hz(robot: ModemFranka, actions) -> list[dict]:
+    """One observation + one action per 80 ms tick, as lerobot-record and the online loop do."""
+    observations, next_tick = [], time.perf_counter()
+    for action in actions:
+        observations.append(robot.get_observation())
+        robot.send_action(action)
+        next_tick += PERIOD
+        time.sleep(max(0.0, next_tick - time.perf_counter()))
+    return observations

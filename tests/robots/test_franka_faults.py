@@ -1,0 +1,153 @@
+"""modem_franka against franka-sim with robots of their own: reflexes, recovery budget, workspace
+clip, disconnect, realtime mode, cameras.
+
+Each test connects its own robot; this module runs after test_franka_sim.py has released its
+connection (franka-sim serves one client at a time).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import franky
+import numpy as np
+import pytest
+
+from lerobot_modem.control import action_space_for
+from lerobot_modem.robots import ModemFranka, SafetyStopError
+from tests.robots.conftest import sim_franka_config
+from tests.robots.helpers import JITTER_FAULTS, PERIOD, normalised, run_at_12hz, tcp
+
+
+def test_provoked_reflex_is_counted_and_recovered(franka_sim_host, tmp_path):
+    """Fast dynamics make franka-sim's strict limits trip a reflex, as a real Franka would."""
+    robot = ModemFranka(
+        sim_franka_config(
+            franka_sim_host,
+            tmp_path,
+            max_consecutive_recoveries=50,
+        )
+    )
+    robot.connect()  # homes at the default, gentle dynamics
+    try:
+        robot.set_dynamics(0.8)
+        home, _ = tcp(robot.get_observation())
+        far = normalised(home + [0.06, -0.06, -0.06], math.pi / 4)
+        for _ in range(15):
+            robot.get_observation()
+            robot.send_action(far)
+            time.sleep(PERIOD)
+            if robot.safety_violations:
+                break
+        assert robot.safety_violations >= 1
+        fault = robot.safety.faults[0]
+        assert fault.kind == "reflex" and fault.recovered and "reflex" in fault.detail
+        assert robot.safety.recoveries == robot.safety_violations
+        # recovered: at gentle dynamics the same robot tracks again without new faults
+        robot.set_dynamics(0.1)
+        robot.wait_until_still()  # a reflex of the last fast motion is recovered (and counted) here
+        assert not robot.in_reflex
+        before = robot.safety_violations
+        here, _ = tcp(robot.get_observation())
+        run_at_12hz(robot, [normalised(here + [0.0, 0.0, -0.03], math.pi / 4)] * 15)
+        later = robot.safety.since(before)  # at most a rare timing-jitter reflex (test_franka_sim.py)
+        assert len(later) <= JITTER_FAULTS and all(f.recovered for f in later)
+        assert tcp(robot.get_observation())[0][2] < here[2] - 0.01
+    finally:
+        robot.disconnect()
+
+
+def test_recovery_budget_exhausted_raises(franka_sim_host, tmp_path):
+    robot = ModemFranka(
+        sim_franka_config(
+            franka_sim_host,
+            tmp_path,
+            max_consecutive_recoveries=0,
+        )
+    )
+    robot.connect()
+    try:
+        robot.set_dynamics(0.8)
+        home, _ = tcp(robot.get_observation())
+        with pytest.raises(SafetyStopError, match="needs a person"):
+            for _ in range(30):
+                robot.get_observation()
+                robot.send_action(normalised(home + [0.06, 0.06, -0.06], math.pi / 4))
+                time.sleep(PERIOD)
+        assert robot.safety_violations == 1 and not robot.safety.faults[0].recovered
+    finally:
+        robot.disconnect()
+        probe = franky.Robot(franka_sim_host, realtime_config=franky.RealtimeConfig.Ignore)
+        probe.recover_from_errors()
+
+
+def test_disconnect_stops_motion(franka_sim_host, tmp_path):
+    robot = ModemFranka(sim_franka_config(franka_sim_host, tmp_path))
+    robot.connect()
+    target = np.array([0.65, 0.2, 1.2])
+    for _ in range(5):
+        robot.send_action(normalised(target, 0.8))
+        time.sleep(PERIOD)
+    robot.disconnect()  # mid-motion
+    assert not robot.is_connected
+    probe = franky.Robot(franka_sim_host, realtime_config=franky.RealtimeConfig.Ignore)
+    time.sleep(0.3)
+    first = np.array(probe.state.q)
+    time.sleep(0.5)
+    assert np.abs(np.array(probe.state.q) - first).max() < 1e-3  # at rest
+    stopped_at = robot.frames.tcp_world(probe.state.O_T_EE.matrix)[:3, 3]
+    assert np.linalg.norm(stopped_at - target) > 0.05  # stopped on the way, not at the target
+
+
+def test_missing_camera_fails_with_what_to_check(franka_sim_host, tmp_path):
+    from lerobot.cameras.opencv import OpenCVCameraConfig
+
+    camera = OpenCVCameraConfig(index_or_path="/dev/modem-no-such-camera", fps=30, width=64, height=48)
+    robot = ModemFranka(
+        sim_franka_config(franka_sim_host, tmp_path, home_on_connect=False, cameras={"top": camera})
+    )
+    with pytest.raises(ConnectionError, match=r"camera 'top' \(type opencv.*lerobot-find-cameras"):
+        robot.connect()
+    assert not robot.is_connected
+
+
+def test_strict_realtime_without_rt_kernel_explains(franka_sim_host, tmp_path):
+    robot = ModemFranka(sim_franka_config(franka_sim_host, tmp_path, realtime="enforce"))
+    with pytest.raises(RuntimeError, match="real-time kernel.*PREEMPT_RT.*realtime=ignore"):
+        robot.connect()
+    assert not robot.is_connected
+
+
+def test_workspace_clip(franka_sim_host, tmp_path):
+    """Planar push's box tops out at z = 0.965; the home TCP (z = 1.037 here) is above it. A target
+    far above the box is clipped to its top face, so the arm goes down to the face, not up."""
+    spec = action_space_for("planar_push")
+    robot = ModemFranka(sim_franka_config(franka_sim_host, tmp_path, task="planar_push"))
+    robot.connect()
+    try:
+        home, _ = tcp(robot.get_observation())
+        assert home[2] > spec.position_high[2] + 0.05
+        low, high = np.asarray(spec.position_low), np.asarray(spec.position_high)
+        xy = 2.0 * (home[:2] - low[:2]) / (high[:2] - low[:2]) - 1.0
+        outside = {
+            "x": xy[0],
+            "y": xy[1],
+            "z": 25.0,
+            "yaw_cos": math.cos(math.pi / 4),
+            "yaw_sin": math.sin(math.pi / 4),
+        }
+        for _ in range(40):
+            robot.get_observation()
+            sent = robot.send_action(outside)
+            assert sent["z"] <= 1.0
+            assert np.all(robot.last_command.position >= low - 1e-9)
+            assert np.all(robot.last_command.position <= high + 1e-9)
+            time.sleep(PERIOD)
+        robot.wait_until_still()
+        position, _ = tcp(robot.get_observation())
+        assert position[2] == pytest.approx(high[2], abs=3e-3)
+        faults = robot.safety.faults
+        assert len(faults) <= JITTER_FAULTS and all(f.recovered for f in faults)
+    finally:
+        robot.disconnect()
