@@ -78,7 +78,7 @@ class PlanarPushExpert(ScriptedExpert):
         along = -float(rel @ direction)
         yaw = 0.78
         # Near the goal the block-goal direction swings with small offsets: keep pushing there.
-        if self.phase == "push" and distance > 0.06 and (lateral > 0.03 or along < 0.02):
+        if self.phase == "push" and distance > 0.09 and (lateral > 0.03 or along < 0.02):
             self.phase = "approach"
         if distance < self.done_distance:
             self.phase = "done"
