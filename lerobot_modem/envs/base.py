@@ -213,7 +213,12 @@ class ModemFrankaEnv(gym.Env):
         self.monitor.reset()
         self._elapsed_steps = 0
         self._command = self.pipeline.previous
-        info = {"is_success": self._is_solved(), **safety_info(StepSafety.none(), self.monitor.episode)}
+        # the same keys as step()'s info, so vector envs and recorders see one schema
+        info = {
+            "is_success": self._is_solved(),
+            "ik_position_error": 0.0,
+            **safety_info(StepSafety.none(), self.monitor.episode),
+        }
         return self._observation(), info
 
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:

@@ -147,3 +147,9 @@ def test_expert_is_deterministic_given_seed(state_env):
     (actions_a, qpos_a), (actions_b, qpos_b) = rollout(), rollout()
     np.testing.assert_array_equal(actions_a, actions_b)
     np.testing.assert_array_equal(qpos_a, qpos_b)
+
+
+def test_reset_and_step_info_share_one_schema(state_env):
+    _, reset_info = state_env.reset(seed=0)
+    _, _, _, _, step_info = state_env.step(state_env.normalise(state_env.ee_position, 0.78))
+    assert set(reset_info) == set(step_info)
