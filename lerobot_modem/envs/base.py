@@ -88,6 +88,9 @@ class ModemFrankaEnv(gym.Env):
             real Franka reflex would stop the robot.
         joint_step_limits: per-step joint target clip (rad/step, 7 values); default: the task's.
         action_spec: replaces the task's action space (e.g. a wider workspace for safety tests).
+        orientation_noise_std: std (rad) of Gaussian noise added to the fixed roll and pitch at every
+            step, unseen by the agent; the official BinPick adds ~0.31 rad, BinReorient ~0.16 rad
+            (one-sided there). 0 = off.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": CONTROL_HZ}
@@ -118,7 +121,12 @@ class ModemFrankaEnv(gym.Env):
         fault_on_violation: bool = False,
         joint_step_limits: tuple[float, ...] | list[float] | None = None,
         action_spec: ActionSpaceSpec | None = None,
+        orientation_noise_std: float = 0.0,
     ) -> None:
+        if not math.isfinite(orientation_noise_std) or orientation_noise_std < 0:
+            raise ValueError(
+                f"orientation_noise_std must be a finite value >= 0, got {orientation_noise_std}"
+            )
         if action_spec is not None:
             if action_spec.dim != type(self).action_spec.dim:
                 raise ValueError(
@@ -136,6 +144,7 @@ class ModemFrankaEnv(gym.Env):
         self.render_mode, self.render_size = render_mode, int(render_size)
         self.torque_penalty, self.fault_on_violation = float(torque_penalty), bool(fault_on_violation)
         self.joint_step_limits = np.asarray(steps, dtype=np.float64)
+        self.orientation_noise_std = float(orientation_noise_std)
         self.task = self.task_key  # LeRobot's async vector envs need both string attributes
 
         self.model = load_model(self.xml_file, self.end_effector)
@@ -307,7 +316,11 @@ class ModemFrankaEnv(gym.Env):
 
     def _joint_targets_for(self, command: EECommand) -> np.ndarray:
         t0 = self._clock()
-        quat = hand_down_quat(command.yaw, self.action_spec.roll, self.action_spec.pitch)
+        roll, pitch = self.action_spec.roll, self.action_spec.pitch
+        if self.orientation_noise_std > 0.0:
+            # hidden roll/pitch noise, as the official BinPick/BinReorient add to every action
+            roll, pitch = np.array([roll, pitch]) + self.np_random.normal(0.0, self.orientation_noise_std, 2)
+        quat = hand_down_quat(command.yaw, roll, pitch)
         q_ik = self.ik.solve(self._joint_target, command.position, quat)
         q_now = self.data.qpos[self._arm_qpos]
         # Per-step joint clip around the measured joints (official vel_limits['jnt']).

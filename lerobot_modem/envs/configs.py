@@ -39,6 +39,8 @@ class ModemEnvConfig(EnvConfig):
         episode_length: control steps per episode (TimeLimit); 0 = the task's (TASKS.md).
         torque_penalty: weight of the -||tau|| reward term (paper appendix baseline); 0 = off.
         fault_on_violation: end the episode at the first safety violation (Franka reflex).
+        orientation_noise_std: hidden roll/pitch noise per step (rad), as the official pick and
+            reorient envs add; 0 = off.
     """
 
     env_class: ClassVar[type[ModemFrankaEnv]]
@@ -53,6 +55,7 @@ class ModemEnvConfig(EnvConfig):
     episode_length: int = 0
     torque_penalty: float = 0.0
     fault_on_violation: bool = False
+    orientation_noise_std: float = 0.0
 
     def __post_init__(self) -> None:
         env_class = self.env_class
@@ -121,6 +124,7 @@ class ModemEnvConfig(EnvConfig):
             "render_size": self.render_size,
             "torque_penalty": self.torque_penalty,
             "fault_on_violation": self.fault_on_violation,
+            "orientation_noise_std": self.orientation_noise_std,
             "max_episode_steps": self.episode_length,
         }
 

@@ -95,3 +95,25 @@ def test_in_hand_reorient_expert_seeded_sample():
     assert sum(r["success"] for r in results) >= 4
     assert all(r["violations"] == 0 for r in results)
     env.close()
+
+
+def test_hidden_orientation_noise_tilts_the_hand_reproducibly():
+    def tilt_after(noise, seed=0, steps=5):
+        env = gym.make("lerobot_modem/bin_pick-v0", obs_type="state", orientation_noise_std=noise)
+        env.reset(seed=seed)
+        base = env.unwrapped
+        hold = base.normalise(base.ee_position, base.ee_yaw, gripper=0.0)
+        tilts = []
+        for _ in range(steps):
+            env.step(hold)
+            hand_z = base.data.site_xmat[base.model.site("tcp").id].reshape(3, 3)[:, 2]
+            tilts.append(float(np.degrees(np.arccos(-hand_z[2]))))
+        env.close()
+        return tilts
+
+    assert max(tilt_after(0.0)) < 0.5
+    noisy = tilt_after(0.2)
+    assert max(noisy) > 2.0
+    assert noisy == tilt_after(0.2)  # deterministic given the seed
+    with pytest.raises(ValueError, match="orientation_noise_std"):
+        gym.make("lerobot_modem/bin_pick-v0", obs_type="state", orientation_noise_std=-1.0)
