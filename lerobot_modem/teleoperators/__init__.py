@@ -1,1 +1,9 @@
-"""teleoperators layer (see PRODUCT.md layout)."""
+"""Teleoperators (HARDWARE.md): importing this package registers `--teleop.type=modem_scripted_expert`."""
+
+from lerobot_modem.teleoperators.scripted_expert import (
+    ModemScriptedExpert,
+    ModemScriptedExpertConfig,
+    RobotTaskView,
+)
+
+__all__ = ["ModemScriptedExpert", "ModemScriptedExpertConfig", "RobotTaskView"]

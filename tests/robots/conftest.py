@@ -3,35 +3,11 @@
 from __future__ import annotations
 
 import math
-import os
 
 import pytest
 
 from lerobot_modem.robots import ModemFranka, ModemFrankaConfig
-from tests.robots.franka_sim import FrankaSim
-
-
-@pytest.fixture(scope="session")
-def franka_sim_host(tmp_path_factory):
-    """Start franka-sim on 127.0.0.1 (built on first use), stop it by PID at the end."""
-    sim = FrankaSim(tmp_path_factory.mktemp("franka_sim"))
-    # libfranka's 1 kHz client loop runs in this process; on hardware it gets a real-time kernel,
-    # here at least a higher priority than whatever else loads the machine (root only).
-    raised = _raise_priority()
-    try:
-        yield sim.start()
-    finally:
-        sim.stop()
-        if raised:
-            os.nice(10)
-
-
-def _raise_priority() -> bool:
-    try:
-        os.nice(-10)
-    except PermissionError:
-        return False
-    return True
+from tests.robots.franka_sim import franka_sim_host  # noqa: F401  (session fixture)
 
 
 def sim_franka_config(host: str, calibration_dir, **overrides) -> ModemFrankaConfig:
@@ -57,7 +33,7 @@ def sim_franka_config(host: str, calibration_dir, **overrides) -> ModemFrankaCon
 
 
 @pytest.fixture(scope="module")
-def franka(franka_sim_host, tmp_path_factory):
+def franka(franka_sim_host, tmp_path_factory):  # noqa: F811  (the imported fixture)
     robot = ModemFranka(sim_franka_config(franka_sim_host, tmp_path_factory.mktemp("calibration")))
     robot.connect()
     yield robot

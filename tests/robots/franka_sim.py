@@ -17,6 +17,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[2]
 HOST = "127.0.0.1"
 PORTS = (1337, 1338)
@@ -74,3 +76,40 @@ class FrankaSim:
         except subprocess.TimeoutExpired:
             os.kill(process.pid, signal.SIGKILL)
             process.wait(timeout=10)
+
+
+_shared: dict = {"sim": None, "users": 0}
+
+
+@pytest.fixture(scope="session")
+def franka_sim_host(tmp_path_factory):
+    """franka-sim on 127.0.0.1 for the whole session, stopped by PID at the end.
+
+    Test folders that need it import this fixture into their conftest; pytest then holds one
+    fixture per folder, and the use count makes them share one simulator (the ports are fixed).
+    """
+    if _shared["users"] == 0:
+        sim = FrankaSim(tmp_path_factory.mktemp("franka_sim"))
+        # libfranka's 1 kHz client loop runs in this process; on hardware it gets a real-time
+        # kernel, here at least a higher priority than whatever else loads the machine (root only).
+        _shared["raised_priority"] = _raise_priority()
+        sim.start()
+        _shared["sim"] = sim
+    _shared["users"] += 1
+    try:
+        yield HOST
+    finally:
+        _shared["users"] -= 1
+        if _shared["users"] == 0:
+            _shared["sim"].stop()
+            _shared["sim"] = None
+            if _shared.pop("raised_priority"):
+                os.nice(10)
+
+
+def _raise_priority() -> bool:
+    try:
+        os.nice(-10)
+    except PermissionError:
+        return False
+    return True

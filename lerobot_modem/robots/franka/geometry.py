@@ -94,3 +94,10 @@ class FrameMap:
         """4x4 EE pose in the base frame that puts the TCP at a world position and rotation."""
         tcp_base = homogeneous(rotation, np.asarray(position_world, np.float64) - self.base_position)
         return tcp_base @ self.tcp_to_ee
+
+
+def yaw_of_quat_wxyz(quat_wxyz: np.ndarray) -> float:
+    """Task yaw from a TCP quaternion (w, x, y, z), e.g. from the proprioception."""
+    rotation = np.zeros(9)
+    mujoco.mju_quat2Mat(rotation, np.asarray(quat_wxyz, dtype=np.float64))
+    return yaw_of_tcp(rotation.reshape(3, 3))

@@ -25,6 +25,7 @@ from lerobot.robots.robot import Robot
 from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
 
 from lerobot_modem.control import ActionPipeline, EECommand, action_space_for, normalise_command
+from lerobot_modem.robots import live
 from lerobot_modem.robots.cameras import (
     CameraStalledError,
     camera_features,
@@ -89,6 +90,7 @@ class ModemFranka(Robot):
         self.cameras = make_cameras_from_configs(config.cameras)
         self.safety = SafetyLog()
         self.last_command: EECommand | None = None
+        self.last_observation: dict[str, Any] | None = None
         self._franky = None
         self._arm = None
         self._gripper = None
@@ -188,6 +190,7 @@ class ModemFranka(Robot):
         except BaseException:
             self._release()
             raise
+        live.register(self)
         logger.info("%s connected to %s", self, ip)
 
     def configure(self) -> None:
@@ -236,6 +239,7 @@ class ModemFranka(Robot):
             self._stop_motion()
             self.safety.record("camera", str(error), recovered=False)
             raise
+        self.last_observation = obs
         return obs
 
     def send_action(self, action: dict[str, Any]) -> dict[str, float]:
@@ -392,6 +396,7 @@ class ModemFranka(Robot):
             logger.info("after stopping the Franka: %s", error)
 
     def _release(self) -> None:
+        live.unregister(self)
         self._stop_motion()
         errors: list[str] = []
         if self._gripper_future is not None:
