@@ -16,6 +16,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # mujoco reads it once, at import (as
 import math
 import time
 from abc import abstractmethod
+from fractions import Fraction
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -37,7 +38,27 @@ CAMERAS = ("left", "right", "top", "wrist")
 OBS_TYPES = ("pixels", "state", "pixels_state")
 PHYSICS_TIMESTEP = 0.002
 SUBSTEPS = 40  # 40 x 2 ms = 80 ms = 12.5 Hz, as the official envs
-CONTROL_HZ = 1.0 / (PHYSICS_TIMESTEP * SUBSTEPS)
+
+
+class ControlRate(np.float64):
+    """A rate that is a float everywhere and also a rational for PyAV.
+
+    12.5 Hz is not an integer. LeRobot hands `metadata["render_fps"]` to PyAV for eval videos and
+    recorded datasets, and PyAV needs `.numerator`/`.denominator` (a plain float raises inside
+    lerobot-eval's video thread and the video is silently missing); JSON, numpy and gymnasium's
+    checker need a float. This is both.
+    """
+
+    @property
+    def numerator(self) -> int:
+        return Fraction(float(self)).limit_denominator(1000).numerator
+
+    @property
+    def denominator(self) -> int:
+        return Fraction(float(self)).limit_denominator(1000).denominator
+
+
+CONTROL_HZ = ControlRate(1.0 / (PHYSICS_TIMESTEP * SUBSTEPS))
 # Fingers are driven 1 cm past closed so a grasped object is squeezed rather than just touched.
 FINGER_SQUEEZE = 0.01
 

@@ -46,7 +46,7 @@ class ModemEnvConfig(EnvConfig):
     env_class: ClassVar[type[ModemFrankaEnv]]
 
     task: str | None = None
-    fps: float = CONTROL_HZ
+    fps: float = float(CONTROL_HZ)
     obs_type: str = "pixels"
     cameras: list[str] = field(default_factory=list)
     image_size: int = 64

@@ -87,3 +87,6 @@ def test_lerobot_eval_runs_our_env_type(tmp_path, env_type):
     overall = info["overall"]
     assert overall["n_episodes"] == 2
     assert 0.0 <= overall["pc_success"] <= 100.0
+    # eval videos at the 12.5 Hz control rate (written by a thread that fails silently on a bad fps)
+    videos = list((out / "videos").rglob("*.mp4"))
+    assert videos and all(v.stat().st_size > 0 for v in videos)

@@ -153,3 +153,13 @@ def test_reset_and_step_info_share_one_schema(state_env):
     _, reset_info = state_env.reset(seed=0)
     _, _, _, _, step_info = state_env.step(state_env.normalise(state_env.ee_position, 0.78))
     assert set(reset_info) == set(step_info)
+
+
+def test_render_fps_is_the_control_rate_and_rational_for_video_writers():
+    import json
+
+    from lerobot_modem.envs.base import CONTROL_HZ
+
+    assert CONTROL_HZ == 12.5 and (CONTROL_HZ.numerator, CONTROL_HZ.denominator) == (25, 2)
+    assert PlanarPushEnv.metadata["render_fps"] is CONTROL_HZ
+    assert json.loads(json.dumps({"fps": CONTROL_HZ})) == {"fps": 12.5}
