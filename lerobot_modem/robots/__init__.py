@@ -1,11 +1,13 @@
 """Real robots as LeRobot `Robot`s (HARDWARE.md): importing this package registers their types.
 
 `--robot.type=modem_franka` (Franka arm + Franka Hand via franky-control) and
-`--robot.type=modem_dmanus` (10-DoF D'Manus hand on a Dynamixel bus).
+`--robot.type=modem_dmanus` (10-DoF D'Manus hand on a Dynamixel bus) and
+`--robot.type=modem_franka_dmanus` (the arm carrying the hand, for in-hand reorientation).
 """
 
 from lerobot_modem.robots.dmanus import DMANUS_MOTOR_IDS, ModemDManus, ModemDManusConfig
 from lerobot_modem.robots.franka import PROPRIOCEPTION_NAMES, ModemFranka, ModemFrankaConfig
+from lerobot_modem.robots.franka_dmanus import ModemFrankaDManus, ModemFrankaDManusConfig
 from lerobot_modem.robots.safety import FaultRecord, SafetyLog, SafetyStopError
 
 __all__ = [
@@ -16,6 +18,8 @@ __all__ = [
     "FaultRecord",
     "ModemFranka",
     "ModemFrankaConfig",
+    "ModemFrankaDManus",
+    "ModemFrankaDManusConfig",
     "SafetyLog",
     "SafetyStopError",
 ]

@@ -151,3 +151,45 @@ def test_workspace_clip(franka_sim_host, tmp_path):
         assert len(faults) <= JITTER_FAULTS and all(f.recovered for f in faults)
     finally:
         robot.disconnect()
+
+
+def test_camera_frames_and_a_stalled_camera_stops_the_robot(franka_sim_host, tmp_path):
+    from lerobot_modem.control.depth import depth_to_uint8
+    from lerobot_modem.robots.cameras import CameraStalledError
+    from tests.robots.config_fake_camera import FakeCameraConfig
+
+    camera = FakeCameraConfig(width=32, height=24, fps=30, use_depth=True, depth_mm=1200)
+    robot = ModemFranka(
+        sim_franka_config(franka_sim_host, tmp_path, cameras={"top": camera}, camera_timeout_ms=200)
+    )
+    assert robot.observation_features["top"] == (24, 32, 3)
+    assert robot.observation_features["top_depth"] == (24, 32, 1)
+    robot.connect()
+    try:
+        obs = robot.get_observation()
+        assert obs["top"].shape == (24, 32, 3)
+        assert obs["top_depth"].dtype == np.uint8 and np.all(
+            obs["top_depth"] == depth_to_uint8(np.float32(1.2))
+        )
+        home, _ = tcp(obs)
+        far_below = normalised(home + [0.0, 0.0, -0.15], math.pi / 4)
+        for _ in range(3):  # the control loop is streaming targets: the arm is moving
+            robot.get_observation()
+            robot.send_action(far_below)
+            time.sleep(PERIOD)
+        robot.cameras["top"].stall()
+        with pytest.raises(CameraStalledError, match=r"camera 'top' .*no frame within 200 ms"):
+            for _ in range(10):  # one of these sees a frame older than 200 ms
+                robot.get_observation()
+                robot.send_action(far_below)
+                time.sleep(PERIOD)
+        assert robot.safety.faults[-1].kind == "camera" and robot.safety_violations == 1
+        time.sleep(0.3)
+        first = robot.proprioception()
+        time.sleep(0.5)
+        later = robot.proprioception()
+        assert max(abs(later[f"joint{i}.pos"] - first[f"joint{i}.pos"]) for i in range(1, 8)) < 1e-3
+        stopped, _ = tcp(later)
+        assert np.linalg.norm(stopped - robot.last_command.position) > 0.005  # halted short of it
+    finally:
+        robot.disconnect()

@@ -230,6 +230,11 @@ class ModemFranka(Robot):
         logger.info("%s disconnected", self)
 
     # ------------------------------------------------------------------ control step
+    def proprioception(self) -> dict[str, float]:
+        """The 23 proprioceptive values alone (no camera read), e.g. after a camera fault."""
+        self._require_arm()
+        return self._proprioception()
+
     def get_observation(self) -> dict[str, Any]:
         self._require_arm()
         obs = self._proprioception()
