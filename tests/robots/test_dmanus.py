@@ -195,11 +195,17 @@ def test_no_serial_port(tmp_path):
         hand.connect()
 
 
-def test_no_calibration_and_no_calibrate(device, tmp_path):
+def test_uncalibrated_hand_refuses_to_move(device, tmp_path):
     hand = make_hand(device.port, tmp_path)
-    with pytest.raises(RuntimeError, match="lerobot-calibrate --robot.type=modem_dmanus"):
-        hand.connect(calibrate=False)
-    assert not hand.is_connected
+    hand.connect(calibrate=False)  # what lerobot-calibrate does before calling calibrate()
+    try:
+        with pytest.raises(RuntimeError, match="not calibrated.*lerobot-calibrate --robot.type=modem_dmanus"):
+            hand.send_action({f"{j}.pos": 0.0 for j in hand.joints})
+        with pytest.raises(RuntimeError, match="not calibrated"):
+            hand.get_observation()
+        assert not device.goal_writes
+    finally:
+        hand.disconnect()
 
 
 def test_bad_actions_name_the_keys(hand):

@@ -113,11 +113,8 @@ class ModemDManus(Robot):
                     self._write_calibration(self.calibration)
                 elif calibrate:
                     self.calibrate()
-                else:
-                    raise RuntimeError(
-                        f"D'Manus has no calibration at {self.calibration_fpath}; run "
-                        f"`lerobot-calibrate --robot.type=modem_dmanus --robot.id={self.id}`"
-                    )
+                else:  # lerobot-calibrate connects this way, then calls calibrate()
+                    logger.warning("%s has no calibration at %s yet", self, self.calibration_fpath)
             self.configure()
         except BaseException:
             self.bus.disconnect(disable_torque=True)
@@ -148,6 +145,15 @@ class ModemDManus(Robot):
         self._save_calibration()
         logger.info("calibration saved to %s", self.calibration_fpath)
 
+    def setup_motors(self) -> None:
+        """`lerobot-setup-motors`: give each servo its D'Manus ID and the bus baud rate, one by one."""
+        for joint in reversed(self.joints):
+            input(
+                f"Connect the U2D2 to the '{joint}' motor only (ID {DMANUS_MOTOR_IDS[joint]}) and press ENTER."
+            )
+            self.bus.setup_motor(joint)
+            print(f"'{joint}' motor id set to {self.bus.motors[joint].id}")
+
     def configure(self) -> None:
         """Return delay 0, position mode (the motors then enforce their position limits too)."""
         with self.bus.torque_disabled():
@@ -168,6 +174,7 @@ class ModemDManus(Robot):
     # ------------------------------------------------------------------ control step
     def get_observation(self) -> dict[str, float]:
         self._require_connected()
+        self._require_calibrated()
         try:
             counts = self.bus.sync_read("Present_Position", normalize=False)
             velocity = self.bus.sync_read("Present_Velocity", normalize=False)
@@ -184,6 +191,7 @@ class ModemDManus(Robot):
         """Write joint targets (rad), clipped to the joint ranges, the per-step cap and the calibrated
         motor range; returns the targets actually written (rad)."""
         self._require_connected()
+        self._require_calibrated()
         target = self._targets(action)
         target = np.clip(target, self.joint_low, self.joint_high)
         try:
@@ -210,6 +218,13 @@ class ModemDManus(Robot):
     def _require_connected(self) -> None:
         if not self.is_connected:
             raise DeviceNotConnectedError(f"{self} is not connected; call connect() first")
+
+    def _require_calibrated(self) -> None:
+        if not self.calibration:
+            raise RuntimeError(
+                f"{self} is not calibrated (no {self.calibration_fpath}); run "
+                f"`lerobot-calibrate --robot.type=modem_dmanus --robot.port={self.config.port} --robot.id={self.id}`"
+            )
 
     def _targets(self, action: dict[str, Any]) -> np.ndarray:
         keys = [f"{j}.pos" for j in self.joints]
