@@ -100,13 +100,16 @@ def conv_stack(
 
 def random_shift(images: Tensor, pad: int, generator: torch.Generator | None = None) -> Tensor:
     """DrQ-style random shift: replicate-pad by `pad` px and crop back at an integer offset drawn
-    independently per image. (N, C, H, W) -> (N, C, H, W)."""
+    independently per image. (N, C, H, W) -> (N, C, H, W).
+
+    One gather over channels-last pixels (measured faster on CPU than per-offset slice copies
+    or two axis-wise gathers)."""
     if pad <= 0:
         return images
     n, _, h, w = images.shape
     padded = F.pad(images, (pad, pad, pad, pad), mode="replicate")
-    dy = torch.randint(0, 2 * pad + 1, (n,), device=images.device, generator=generator)
-    dx = torch.randint(0, 2 * pad + 1, (n,), device=images.device, generator=generator)
+    dy = torch.randint(0, 2 * pad + 1, (n,), generator=generator).to(images.device)
+    dx = torch.randint(0, 2 * pad + 1, (n,), generator=generator).to(images.device)
     rows = (torch.arange(h, device=images.device)[None] + dy[:, None])[:, None, :, None]
     cols = (torch.arange(w, device=images.device)[None] + dx[:, None])[:, None, None, :]
     batch = torch.arange(n, device=images.device)[:, None, None, None]

@@ -146,8 +146,7 @@ class ModemV2Policy(PreTrainedPolicy):
                 f"got {type(reward).__name__}. Does the dataset have a '{REWARD}' feature?"
             )
         horizon = cfg.horizon
-        frames = [self._stack_window(batch, t) for t in range(horizon + 1)]
-        images = {cam: torch.stack([f[cam] for f in frames], 0) for cam in frames[0]}
+        images = self._stack_all_windows(batch, horizon + 1)
         images = augment(images, pad, self.training)
         state = torch.stack([self._state(batch, t) for t in range(horizon + 1)], 0)
         valid = ~batch.get(f"{ACTION}_is_pad", torch.zeros_like(action[..., 0], dtype=torch.bool))
@@ -245,7 +244,10 @@ class ModemV2Policy(PreTrainedPolicy):
 
     def _camera_frames(self, batch: dict[str, Tensor], cam: str) -> Tensor:
         """Channels of one camera (RGB then depth): (B, [T,] C, H, W)."""
-        return torch.cat([batch[k] for k in self.config.camera_keys(cam)], dim=-3)
+        keys = self.config.camera_keys(cam)
+        if len(keys) == 1:
+            return batch[keys[0]]  # no copy: a training window of frames is large
+        return torch.cat([batch[k] for k in keys], dim=-3)
 
     def _stack_window(self, batch: dict[str, Tensor], t: int) -> dict[str, Tensor]:
         """Frame stack at step t of a training window: frames t .. t+F-1 -> (B, F*C, H, W)."""
@@ -254,6 +256,17 @@ class ModemV2Policy(PreTrainedPolicy):
         for cam in self.config.camera_names:
             x = self._camera_frames(batch, cam)[:, t : t + f]
             out[cam] = x.reshape(x.shape[0], -1, *x.shape[-2:])
+        return out
+
+    def _stack_all_windows(self, batch: dict[str, Tensor], steps: int) -> dict[str, Tensor]:
+        """Frame stacks at steps 0 .. steps-1 of a window, time-major: (steps, B, F*C, H, W)."""
+        f = self.config.frame_stack
+        out = {}
+        for cam in self.config.camera_names:
+            x = self._camera_frames(batch, cam)  # (B, F-1+steps, C, H, W)
+            b, _, c, h, w = x.shape
+            stacks = x.unfold(1, f, 1)[:, :steps]  # (B, steps, C, H, W, F): views, no copy yet
+            out[cam] = stacks.permute(1, 0, 5, 2, 3, 4).reshape(steps, b, f * c, h, w)
         return out
 
     def _stack_online(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
