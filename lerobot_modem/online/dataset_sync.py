@@ -26,7 +26,7 @@ log = logging.getLogger(__name__)
 class EpisodeDatasetWriter:
     def __init__(self, root: Path, repo_id: str, features: dict, fps: float, robot_type: str) -> None:
         self.root, self.repo_id, self.features = Path(root), repo_id, features
-        self.fps, self.robot_type = int(round(fps)), robot_type
+        self.fps, self.robot_type = float(fps), robot_type  # 12.5 Hz stays 12.5 (lerobot_modem.datasets)
         self.lock = threading.Lock()
 
     @property

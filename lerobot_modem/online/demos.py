@@ -1,138 +1,38 @@
-"""Demonstrations: record scripted-expert episodes into a LeRobotDataset, and load any demo
-LeRobotDataset (ours or `lerobot-record`'s) into replay episodes.
+"""Demonstrations: load any demo LeRobotDataset (ours or `lerobot-record`'s) into replay episodes.
 
-Dataset rows follow LeRobot's convention: row t holds o_t, a_t, `next.reward` r_t (the reward
-after a_t), `next.done`, `next.success`, plus the step's safety-violation flag.
+The dataset format itself (features, rows, scripted-expert recording) lives one layer down in
+`lerobot_modem.datasets`, so envs/ can record without importing online/; it is re-exported here.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import torch
-from lerobot.utils.constants import ACTION, DONE, OBS_IMAGES, OBS_STATE, REWARD, SUCCESS
+from lerobot.utils.constants import ACTION, OBS_STATE, REWARD
 
+from lerobot_modem.datasets import (
+    BRANCH,
+    BRANCH_CODES,
+    SAFETY,
+    dataset_features,
+    observation_images,
+    record_expert_demos,
+    step_frame,
+)
 from lerobot_modem.online.replay import Episode
 
-SAFETY = "safety_violation"
-BRANCH = "policy_branch"
-"""Which part of the agent chose the step's action: 0 the BC actor (seeding, `bc`), 1 the BC
-branch of the planner, 2 the model branch, 3 a scripted expert (demos)."""
-BRANCH_CODES = {"actor": 0, "bc": 1, "model": 2, "expert": 3}
-
-
-def dataset_features(image_shapes: dict[str, tuple[int, int, int]], state_dim: int, action_dim: int) -> dict:
-    """LeRobotDataset features of a MoDem task episode (images stored as PNG in parquet: small
-    CPU datasets need no video decoder)."""
-    features = {
-        key: {"dtype": "image", "shape": shape, "names": ["height", "width", "channels"]}
-        for key, shape in image_shapes.items()
-    }
-    features[OBS_STATE] = {"dtype": "float32", "shape": (state_dim,), "names": None}
-    features[ACTION] = {"dtype": "float32", "shape": (action_dim,), "names": None}
-    features[REWARD] = {"dtype": "float32", "shape": (1,), "names": None}
-    features[DONE] = {"dtype": "bool", "shape": (1,), "names": None}
-    features[SUCCESS] = {"dtype": "bool", "shape": (1,), "names": None}
-    features[SAFETY] = {"dtype": "bool", "shape": (1,), "names": None}
-    features[BRANCH] = {"dtype": "int64", "shape": (1,), "names": None}
-    return features
-
-
-def step_frame(
-    images: dict[str, np.ndarray],
-    state: np.ndarray,
-    action: np.ndarray,
-    reward: float,
-    done: bool,
-    info: dict,
-    branch: str,
-    task: str,
-) -> dict:
-    """One dataset row (LeRobot's convention: o_t, a_t, r_t after a_t)."""
-    return {
-        **images,
-        OBS_STATE: np.asarray(state, dtype=np.float32),
-        ACTION: np.asarray(action, dtype=np.float32),
-        REWARD: np.array([reward], dtype=np.float32),
-        DONE: np.array([done]),
-        SUCCESS: np.array([bool(info["is_success"])]),
-        SAFETY: np.array([bool(info["safety_violation"])]),
-        BRANCH: np.array([BRANCH_CODES[branch]], dtype=np.int64),
-        "task": task,
-    }  # fmt: skip
-
-
-def observation_images(obs: dict, image_keys: list[str]) -> dict[str, np.ndarray]:
-    """Policy image key -> HWC uint8 frame from a gym observation's `pixels` dict."""
-    out = {}
-    for key in image_keys:
-        cam = key.removeprefix(f"{OBS_IMAGES}.")
-        if cam not in obs.get("pixels", {}):
-            raise ValueError(
-                f"observation: the env gives no camera {cam!r} (has {sorted(obs.get('pixels', {}))})"
-            )
-        out[key] = obs["pixels"][cam]
-    return out
-
-
-def record_expert_demos(
-    env: gym.Env,
-    expert,
-    root: Path,
-    repo_id: str,
-    image_keys: list[str],
-    num_episodes: int,
-    seed: int,
-    fps: float,
-    task_description: str,
-) -> Path:
-    """Run the scripted expert for `num_episodes` seeded episodes and write them to a
-    LeRobotDataset at `root` (only successful episodes are kept, as in the paper)."""
-    from lerobot.datasets import LeRobotDataset
-
-    obs, _ = env.reset(seed=seed)
-    shapes = {k: v.shape for k, v in observation_images(obs, image_keys).items()}
-    features = dataset_features(shapes, obs["agent_pos"].shape[0], env.action_space.shape[0])
-    ds = LeRobotDataset.create(
-        repo_id=repo_id,
-        fps=int(round(fps)),
-        features=features,
-        root=root,
-        use_videos=False,
-        robot_type="franka_sim",
-    )
-    kept, attempt = 0, 0
-    while kept < num_episodes:
-        if attempt >= 5 * num_episodes:
-            raise RuntimeError(
-                f"scripted expert: only {kept}/{num_episodes} successful demos in {attempt} tries"
-            )
-        obs, _ = env.reset(seed=seed + attempt)
-        expert.reset(seed + attempt)
-        attempt += 1
-        frames, done, success = [], False, False
-        while not done:
-            action = expert.act(env)
-            next_obs, reward, terminated, truncated, info = env.step(action)
-            done = terminated or truncated
-            success = bool(info["is_success"])
-            frames.append(
-                step_frame(
-                    observation_images(obs, image_keys), obs["agent_pos"], action, reward, done, info, "expert",
-                    task_description,
-                )
-            )  # fmt: skip
-            obs = next_obs
-        if not success:
-            continue  # failed demos are excluded (paper)
-        for frame in frames:
-            ds.add_frame(frame)
-        ds.save_episode()
-        kept += 1
-    ds.finalize()
-    return root
+__all__ = [
+    "BRANCH",
+    "BRANCH_CODES",
+    "SAFETY",
+    "dataset_features",
+    "load_demo_episodes",
+    "observation_images",
+    "record_expert_demos",
+    "step_frame",
+]
 
 
 def load_demo_episodes(
