@@ -30,6 +30,9 @@ logger = logging.getLogger(__name__)
 COUNTS_PER_TURN = 4096
 CALIBRATION_POSE_COUNT = 2047  # LeRobot's half-turn homing: Present_Position at the calibration pose
 VELOCITY_UNIT_RAD_S = 0.229 * 2.0 * math.pi / 60.0  # X-series Present_Velocity unit: 0.229 rev/min
+# A single corrupted or late status packet must not stop the hand; a motor that stays silent
+# through the retries is reported lost (by name, after pinging every motor).
+READ_RETRIES = 2
 
 
 def counts_to_rad(counts: np.ndarray) -> np.ndarray:
@@ -95,11 +98,17 @@ class ModemDManus(Robot):
                 f"D'Manus: no serial port {port}. Is the U2D2 plugged in and powered? "
                 "List ports with `lerobot-find-port` (or ls /dev/ttyUSB*) and pass --robot.port=..."
             )
-        try:
-            self.bus.connect()
-        except (ConnectionError, RuntimeError) as error:
-            if self.bus.is_connected:
-                self.bus.disconnect(disable_torque=False)
+        error = None
+        for _ in range(1 + READ_RETRIES):  # the handshake pings each motor once: allow a lost reply
+            try:
+                self.bus.connect()
+                error = None
+                break
+            except (ConnectionError, RuntimeError) as failure:
+                error = failure
+                if self.bus.is_connected:
+                    self.bus.port_handler.closePort()
+        if error is not None:
             raise ConnectionError(
                 f"D'Manus on {port}: {error}\nCheck the hand's 12 V supply, the daisy-chain cables, and "
                 f"the motor IDs {DMANUS_MOTOR_IDS} (set them with `lerobot-setup-motors`)."
@@ -176,8 +185,8 @@ class ModemDManus(Robot):
         self._require_connected()
         self._require_calibrated()
         try:
-            counts = self.bus.sync_read("Present_Position", normalize=False)
-            velocity = self.bus.sync_read("Present_Velocity", normalize=False)
+            counts = self.bus.sync_read("Present_Position", normalize=False, num_retry=READ_RETRIES)
+            velocity = self.bus.sync_read("Present_Velocity", normalize=False, num_retry=READ_RETRIES)
         except ConnectionError as error:
             raise self._lost_motors_error(error) from error
         position = counts_to_rad([counts[j] for j in self.joints])
@@ -196,7 +205,7 @@ class ModemDManus(Robot):
         target = np.clip(target, self.joint_low, self.joint_high)
         try:
             if self.config.max_relative_target is not None:
-                present = self.bus.sync_read("Present_Position", normalize=False)
+                present = self.bus.sync_read("Present_Position", normalize=False, num_retry=READ_RETRIES)
                 now = counts_to_rad([present[j] for j in self.joints])
                 cap = self.config.max_relative_target
                 target = np.clip(target, now - cap, now + cap)
