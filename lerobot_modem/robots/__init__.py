@@ -8,6 +8,7 @@
 from lerobot_modem.robots.dmanus import DMANUS_MOTOR_IDS, ModemDManus, ModemDManusConfig
 from lerobot_modem.robots.franka import PROPRIOCEPTION_NAMES, ModemFranka, ModemFrankaConfig
 from lerobot_modem.robots.franka_dmanus import ModemFrankaDManus, ModemFrankaDManusConfig
+from lerobot_modem.robots.gym_env import RobotTaskEnv
 from lerobot_modem.robots.safety import FaultRecord, SafetyLog, SafetyStopError
 
 __all__ = [
@@ -15,6 +16,7 @@ __all__ = [
     "ModemDManus",
     "ModemDManusConfig",
     "PROPRIOCEPTION_NAMES",
+    "RobotTaskEnv",
     "FaultRecord",
     "ModemFranka",
     "ModemFrankaConfig",

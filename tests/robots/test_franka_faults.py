@@ -193,3 +193,40 @@ def test_camera_frames_and_a_stalled_camera_stops_the_robot(franka_sim_host, tmp
         assert np.linalg.norm(stopped - robot.last_command.position) > 0.005  # halted short of it
     finally:
         robot.disconnect()
+
+
+def test_robot_as_env_paces_steps_and_reports_deadlines(franka_sim_host, tmp_path):
+    from lerobot_modem.robots import PROPRIOCEPTION_NAMES
+    from lerobot_modem.robots.gym_env import CONTROL_PERIOD_S, RobotTaskEnv
+
+    robot = ModemFranka(sim_franka_config(franka_sim_host, tmp_path))
+    robot.connect()
+    env = RobotTaskEnv(robot, episode_length=20, task_description="pick")
+    try:
+        obs, info = env.reset(seed=0)
+        assert obs["agent_pos"].shape == (23,) and env.observation_space.contains(obs)
+        assert info["safety_episode_violations"] == 0 and not info["is_success"]
+        tcp_index = PROPRIOCEPTION_NAMES.index("tcp.x")
+        home = obs["agent_pos"][tcp_index : tcp_index + 3].astype(np.float64)
+        rng = np.random.default_rng(0)
+        start = time.perf_counter()
+        infos, truncated = [], False
+        while not truncated:  # small random targets around home, as seeding explores
+            target = home + rng.normal(0.0, 0.01, 3)
+            action = np.array(list(normalised(target, math.pi / 4).values()), dtype=np.float32)
+            obs, reward, terminated, truncated, info = env.step(action)
+            infos.append(info)
+        elapsed = time.perf_counter() - start
+        assert len(infos) == 20 and not terminated and reward == 0.0
+        # 12.5 Hz pacing: an episode cannot run faster than its schedule; late steps are reported
+        assert elapsed >= 19 * CONTROL_PERIOD_S
+        assert infos[-1]["episode_deadline_misses"] == sum(i["deadline_missed"] for i in infos)
+        assert all(i["step_duration_s"] > 0 for i in infos)
+        flagged = sum(i["safety_violation"] for i in infos)
+        assert infos[-1]["safety_episode_violations"] >= flagged
+        assert flagged <= JITTER_FAULTS
+        with pytest.raises(ValueError, match="action must have shape \\(6,\\)"):
+            env.step(np.zeros(5))
+    finally:
+        env.close()
+    assert not robot.is_connected
