@@ -11,6 +11,12 @@ metadata annotates fps as int but only computes with it (`timestamp = frame_inde
 round(ts * fps)), so a float is exact for image (PNG-in-parquet) datasets, and 12 would make every
 timestamp 4% wrong. Video encoding is the exception: LeRobot's video writer builds
 `Fraction(1, fps)`, which a float breaks, so these datasets are written with `use_videos=False`.
+
+Depth: the envs and robots hand depth to policies as 1-channel uint8 images linear in metres
+(`control.depth`). LeRobot 0.6's image writer stores no 1-channel uint8 image, but it has depth
+maps: features flagged `is_depth_map`, written as float32 TIFF with `depth_unit` "m" and read back
+in metres. Rows store the metres the uint8 encodes (exact round trip: `depth_to_uint8`), so a
+dataset says what it holds and `LeRobotDataset` returns metric depth.
 """
 
 from __future__ import annotations
@@ -24,6 +30,8 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 from lerobot.utils.constants import ACTION, DONE, OBS_IMAGES, OBS_STATE, REWARD, SUCCESS
+
+from lerobot_modem.control.depth import uint8_to_depth
 
 log = logging.getLogger(__name__)
 
@@ -45,10 +53,11 @@ def dataset_features(
 ) -> dict:
     """LeRobotDataset features of a MoDem task episode (images stored as PNG in parquet: small
     CPU datasets need no video decoder). `safety_kinds` adds one flag per safety monitor."""
-    features = {
-        key: {"dtype": "image", "shape": tuple(shape), "names": ["height", "width", "channels"]}
-        for key, shape in image_shapes.items()
-    }
+    features = {}
+    for key, shape in image_shapes.items():
+        features[key] = {"dtype": "image", "shape": tuple(shape), "names": ["height", "width", "channels"]}
+        if is_depth_shape(shape):
+            features[key]["info"] = {"is_depth_map": True, "depth_unit": "m"}
     features[OBS_STATE] = {"dtype": "float32", "shape": (state_dim,), "names": None}
     features[ACTION] = {"dtype": "float32", "shape": (action_dim,), "names": None}
     features[REWARD] = {"dtype": "float32", "shape": (1,), "names": None}
@@ -73,9 +82,10 @@ def step_frame(
     task: str,
     safety_kinds: bool = False,
 ) -> dict:
-    """One dataset row (LeRobot's convention: o_t, a_t, r_t after a_t)."""
+    """One dataset row (LeRobot's convention: o_t, a_t, r_t after a_t); 1-channel uint8 depth
+    images become depth maps in metres."""
     frame = {
-        **images,
+        **{k: uint8_to_depth(v) if is_depth_shape(v.shape) else v for k, v in images.items()},
         OBS_STATE: np.asarray(state, dtype=np.float32),
         ACTION: np.asarray(action, dtype=np.float32),
         REWARD: np.array([reward], dtype=np.float32),
@@ -89,6 +99,11 @@ def step_frame(
         for key in SAFETY_KINDS:
             frame[key] = np.array([bool(info[key])])
     return frame
+
+
+def is_depth_shape(shape: tuple[int, ...]) -> bool:
+    """A 1-channel HWC image is a depth image (the envs' and robots' `<cam>_depth`)."""
+    return len(shape) == 3 and shape[-1] == 1
 
 
 def observation_images(obs: dict, image_keys: list[str]) -> dict[str, np.ndarray]:

@@ -12,6 +12,7 @@ import numpy as np
 import torch
 from lerobot.utils.constants import ACTION, OBS_STATE, REWARD
 
+from lerobot_modem.control.depth import depth_to_uint8
 from lerobot_modem.datasets import (
     BRANCH,
     BRANCH_CODES,
@@ -43,7 +44,7 @@ def load_demo_episodes(
     the policy uses."""
     from lerobot.datasets import LeRobotDataset
 
-    ds = LeRobotDataset(repo_id, root=root, return_uint8=True, video_backend="pyav")
+    ds = LeRobotDataset(repo_id, root=root, return_uint8=True, video_backend="pyav", depth_output_unit="m")
     missing = [k for k in [*image_keys, OBS_STATE, ACTION, REWARD] if k not in ds.meta.features]
     if missing:
         raise ValueError(
@@ -60,7 +61,9 @@ def load_demo_episodes(
     for ep in np.unique(episode_index)[first : first + num_episodes]:
         rows = np.flatnonzero(episode_index == ep)
         items = [ds[int(i)] for i in rows]
-        images = {k: np.stack([_hwc_uint8(item[k]) for item in items]) for k in image_keys}
+        images = {
+            k: np.stack([_hwc_uint8(item[k], k in ds.meta.depth_keys) for item in items]) for k in image_keys
+        }
         episodes.append(
             Episode(
                 images=images,
@@ -72,6 +75,8 @@ def load_demo_episodes(
     return episodes, ds.meta.stats
 
 
-def _hwc_uint8(image: torch.Tensor) -> np.ndarray:
+def _hwc_uint8(image: torch.Tensor, depth: bool = False) -> np.ndarray:
+    if depth:  # a depth map (read in metres) -> the envs' uint8 depth encoding (exact for our datasets)
+        return depth_to_uint8(image.permute(1, 2, 0).numpy())
     x = image if image.dtype == torch.uint8 else (image.clamp(0, 1) * 255).round().to(torch.uint8)
     return x.permute(1, 2, 0).numpy()
