@@ -10,6 +10,12 @@ from lerobot_modem.robots import ModemFranka, ModemFrankaConfig
 from tests.robots.franka_sim import franka_sim_host  # noqa: F401  (session fixture)
 
 
+@pytest.fixture(autouse=True)
+def calibration_in_tmp(tmp_path, monkeypatch):
+    """LeRobot robots create their calibration folder on construction: keep it out of ~/.cache."""
+    monkeypatch.setattr("lerobot.robots.robot.HF_LEROBOT_CALIBRATION", tmp_path / "calibration")
+
+
 def sim_franka_config(host: str, calibration_dir, **overrides) -> ModemFrankaConfig:
     """A modem_franka config for franka-sim.
 
