@@ -175,7 +175,7 @@ def record(
 ) -> RecordingSummary:
     """`record_expert_demos`, returning the summary of this run (`progress(kept, attempts)` is
     called after each attempt)."""
-    from lerobot.datasets import LeRobotDataset
+    from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 
     if num_episodes <= 0:
         raise ValueError(f"num_episodes: expected >= 1, got {num_episodes}")
@@ -185,10 +185,11 @@ def record(
     features = dataset_features(shapes, obs["agent_pos"].shape[0], env.action_space.shape[0], safety_kinds)
     previous = read_recording_summary(root) if resume else RecordingSummary(next_seed=seed)
     if resume:
+        meta = LeRobotDatasetMetadata(repo_id, root=root)  # checked before the writer opens
+        check_same_features(meta.features, features, root)
+        if abs(float(meta.fps) - float(fps)) > 1e-9:
+            raise ValueError(f"resume {root}: the dataset runs at {meta.fps} fps, the env at {fps}")
         ds = LeRobotDataset.resume(repo_id, root=root)
-        check_same_features(ds.meta.features, features, root)
-        if abs(float(ds.meta.fps) - float(fps)) > 1e-9:
-            raise ValueError(f"resume {root}: the dataset runs at {ds.meta.fps} fps, the env at {fps}")
     else:
         ds = LeRobotDataset.create(
             repo_id=repo_id,
