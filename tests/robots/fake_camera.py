@@ -24,6 +24,7 @@ class FakeCamera(Camera):
         self._stalled = threading.Event()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self.frame_fn = None  # optional () -> (H, W, 3) uint8: what the camera sees right now
 
     @property
     def is_connected(self) -> bool:
@@ -47,7 +48,10 @@ class FakeCamera(Camera):
         count = 0
         while not self._stop.is_set():
             if not self._stalled.is_set():
-                frame = np.full((self.height, self.width, 3), count % 256, dtype=np.uint8)
+                if self.frame_fn is not None:
+                    frame = self.frame_fn()
+                else:
+                    frame = np.full((self.height, self.width, 3), count % 256, dtype=np.uint8)
                 self._latest = (time.monotonic(), frame)
                 count += 1
             time.sleep(1.0 / self.fps)

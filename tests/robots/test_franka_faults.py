@@ -230,3 +230,46 @@ def test_robot_as_env_paces_steps_and_reports_deadlines(franka_sim_host, tmp_pat
     finally:
         env.close()
     assert not robot.is_connected
+
+
+@pytest.mark.parametrize("held", [True, False])
+def test_bin_pick_drop_check(franka_sim_host, tmp_path, held):
+    """The post-episode check: image the bin with the arm away, release over the drop point, image
+    again. The test camera shows a block in the drop window once it has been released there."""
+    from lerobot_modem.rewards import window_mask
+    from lerobot_modem.robots.procedures import bin_pick_drop_check
+    from tests.robots.config_fake_camera import FakeCameraConfig
+
+    drop, away = np.array([0.575, 0.0, 1.1]), np.array([0.45, 0.15, 1.1])
+    robot = ModemFranka(
+        sim_franka_config(
+            franka_sim_host, tmp_path, cameras={"top": FakeCameraConfig(width=32, height=24, fps=30)}
+        )
+    )
+    robot.connect()
+    landed = {"block": False, "released_at": None}
+
+    def top_view() -> np.ndarray:
+        frame = np.full((24, 32, 3), 60, dtype=np.uint8)  # the empty bin
+        command = robot.last_command
+        if held and command is not None and command.gripper == 0.0 and landed["released_at"] is None:
+            landed["released_at"] = command.position.copy()
+            landed["block"] = bool(np.linalg.norm(command.position - drop) < 0.01)
+        if landed["block"]:
+            frame[8:16, 12:20] = 230  # the block, in the drop window
+        return frame
+
+    robot.cameras["top"].frame_fn = top_view
+    try:
+        here, _ = tcp(robot.get_observation())
+        run_at_12hz(robot, [normalised(here, math.pi / 4, gripper=1.0)] * 5)  # the episode ended holding
+        success = bin_pick_drop_check(robot, "top", window_mask((24, 32), 12, 16, 6), drop, away)
+        assert success is held
+        if held:
+            assert np.linalg.norm(landed["released_at"] - drop) < 0.01  # opened over the drop point only
+        final, _ = tcp(robot.get_observation())
+        assert np.linalg.norm(final - away) < 0.01
+        faults = robot.safety.faults
+        assert len(faults) <= JITTER_FAULTS and all(f.recovered for f in faults)
+    finally:
+        robot.disconnect()
