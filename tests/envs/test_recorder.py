@@ -224,3 +224,30 @@ def test_lerobot_train_bc_on_recorded_demos(tmp_path):
     saved = json.loads((ckpt / "config.json").read_text())
     assert saved["type"] == "modem_v2" and saved["output_features"]["action"]["shape"] == [5]
     assert "observation.images.right" in saved["input_features"]
+
+
+def test_online_writer_stores_depth_as_metres(tmp_path):
+    """The engine's online dataset path (EpisodeDatasetWriter + step_frame) with a depth camera."""
+    from lerobot_modem.datasets import dataset_features, step_frame
+    from lerobot_modem.online.dataset_sync import EpisodeDatasetWriter
+
+    rgb, depth = "observation.images.top", "observation.images.top_depth"
+    rng = np.random.default_rng(0)
+    images = [
+        {rgb: rng.integers(0, 255, (8, 8, 3), np.uint8), depth: rng.integers(0, 255, (8, 8, 1), np.uint8)}
+        for _ in range(5)
+    ]
+    info = {"is_success": False, "safety_violation": False}
+    frames = [
+        step_frame(im, np.zeros(23), np.zeros(3), 0.0, t == 4, info, "model", "push")
+        for t, im in enumerate(images)
+    ]
+    features = dataset_features({rgb: (8, 8, 3), depth: (8, 8, 1)}, 23, 3)
+    EpisodeDatasetWriter(tmp_path / "online", "user/online", features, 12.5, "franka_sim").write_episode(
+        frames
+    )
+    ds = LeRobotDataset("user/online", root=tmp_path / "online", depth_output_unit="m")
+    assert ds.fps == 12.5 and ds.meta.depth_keys == [depth]
+    (episode,), _ = load_demo_episodes("user/online", tmp_path / "online", [rgb, depth], 1)
+    assert np.array_equal(episode.images[depth], np.stack([im[depth] for im in images]))
+    assert np.array_equal(episode.images[rgb], np.stack([im[rgb] for im in images]))
