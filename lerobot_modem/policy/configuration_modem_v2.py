@@ -68,6 +68,7 @@ METHOD_PRESETS: dict[str, dict[str, object]] = {
 SAMPLING_MODES = ("policy", "gaussian")
 TRAINING_OBJECTIVES = ("bc", "world_model")
 PLANNER_DTYPES = ("float32", "bfloat16")
+DEPTH_UNITS = ("normalized", "m", "mm")
 
 
 @PreTrainedConfig.register_subclass("modem_v2")
@@ -111,6 +112,13 @@ class ModemV2Config(PreTrainedConfig):
     """An image feature `<cam><depth_suffix>` is fused with `<cam>` into one RGB-D conv stack."""
     frame_stack: int = 2
     """Number of consecutive frames stacked along channels per camera."""
+    depth_unit: str = "normalized"
+    """What depth images hold: 'normalized' (the envs' and robots' uint8 encoding read as [0, 1],
+    i.e. depth / depth_range_m), or metric depth maps in 'm' or 'mm' (LeRobot's depth-map
+    datasets; `lerobot-train` decodes them in mm by default). Metric depth is scaled to the
+    normalized form; normalized input outside [0, 1] is refused as a sign of a unit mismatch."""
+    depth_range_m: float = 2.5
+    """Depth that maps to 1.0 in the normalized encoding (lerobot_modem.control.depth)."""
 
     # --- architecture (paper Table I) -------------------------------------------------------
     latent_dim: int = 50
@@ -238,6 +246,8 @@ class ModemV2Config(PreTrainedConfig):
         )
         need(self.iterations >= 1, "iterations", "an int >= 1")
         need(self.planner_chunk_rows >= 1, "planner_chunk_rows", "an int >= 1")
+        need(self.depth_unit in DEPTH_UNITS, "depth_unit", f"one of {DEPTH_UNITS}")
+        need(self.depth_range_m > 0, "depth_range_m", "a float > 0")
         need(0.0 <= self.momentum < 1.0, "momentum", "a float in [0, 1)")
         need(0.0 < self.policy_fraction < 1.0, "policy_fraction", "a float in (0, 1)")
         need(self.actor_std >= 0.0, "actor_std", "a float >= 0")

@@ -247,7 +247,22 @@ class ModemV2Policy(PreTrainedPolicy):
         keys = self.config.camera_keys(cam)
         if len(keys) == 1:
             return batch[keys[0]]  # no copy: a training window of frames is large
-        return torch.cat([batch[k] for k in keys], dim=-3)
+        return torch.cat([batch[keys[0]], self._normalized_depth(keys[1], batch[keys[1]])], dim=-3)
+
+    def _normalized_depth(self, key: str, depth: Tensor) -> Tensor:
+        """Depth in the encoding the conv stacks see: depth / depth_range_m in [0, 1]."""
+        cfg = self.config
+        if cfg.depth_unit == "normalized":
+            peak = float(depth.max()) if depth.numel() else 0.0
+            if peak > 1.0 + 1e-3:
+                raise ValueError(
+                    f"observation['{key}']: depth values up to {peak:.4g} exceed the normalized [0, 1] "
+                    "encoding: this is metric depth. Set --policy.depth_unit=mm (what lerobot-train "
+                    "decodes LeRobot depth maps to by default) or --policy.depth_unit=m."
+                )
+            return depth
+        scale = cfg.depth_range_m * (1000.0 if cfg.depth_unit == "mm" else 1.0)
+        return (depth / scale).clamp_(0.0, 1.0)
 
     def _stack_window(self, batch: dict[str, Tensor], t: int) -> dict[str, Tensor]:
         """Frame stack at step t of a training window: frames t .. t+F-1 -> (B, F*C, H, W)."""

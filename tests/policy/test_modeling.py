@@ -113,3 +113,17 @@ def test_other_config_class_is_rejected_at_construction():
     with pytest.raises(TypeError, match="modem_v2"):
         ModemV2Policy(TDMPCConfig(device="cpu"))
     assert isinstance(tiny_config(), ModemV2Config)
+
+
+def test_metric_depth_is_scaled_or_refused():
+    cfg = tiny_config(features=dict(depth=True))
+    policy = ModemV2Policy(cfg)
+    obs = observation(cfg)
+    obs["observation.images.left_depth"] = torch.full((1, 1, 32, 32), 1250.0)  # mm, as lerobot-train gives
+    with pytest.raises(ValueError, match="depth_unit=mm"):
+        policy.select_action(obs)
+    policy.config.depth_unit = "mm"
+    policy.reset()
+    stacked = policy._stack_online(obs)["left"]
+    assert torch.allclose(stacked[:, 3], torch.full((1, 32, 32), 0.5))  # 1.25 m of a 2.5 m range
+    assert policy.select_action(obs).shape == (1, 4)

@@ -156,7 +156,10 @@ def test_cached_bc_latents_give_the_same_loss():
     policy.eval()  # no augmentation: the cache holds unaugmented latents
     batch = training_batch(policy.config)
     h = policy.config.horizon
-    z = [policy.model.encode(policy._stack_window(batch, t), policy._state(batch, t), "bc") for t in range(h + 1)]
+    z = [
+        policy.model.encode(policy._stack_window(batch, t), policy._state(batch, t), "bc")
+        for t in range(h + 1)
+    ]
     window = {k: v[:, -policy.config.frame_stack :] for k, v in batch.items() if k.startswith("observation")}
     assert torch.allclose(policy.bc_latents(window), z[-1])
     torch.manual_seed(0)
