@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 import pytest
 
@@ -14,6 +15,15 @@ from tests.robots.franka_sim import franka_sim_host  # noqa: F401  (session fixt
 def calibration_in_tmp(tmp_path, monkeypatch):
     """LeRobot robots create their calibration folder on construction: keep it out of ~/.cache."""
     monkeypatch.setattr("lerobot.robots.robot.HF_LEROBOT_CALIBRATION", tmp_path / "calibration")
+
+
+@pytest.fixture(autouse=True)
+def restore_scheduling():
+    """libfranka (as root) makes the connecting thread SCHED_FIFO 99; the rest of the test session
+    must not inherit a real-time main thread from these tests."""
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    yield
+    os.sched_setscheduler(0, policy, param)
 
 
 def sim_franka_config(host: str, calibration_dir, **overrides) -> ModemFrankaConfig:

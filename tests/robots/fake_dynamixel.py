@@ -14,9 +14,12 @@ What it models, because our code depends on it:
 
 from __future__ import annotations
 
+import contextlib
 import os
 import select
 import struct
+import sys
+import termios
 import threading
 import tty
 
@@ -93,8 +96,14 @@ class FakeDynamixelDevice:
         self._lock = threading.Lock()
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)  # no echo, no line editing: a serial line
+        os.set_blocking(self._master, False)  # a full line drops a reply instead of hanging the bus
         self.port = os.ttyname(self._slave)
         self._buffer = bytearray()
+        # The SDK waits for a reply in a busy loop holding the GIL; a real motor answers in
+        # microseconds, this thread only once it gets the GIL. A short switch interval keeps the
+        # reply well inside the SDK's ~34 ms packet timeout.
+        self._switch_interval = sys.getswitchinterval()
+        sys.setswitchinterval(1e-4)
         self._running = True
         self._thread = threading.Thread(target=self._serve, daemon=True, name="fake-dynamixel")
         self._thread.start()
@@ -118,6 +127,7 @@ class FakeDynamixelDevice:
         self._thread.join(timeout=2)
         os.close(self._master)
         os.close(self._slave)
+        sys.setswitchinterval(self._switch_interval)
 
     # ------------------------------------------------------------------ protocol
     def _serve(self) -> None:
@@ -130,6 +140,9 @@ class FakeDynamixelDevice:
             except OSError:
                 return
             for packet in self._packets():
+                # Replies the SDK gave up on (timed out) must not wait in the line for the next
+                # request: on a real bus they would have been lost, not queued.
+                termios.tcflush(self._slave, termios.TCIFLUSH)
                 self._handle(*packet)
 
     def _packets(self):
@@ -153,7 +166,8 @@ class FakeDynamixelDevice:
             return
         body = stuff(bytes([STATUS, error]) + params)
         packet = HEADER + bytes([motor.get(7, 1)]) + struct.pack("<H", len(body) + 2) + body
-        os.write(self._master, packet + struct.pack("<H", crc16(packet)))
+        with contextlib.suppress(BlockingIOError):  # nobody reads the line: lost, as on a real bus
+            os.write(self._master, packet + struct.pack("<H", crc16(packet)))
 
     def _handle(self, motor_id: int, instruction: int, params: bytes) -> None:
         with self._lock:
@@ -195,3 +209,32 @@ class FakeDynamixelDevice:
                 motor.actual = goal - motor.get(HOMING_OFFSET, 4)
         motor.table[address : address + len(data)] = data
         return 0
+
+
+def _serve_in_child(motors: dict[int, int], connection) -> None:
+    device = FakeDynamixelDevice(motors)
+    connection.send(device.port)
+    connection.recv()  # until told to stop
+    connection.send(list(device.refused_goals))
+    device.close()
+
+
+class FakeDynamixelProcess:
+    """The same fake in a child process, for tests that also drive the Franka: the reply thread
+    then never waits for the GIL of a process whose main thread busy-waits in the Dynamixel SDK.
+    Only `port` and, after `close()`, `refused_goals` are visible from outside."""
+
+    def __init__(self, motors: dict[int, int]) -> None:
+        import multiprocessing
+
+        context = multiprocessing.get_context("fork")  # before the robot connects: no driver threads yet
+        self._connection, child = context.Pipe()
+        self._process = context.Process(target=_serve_in_child, args=(motors, child), daemon=True)
+        self._process.start()
+        self.port: str = self._connection.recv()
+        self.refused_goals: list[tuple[int, int]] = []
+
+    def close(self) -> None:
+        self._connection.send("stop")
+        self.refused_goals = self._connection.recv()
+        self._process.join(timeout=5)

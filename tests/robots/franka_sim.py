@@ -90,9 +90,8 @@ def franka_sim_host(tmp_path_factory):
     """
     if _shared["users"] == 0:
         sim = FrankaSim(tmp_path_factory.mktemp("franka_sim"))
-        # libfranka's 1 kHz client loop runs in this process; on hardware it gets a real-time
-        # kernel, here at least a higher priority than whatever else loads the machine (root only).
-        _shared["raised_priority"] = _raise_priority()
+        # (libfranka itself raises the connecting thread to SCHED_FIFO where it may, and serve.py
+        # raises the simulator's priority; nothing else to do here.)
         sim.start()
         _shared["sim"] = sim
     _shared["users"] += 1
@@ -103,13 +102,3 @@ def franka_sim_host(tmp_path_factory):
         if _shared["users"] == 0:
             _shared["sim"].stop()
             _shared["sim"] = None
-            if _shared.pop("raised_priority"):
-                os.nice(10)
-
-
-def _raise_priority() -> bool:
-    try:
-        os.nice(-10)
-    except PermissionError:
-        return False
-    return True

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import time
 
 import numpy as np
@@ -10,15 +11,16 @@ import pytest
 
 from lerobot_modem.control import action_space_for
 from lerobot_modem.robots import DMANUS_MOTOR_IDS, ModemFrankaDManus, ModemFrankaDManusConfig
-from tests.robots.fake_dynamixel import FakeDynamixelDevice
+from tests.robots.fake_dynamixel import FakeDynamixelProcess
 from tests.robots.helpers import JITTER_FAULTS, PERIOD, tcp
 from tests.robots.test_dmanus import XM430_W350, wide_calibration, write_calibration_file
 
 SPEC = action_space_for("in_hand_reorient")
 
 
+@pytest.mark.filterwarnings("ignore:This process .* is multi-threaded:DeprecationWarning")
 def test_arm_and_hand_as_one_robot(franka_sim_host, tmp_path):
-    device = FakeDynamixelDevice(dict.fromkeys(DMANUS_MOTOR_IDS.values(), XM430_W350))
+    device = FakeDynamixelProcess(dict.fromkeys(DMANUS_MOTOR_IDS.values(), XM430_W350))
     write_calibration_file(tmp_path, "rig", wide_calibration())
     config = ModemFrankaDManusConfig(
         id="rig",
@@ -34,6 +36,10 @@ def test_arm_and_hand_as_one_robot(franka_sim_host, tmp_path):
     robot = ModemFrankaDManus(config)
     assert list(robot.action_features) == list(SPEC.names) and len(SPEC.names) == 15
     robot.connect(calibrate=False)
+    # libfranka (as root) made this thread SCHED_FIFO 99; the Dynamixel SDK busy-waits on it for
+    # replies, which a real U2D2 gives in hardware but the fake only once it gets a CPU. Back to
+    # normal scheduling for the test (the simulator needs no real-time client).
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     try:
         obs = robot.get_observation()
         assert list(obs) == list(robot.proprioception_names) and len(obs) == 41  # the sim's in-hand layout
@@ -56,10 +62,10 @@ def test_arm_and_hand_as_one_robot(franka_sim_host, tmp_path):
         top = SPEC.hand_joint_high[SPEC.hand_joint_names.index("tf_mcp")]
         assert obs["tf_mcp.pos"] == pytest.approx(top, abs=2 * math.pi / 4096)
         assert sent["tf_mcp"] == pytest.approx(1.0, abs=1e-2)
-        assert not device.refused_goals
         faults = robot.arm.safety.faults
         assert len(faults) <= JITTER_FAULTS and all(f.recovered for f in faults)
     finally:
         robot.disconnect()
         device.close()
     assert not robot.is_connected
+    assert not device.refused_goals  # every hand target was inside the motors' limits
