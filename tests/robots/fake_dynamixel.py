@@ -19,7 +19,6 @@ import os
 import select
 import struct
 import sys
-import termios
 import threading
 import tty
 
@@ -140,9 +139,6 @@ class FakeDynamixelDevice:
             except OSError:
                 return
             for packet in self._packets():
-                # Replies the SDK gave up on (timed out) must not wait in the line for the next
-                # request: on a real bus they would have been lost, not queued.
-                termios.tcflush(self._slave, termios.TCIFLUSH)
                 self._handle(*packet)
 
     def _packets(self):
