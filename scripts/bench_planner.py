@@ -4,7 +4,9 @@ Prints ms per action at the paper's configuration (510 samples, H=5, 5 learned p
 pair, 2 RGB-D cameras x 2 frames at 224 px) and at the CPU real-time preset, in float32 and
 bfloat16; the analytical FLOPs per action and the achieved fraction of this machine's measured
 matmul throughput; the bfloat16-vs-float32 error of trajectory values and its effect on the elite
-set; LeRobot's TD-MPC at its default planning config; and the ratios. Ends with key=value lines.
+set; LeRobot's TD-MPC at its default planning config; and the ratios. Times are the best of
+`--repeats` calls (the least disturbed on a shared machine), for ours and TD-MPC alike. Ends with
+key=value lines.
 
     python scripts/bench_planner.py            # full run (~1-2 min on 2 cores)
     python scripts/bench_planner.py --smoke    # tiny sizes: checks the script, not the numbers
@@ -60,7 +62,7 @@ def time_select_action(policy: ModemV2Policy, dtype: str, repeats: int) -> float
     policy.config.planner_dtype = dtype
     obs = {k: torch.rand(1, *f.shape) for k, f in policy.config.input_features.items()}
     policy.reset()
-    return median_ms(lambda: policy.select_action(obs), repeats, warmup=3)
+    return median_ms(lambda: policy.select_action(obs), repeats, warmup=3, best=True)
 
 
 def bf16_agreement(policy: ModemV2Policy, seeds: int) -> dict[str, float]:
@@ -121,7 +123,7 @@ def tdmpc_ms(repeats: int, image_size: int, smoke: bool) -> float:
         policy.reset()  # a fresh plan each call (no queued actions)
         policy.select_action(dict(obs))
 
-    return median_ms(one, repeats, warmup=2)
+    return median_ms(one, repeats, warmup=2, best=True)
 
 
 def main() -> None:

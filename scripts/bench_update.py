@@ -84,7 +84,8 @@ def lerobot_tdmpc(size: int, batch: int):
     return policy, data
 
 
-def update_ms(policy, data, repeats: int) -> float:
+def make_step(policy, data):
+    """One full update (forward, backward, clip, Adam, EMA) of `policy` on `data`; warmed up."""
     params = [p for p in policy.parameters() if p.requires_grad]
     optimizer = torch.optim.Adam(params, lr=3e-4)
 
@@ -96,7 +97,8 @@ def update_ms(policy, data, repeats: int) -> float:
         optimizer.step()
         policy.update()
 
-    return median_ms(step, repeats, warmup=1)
+    step()
+    return step
 
 
 def main() -> None:
@@ -105,7 +107,7 @@ def main() -> None:
     )
     parser.add_argument("--sizes", type=int, nargs="+", default=[64, 224])
     parser.add_argument("--batch", type=int, default=256)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=4, help="rounds; each update keeps its best")
     parser.add_argument("--smoke", action="store_true", help="tiny sizes, to test the script itself")
     args = parser.parse_args()
     sizes, batch, reps = ([32], 4, 1) if args.smoke else (args.sizes, args.batch, args.repeats)
@@ -118,14 +120,16 @@ def main() -> None:
         f"{'px':>4} {'modem_v2 ms':>12} {'modem_v1 ms':>12} {'TD-MPC ms':>10} {'v1 speedup':>11} {'v2 / v1':>8}"
     )
     for size in sizes:
-        times = {}
-        for method in ("modem_v2", "modem_v1"):
-            policy, data = ours(method, size, batch, args.smoke)
-            times[method] = update_ms(policy, data, reps)
-            del policy, data
-        tdmpc_policy, tdmpc_data = lerobot_tdmpc(max(size, 64) if args.smoke else size, batch)
-        times["tdmpc"] = update_ms(tdmpc_policy, tdmpc_data, reps)
-        del tdmpc_policy, tdmpc_data
+        # The three updates are timed in turns, `reps` rounds, and each keeps its best round:
+        # a ratio of two runs measured minutes apart on a shared machine means little.
+        runs = {m: ours(m, size, batch, args.smoke) for m in ("modem_v2", "modem_v1")}
+        runs["tdmpc"] = lerobot_tdmpc(max(size, 64) if args.smoke else size, batch)
+        steps = {name: make_step(policy, data) for name, (policy, data) in runs.items()}
+        times = {name: float("inf") for name in steps}
+        for _ in range(reps):
+            for name, step in steps.items():
+                times[name] = min(times[name], median_ms(step, 1, warmup=0))
+        del runs, steps
         speedup = times["tdmpc"] / times["modem_v1"]
         extra = times["modem_v2"] / times["modem_v1"]
         print(

@@ -9,8 +9,11 @@ from collections.abc import Callable
 import torch
 
 
-def median_ms(fn: Callable[[], object], repeats: int, warmup: int = 2) -> float:
-    """Median wall time of `fn` in milliseconds after `warmup` untimed calls."""
+def median_ms(fn: Callable[[], object], repeats: int, warmup: int = 2, best: bool = False) -> float:
+    """Median (or, with `best`, minimum) wall time of `fn` in ms after `warmup` untimed calls.
+
+    The minimum is the least disturbed run: use it when other processes share the cores (as
+    timeit does); both sides of a ratio must use the same statistic."""
     for _ in range(warmup):
         fn()
     times = []
@@ -18,7 +21,7 @@ def median_ms(fn: Callable[[], object], repeats: int, warmup: int = 2) -> float:
         start = time.perf_counter()
         fn()
         times.append(time.perf_counter() - start)
-    return statistics.median(times) * 1e3
+    return (min(times) if best else statistics.median(times)) * 1e3
 
 
 def matmul_gflops(
@@ -29,7 +32,7 @@ def matmul_gflops(
     best = 0.0
     for m, k, n in shapes:
         a, b = torch.randn(m, k).to(dtype), torch.randn(k, n).to(dtype)
-        ms = median_ms(lambda a=a, b=b: a @ b, repeats)
+        ms = median_ms(lambda a=a, b=b: a @ b, repeats, best=True)
         best = max(best, 2 * m * k * n / (ms * 1e-3) / 1e9)
     return best
 
