@@ -49,7 +49,9 @@ def augment(images: dict[str, Tensor], pad: int, enabled: bool) -> dict[str, Ten
     out = {}
     for cam, x in images.items():
         flat = x.reshape(-1, *x.shape[-3:])
-        out[cam] = random_shift(flat, pad).reshape(x.shape)
+        # view, not reshape: the shifted frames are channels-last in memory, which the convs
+        # consume directly (a reshape would copy the whole window back to NCHW first).
+        out[cam] = random_shift(flat, pad).view(x.shape)
     return out
 
 
