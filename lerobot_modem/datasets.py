@@ -133,31 +133,6 @@ class RecordingSummary:
         return len(self.kept_seeds) / self.attempts if self.attempts else 0.0
 
 
-def record_expert_demos(
-    env: gym.Env,
-    expert,
-    root: Path,
-    repo_id: str,
-    image_keys: list[str],
-    num_episodes: int,
-    seed: int,
-    fps: float,
-    task_description: str,
-    resume: bool = False,
-    safety_kinds: bool = False,
-    robot_type: str = "franka_sim",
-) -> Path:
-    """Run the scripted expert on seeded episodes (seed, seed + 1, ...) and write `num_episodes`
-    successful ones to a LeRobotDataset at `root` (failed demos are excluded, as in the paper).
-
-    With `resume`, append `num_episodes` more to the dataset at `root`, continuing after the
-    seeds it already used. Returns `root`; `read_recording_summary(root)` tells what was kept.
-    """
-    record(env, expert, root, repo_id, image_keys, num_episodes, seed, fps, task_description, resume,
-           safety_kinds, robot_type)  # fmt: skip
-    return root
-
-
 def record(
     env: gym.Env,
     expert,
@@ -173,8 +148,12 @@ def record(
     robot_type: str = "franka_sim",
     progress=None,
 ) -> RecordingSummary:
-    """`record_expert_demos`, returning the summary of this run (`progress(kept, attempts)` is
-    called after each attempt)."""
+    """Run the scripted expert on seeded episodes (seed, seed + 1, ...) and write `num_episodes`
+    successful ones to a LeRobotDataset at `root` (failed demos are excluded, as in the paper).
+
+    With `resume`, append `num_episodes` more to the dataset at `root`, continuing after the
+    seeds it already used. Returns the summary of this run (`read_recording_summary(root)` tells
+    what the whole dataset kept); `progress(kept, attempts)` is called after each attempt."""
     from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 
     if num_episodes <= 0:

@@ -19,7 +19,7 @@ from lerobot_modem.datasets import (
     SAFETY,
     dataset_features,
     observation_images,
-    record_expert_demos,
+    record,
     step_frame,
 )
 from lerobot_modem.online.replay import Episode
@@ -31,7 +31,7 @@ __all__ = [
     "dataset_features",
     "load_demo_episodes",
     "observation_images",
-    "record_expert_demos",
+    "record",
     "step_frame",
 ]
 

@@ -36,7 +36,7 @@ from lerobot_modem.online.demos import (
     dataset_features,
     load_demo_episodes,
     observation_images,
-    record_expert_demos,
+    record,
     step_frame,
 )
 from lerobot_modem.online.replay import Episode, EpisodeReplay
@@ -339,7 +339,7 @@ def train(cfg: OnlineConfig) -> dict:
         if not (demo_root / "meta" / "info.json").exists():
             shutil.rmtree(demo_root, ignore_errors=True)
             task = cfg.env.task.split("-")[0]
-            record_expert_demos(
+            record(
                 env, make_expert(task), demo_root, cfg.demos.repo_id, image_keys, cfg.demos.num_episodes,
                 seed=cfg.seed * 1000, fps=cfg.env.fps, task_description=env.unwrapped.task_description,
             )  # fmt: skip
