@@ -1,8 +1,12 @@
 """Online episodes -> a LeRobotDataset on disk, and background pushes of it to the hub.
 
-Crash safety: every episode is written in its own resume/save/finalize cycle, which adds new
-parquet files and rewrites only the small metadata, so a run killed between episodes leaves a
-loadable dataset, and a run killed during a write loses at most the episode being written.
+Crash safety: `root` is a symbolic link to one complete version of the dataset. Each episode is
+written by LeRobot's own resume/save/finalize into a staging copy of the current version (the
+write-once parquet files are hard links, so the copy costs metadata only), flushed to disk, and
+made current by atomically replacing the link. LeRobot keeps its parquet writers open until
+`finalize()` and rewrites info.json in place, so writing into the live folder would leave a
+footer-less file or a half-written info.json behind a kill; with the swap, a run killed at any
+instant leaves the previous version, loadable, and loses at most the episode being written.
 
 Hub sync: every `every` episodes a snapshot of the folder (hard links to the parquet/video files,
 copies of the metadata) is pushed by a background thread through LeRobot's own
@@ -23,10 +27,28 @@ from pathlib import Path
 log = logging.getLogger(__name__)
 
 
+# Files LeRobot writes once and never rewrites (a resumed dataset starts new data/episode files).
+WRITE_ONCE = (".parquet", ".mp4")
+
+
+def _write_once(path: Path, root: Path) -> bool:
+    rel = path.relative_to(root).parts
+    return path.name.endswith(WRITE_ONCE) and (rel[0] in ("data", "videos") or rel[:2] == ("meta", "episodes"))
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 class EpisodeDatasetWriter:
     def __init__(self, root: Path, repo_id: str, features: dict, fps: float, robot_type: str) -> None:
         self.root, self.repo_id, self.features = Path(root), repo_id, features
         self.fps, self.robot_type = float(fps), robot_type  # 12.5 Hz stays 12.5 (lerobot_modem.datasets)
+        self.versions = self.root.parent / f".{self.root.name}.versions"
         self.lock = threading.Lock()
 
     @property
@@ -40,32 +62,74 @@ class EpisodeDatasetWriter:
         if not frames:
             raise ValueError("write_episode: an episode needs at least one frame")
         with self.lock:
-            if self.exists:
-                ds = LeRobotDataset.resume(self.repo_id, root=self.root, video_backend="pyav")
+            current = self._adopt()
+            self.versions.mkdir(parents=True, exist_ok=True)
+            stage = self.versions / "staging"
+            shutil.rmtree(stage, ignore_errors=True)  # what a killed write left behind
+            if current is not None:
+                self._copy(current, stage)
+                ds = LeRobotDataset.resume(self.repo_id, root=stage, video_backend="pyav")
             else:
                 ds = LeRobotDataset.create(
-                    repo_id=self.repo_id, fps=self.fps, features=self.features, root=self.root,
+                    repo_id=self.repo_id, fps=self.fps, features=self.features, root=stage,
                     use_videos=False, robot_type=self.robot_type, video_backend="pyav",
                 )  # fmt: skip
             for frame in frames:
                 ds.add_frame(frame)
             ds.save_episode()
             ds.finalize()
-            return ds.meta.total_episodes
+            total = ds.meta.total_episodes
+            for path in stage.rglob("*"):  # on disk before it becomes current (power loss too)
+                if path.is_file() and path.stat().st_nlink == 1:
+                    _fsync(path)
+            version = self.versions / f"{total:06d}"
+            if version != current:
+                shutil.rmtree(version, ignore_errors=True)  # an earlier attempt that never became current
+            os.rename(stage, version)
+            self._point_to(version)
+            if current is not None and current.parent == self.versions:
+                shutil.rmtree(current, ignore_errors=True)
+            return total
 
-    def snapshot(self, target: Path) -> Path:
-        """A consistent copy of the dataset folder: data files are hard links (never rewritten in
-        place), metadata files are copied (rewritten at every episode)."""
+    def _adopt(self) -> Path | None:
+        """The current version's folder; a plain dataset folder at `root` (written before
+        versioning, or by hand) is moved into the versions first."""
+        if self.root.is_symlink():
+            return self.root.resolve() if self.exists else None
+        if not self.root.exists():
+            return None
+        if not self.exists:
+            raise FileExistsError(
+                f"dataset.root={self.root} exists but is not a LeRobotDataset (no meta/info.json); "
+                "choose an empty or new folder"
+            )
+        self.versions.mkdir(parents=True, exist_ok=True)
+        legacy = self.versions / "adopted"
+        os.rename(self.root, legacy)
+        self._point_to(legacy)
+        return legacy
 
+    def _point_to(self, version: Path) -> None:
+        link = self.root.parent / f".{self.root.name}.link"
+        link.unlink(missing_ok=True)
+        os.symlink(os.path.relpath(version, self.root.parent), link)  # relative: the run folder can move
+        os.replace(link, self.root)
+        _fsync(self.root.parent)
+
+    def _copy(self, source: Path, target: Path) -> None:
         def link_or_copy(src: str, dst: str) -> None:
-            if src.endswith((".parquet", ".mp4")) and "meta" not in Path(src).relative_to(self.root).parts:
+            if _write_once(Path(src), source):
                 os.link(src, dst)
             else:
                 shutil.copy2(src, dst)
 
+        shutil.copytree(source, target, copy_function=link_or_copy)
+
+    def snapshot(self, target: Path) -> Path:
+        """A consistent copy of the current version (write-once files as hard links)."""
         with self.lock:
             shutil.rmtree(target, ignore_errors=True)
-            shutil.copytree(self.root, target, copy_function=link_or_copy)
+            self._copy(self.root.resolve(), target)
         return target
 
 

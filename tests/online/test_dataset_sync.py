@@ -1,7 +1,10 @@
 """Online episodes -> LeRobotDataset, and the hub push path with the hub client faked."""
 
 import fnmatch
+import os
 import shutil
+import subprocess
+import sys
 import threading
 from pathlib import Path
 
@@ -54,6 +57,56 @@ def test_each_episode_leaves_a_loadable_dataset(tmp_path):
     assert {"next.reward", "next.done", "next.success", "safety_violation", BRANCH} <= set(ds.meta.features)
     with pytest.raises(ValueError, match="at least one frame"):
         w.write_episode([])
+
+
+KILLED_WRITER = """
+import os, signal, sys
+from pathlib import Path
+import lerobot.datasets.lerobot_dataset as lerobot_dataset
+from tests.online.test_dataset_sync import frames, writer
+
+w = writer(Path(sys.argv[1]))
+w.write_episode(frames(6, 0))
+w.write_episode(frames(6, 10))
+# LeRobot has written info.json with 3 episodes but not yet closed its parquet writers: the
+# instant where a kill used to leave a footer-less data file in the live dataset.
+lerobot_dataset.LeRobotDataset.finalize = lambda self: os.kill(os.getpid(), signal.SIGKILL)
+w.write_episode(frames(6, 20))
+"""
+
+
+def test_a_kill_during_a_write_leaves_the_previous_episodes_loadable(tmp_path):
+    from lerobot.datasets import LeRobotDataset
+
+    root = tmp_path / "ds"
+    repo = Path(__file__).resolve().parents[2]
+    done = subprocess.run([sys.executable, "-c", KILLED_WRITER, str(root)], cwd=repo, capture_output=True)
+    assert done.returncode == -9, done.stderr.decode()[-2000:]
+    ds = LeRobotDataset("user/online", root=root, video_backend="pyav")
+    assert ds.meta.total_episodes == 2 and len(ds) == 12
+    assert float(ds[11]["observation.state"][0]) == 15.0
+    # The next run goes on from the last complete version and clears the killed attempt.
+    assert writer(root).write_episode(frames(6, 30)) == 3
+    ds = LeRobotDataset("user/online", root=root, video_backend="pyav")
+    assert len(ds) == 18 and float(ds[17]["observation.state"][0]) == 35.0
+    assert sorted(p.name for p in (tmp_path / ".ds.versions").iterdir()) == ["000003"]
+
+
+def test_a_plain_dataset_folder_is_adopted_and_other_folders_refused(tmp_path):
+    from lerobot.datasets import LeRobotDataset
+
+    w = writer(tmp_path / "ds")
+    w.write_episode(frames(6, 0))
+    plain = tmp_path / "plain"
+    shutil.copytree(tmp_path / "ds", plain)  # a real folder, as LeRobot itself would leave it
+    assert writer(plain).write_episode(frames(6, 10)) == 2 and plain.is_symlink()
+    assert len(LeRobotDataset("user/online", root=plain, video_backend="pyav")) == 12
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    with pytest.raises(FileExistsError, match="dataset.root=.*not a LeRobotDataset"):
+        writer(tmp_path / "other").write_episode(frames(6, 0))
+    assert (tmp_path / "other" / "notes.txt").read_text() == "mine"
+    assert os.path.islink(tmp_path / "ds")
 
 
 class FakeHub:
