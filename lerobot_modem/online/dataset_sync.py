@@ -33,7 +33,9 @@ WRITE_ONCE = (".parquet", ".mp4")
 
 def _write_once(path: Path, root: Path) -> bool:
     rel = path.relative_to(root).parts
-    return path.name.endswith(WRITE_ONCE) and (rel[0] in ("data", "videos") or rel[:2] == ("meta", "episodes"))
+    return path.name.endswith(WRITE_ONCE) and (
+        rel[0] in ("data", "videos") or rel[:2] == ("meta", "episodes")
+    )
 
 
 def _fsync(path: Path) -> None:
