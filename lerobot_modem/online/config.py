@@ -14,6 +14,9 @@ from pathlib import Path
 from lerobot.configs import parser
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.envs.configs import EnvConfig
+from lerobot.robots.config import RobotConfig
+
+REWARD_SOURCES = ("robot", "colour", "none")
 
 
 @dataclass
@@ -64,8 +67,43 @@ class OnlineDatasetConfig:
 
 
 @dataclass
+class ControlConfig:
+    """The real-time loop of a `--robot.type` run (a simulated `--env.type` run steps as fast as it can)."""
+
+    fps: float = 12.5
+    """Control rate (Hz); every step is paced to 1/fps, as the simulated tasks' 12.5 Hz."""
+    episode_length: int = 0
+    """Control steps per episode; 0 = the task's (TASKS.md)."""
+    deadline_tolerance_s: float = 0.01
+    """Lateness beyond the period still counted as on time; later steps are reported as missed."""
+
+
+@dataclass
+class RobotRewardConfig:
+    """Where a robot run's sparse reward comes from (HARDWARE.md)."""
+
+    source: str = "robot"
+    """"robot": the robot's own `task_reward()` (modem_sim: the simulator's reward); "colour": the
+    push tasks' LUV detector on `camera` over `mask`; "none": zero reward online (episodes are
+    labelled afterwards with lerobot_modem.rewards.labelling; nothing to learn from meanwhile)."""
+    camera: str | None = None
+    """Camera whose frame the colour detector reads (a key of the robot's cameras)."""
+    mask: list[int] = field(default_factory=list)
+    """[top, bottom, left, right] pixel window of the goal in that camera."""
+    target_uv: list[float] = field(default_factory=list)
+    """LUV chroma direction (u, v) of the object colour."""
+    max_angle: float = 0.35
+    """Largest hue angle (rad) still counted as the object's colour."""
+
+
+@dataclass
 class OnlineConfig:
     env: EnvConfig | None = None
+    """A simulated task (--env.type=modem_<task>); or drive a robot with --robot.type instead."""
+    robot: RobotConfig | None = None
+    """A LeRobot robot (--robot.type=modem_franka, modem_franka_dmanus, modem_sim), with its task."""
+    control: ControlConfig = field(default_factory=ControlConfig)
+    reward: RobotRewardConfig = field(default_factory=RobotRewardConfig)
     policy: PreTrainedConfig | None = None
     demos: DemoConfig = field(default_factory=DemoConfig)
     replay: ReplayConfig = field(default_factory=ReplayConfig)
@@ -94,13 +132,19 @@ class OnlineConfig:
             self.policy.pretrained_path = Path(policy_path)
         if self.output_dir is None:
             stamp = dt.datetime.now().strftime("%Y-%m-%d/%H-%M-%S")
-            name = self.env.type if self.env is not None else "run"
+            name = self.env.type if self.env is not None else self.robot.type if self.robot else "run"
             self.output_dir = Path("outputs/modem_online") / stamp / name
         self.output_dir = Path(self.output_dir)
 
     def validate(self) -> None:
-        if self.env is None:
-            raise ValueError("env: expected --env.type=<task>, e.g. --env.type=modem_planar_push")
+        if (self.env is None) == (self.robot is None):
+            raise ValueError(
+                "env/robot: expected exactly one of --env.type=<task> (e.g. modem_planar_push) or "
+                f"--robot.type=<robot> (e.g. modem_franka), got env={self.env and self.env.type!r}, "
+                f"robot={self.robot and self.robot.type!r}"
+            )
+        if self.robot is not None:
+            self._validate_robot()
         if self.policy is None:
             raise ValueError("policy: expected --policy.type=modem_v2 or --policy.path=<BC checkpoint>")
         if self.policy.type != "modem_v2":
@@ -114,6 +158,32 @@ class OnlineConfig:
             raise ValueError(f"dataset.push_every: expected > 0 episodes, got {self.dataset.push_every}")
         if self.demos.num_episodes <= 0:
             raise ValueError(f"demos.num_episodes: expected > 0, got {self.demos.num_episodes}")
+
+    def _validate_robot(self) -> None:
+        if not isinstance(getattr(self.robot, "task", None), str):
+            raise ValueError(
+                f"robot: --robot.type={self.robot.type} has no `task`; the online engine drives the modem "
+                "robots (modem_franka, modem_franka_dmanus, modem_sim), whose --robot.task picks the task"
+            )
+        if self.demos.repo_id is None:
+            raise ValueError(
+                "demos.repo_id: a robot run learns from recorded demos; record them with lerobot-record "
+                "(label rewards with lerobot_modem.rewards.labelling) and pass --demos.repo_id and --demos.root"
+            )
+        if self.control.fps <= 0 or self.control.episode_length < 0 or self.control.deadline_tolerance_s < 0:
+            raise ValueError(
+                "control: expected fps > 0, episode_length >= 0 (0 = the task's) and deadline_tolerance_s >= 0, "
+                f"got {self.control.fps}, {self.control.episode_length}, {self.control.deadline_tolerance_s}"
+            )
+        if self.reward.source not in REWARD_SOURCES:
+            raise ValueError(f"reward.source: expected one of {REWARD_SOURCES}, got {self.reward.source!r}")
+        if self.reward.source == "colour" and (
+            not self.reward.camera or len(self.reward.mask) != 4 or len(self.reward.target_uv) != 2
+        ):
+            raise ValueError(
+                "reward: the colour detector needs reward.camera, reward.mask=[top,bottom,left,right] and "
+                f"reward.target_uv=[u,v]; got {self.reward.camera!r}, {self.reward.mask}, {self.reward.target_uv}"
+            )
 
     @classmethod
     def __get_path_fields__(cls) -> list[str]:

@@ -26,7 +26,7 @@ import draccus
 import gymnasium as gym
 import numpy as np
 import torch
-from lerobot.envs.utils import env_to_policy_features, preprocess_observation
+from lerobot.envs.utils import preprocess_observation
 from lerobot.utils.constants import ACTION, OBS_STATE, REWARD
 from tqdm import tqdm
 
@@ -40,6 +40,7 @@ from lerobot_modem.online.demos import (
     step_frame,
 )
 from lerobot_modem.online.replay import Episode, EpisodeReplay
+from lerobot_modem.online.sources import open_source
 from lerobot_modem.policy import ModemV2Config, ModemV2Policy, make_modem_v2_pre_post_processors
 from lerobot_modem.policy.modeling_modem_v2 import BC_LATENTS, PER_WEIGHTS
 from lerobot_modem.policy.schedules import demo_fraction
@@ -173,7 +174,7 @@ def evaluate(env: gym.Env, policy: ModemV2Policy, pre, post, episodes: int, seed
 
 TRAIN_COLUMNS = (
     "env_step", "episode", "phase", "return", "success", "violations", "alpha", "horizon", "demo_fraction",
-    "updates", "episode_seconds", "loss", "grad_norm", "demo_batch_fraction", "bc_loss", "consistency_loss",
+    "updates", "episode_seconds", "deadline_misses", "loss", "grad_norm", "demo_batch_fraction", "bc_loss", "consistency_loss",
     "reward_loss", "value_loss", "model_loss", "pi_loss",
 )  # fmt: skip
 
@@ -308,44 +309,68 @@ def train(cfg: OnlineConfig) -> dict:
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
 
-    env = gym.make(cfg.env.gym_id, **cfg.env.gym_kwargs)
-    eval_env = gym.make(cfg.env.gym_id, **cfg.env.gym_kwargs)
-    env_features = env_to_policy_features(cfg.env)
+    source = open_source(cfg)  # a robot is created here but connected only after every check below
+    try:
+        return _run(cfg, source, rng)
+    except BaseException as error:
+        if source.is_robot and source.robot.is_connected:
+            log.error(
+                "stopping the robot: %s: %s. Episodes finished so far are in the online dataset; "
+                "continue with --resume=true once the cause is fixed",
+                type(error).__name__,
+                error,
+            )
+        raise
+    finally:
+        source.close()  # a robot always stops (disconnect stops its motion), also on an error
+
+
+def _run(cfg: OnlineConfig, source, rng: np.random.Generator) -> dict:
+    out = cfg.output_dir
+    last = out / "checkpoints" / "last"
+    env_features = source.features
     pcfg: ModemV2Config = cfg.policy
     pcfg.device = "cpu" if pcfg.device is None else pcfg.device
-    expected_action = env.action_space.shape[0]
+    expected_action = env_features[ACTION].shape[0]
     if not pcfg.input_features:
         pcfg.output_features = {k: f for k, f in env_features.items() if k == ACTION}
         pcfg.input_features = {k: f for k, f in env_features.items() if k != ACTION}
     if pcfg.output_features[ACTION].shape[0] != expected_action:
         raise ValueError(
             f"policy action size {pcfg.output_features[ACTION].shape[0]} != env action size {expected_action} "
-            f"({cfg.env.type}); the checkpoint was trained for another task"
+            f"({source.name}); the checkpoint was trained for another task"
         )
     pcfg.validate_features()
     image_keys = pcfg.used_image_keys
     missing_cams = [k for k in image_keys if k not in env_features]
     if missing_cams:
-        raise ValueError(
-            f"env {cfg.env.type}: no camera for {missing_cams}; it provides {sorted(env_features)}"
-        )
+        raise ValueError(f"{source.name}: no camera for {missing_cams}; it provides {sorted(env_features)}")
 
     # --- demos ------------------------------------------------------------------------------
     if cfg.demos.repo_id is None:
         from lerobot_modem.envs.experts import make_expert
 
         demo_root = out / "demos"
-        cfg.demos.repo_id, cfg.demos.root = f"local/{cfg.env.type}_demos", str(demo_root)
-        if not (demo_root / "meta" / "info.json").exists():
+        cfg.demos.repo_id, cfg.demos.root = f"local/{source.name}_demos", str(demo_root)
+        if not (demo_root / "meta" / "info.json").exists():  # (robot runs are refused without demos)
             shutil.rmtree(demo_root, ignore_errors=True)
-            task = cfg.env.task.split("-")[0]
+            env = source.env
             record(
-                env, make_expert(task), demo_root, cfg.demos.repo_id, image_keys, cfg.demos.num_episodes,
-                seed=cfg.seed * 1000, fps=cfg.env.fps, task_description=env.unwrapped.task_description,
+                env, make_expert(source.task), demo_root, cfg.demos.repo_id, image_keys, cfg.demos.num_episodes,
+                seed=cfg.seed * 1000, fps=source.fps, task_description=env.unwrapped.task_description,
             )  # fmt: skip
     demo_episodes, stats = load_demo_episodes(
         cfg.demos.repo_id, cfg.demos.root, image_keys, cfg.demos.num_episodes
     )
+    for key, dim in (
+        (OBS_STATE, demo_episodes[0].state.shape[1]),
+        (ACTION, demo_episodes[0].action.shape[1]),
+    ):
+        if key in env_features and dim != env_features[key].shape[0]:
+            raise ValueError(
+                f"demos {cfg.demos.repo_id}: {key} has {dim} values but {source.name} has "
+                f"{env_features[key].shape[0]}; the demos were recorded for another task or robot"
+            )
 
     # --- policy, processors, replay ------------------------------------------------------------
     horizon, frames = pcfg.horizon, pcfg.frame_stack
@@ -378,13 +403,13 @@ def train(cfg: OnlineConfig) -> dict:
         **replay_args,
     )
 
-    dataset_repo = cfg.dataset.repo_id or f"local/{cfg.env.type}_online"
+    dataset_repo = cfg.dataset.repo_id or f"local/{source.name}_online"
     writer = EpisodeDatasetWriter(
         Path(cfg.dataset.root) if cfg.dataset.root else out / "online_dataset",
         dataset_repo,
         dataset_features(shapes, state_dim, action_dim),
-        cfg.env.fps,
-        robot_type="franka_sim",
+        source.fps,
+        robot_type=source.robot_type,
     )
     sync = None
     if cfg.dataset.push_to_hub:
@@ -396,7 +421,7 @@ def train(cfg: OnlineConfig) -> dict:
         )
 
     state = RunState()
-    episode_length = cfg.env.episode_length
+    episode_length = source.episode_length
     bc_steps = cfg.bc_steps if cfg.bc_steps is not None else 2 * cfg.demos.num_episodes * episode_length
     fit_updates = cfg.initial_fit_updates if cfg.initial_fit_updates is not None else pcfg.seed_steps
     train_log, eval_log = out / "train_log.csv", out / "eval_log.json"
@@ -489,6 +514,11 @@ def train(cfg: OnlineConfig) -> dict:
         fill_bc_latents(policy, pre, demos, 0, len(demos))
         state.phase = "seeding"
         optimizer = make_optimizer("initial_fit")
+
+    # --- the robot connects only now, after every check and the (long) BC phase ----------------
+    source.start()
+    env, eval_env = source.env, source.eval_env
+    if not cfg.resume:
         record_eval()
 
     # --- phases 2-4: seeding, initial fit, online --------------------------------------------
@@ -540,6 +570,12 @@ def train(cfg: OnlineConfig) -> dict:
         state.episodes += 1
         violations = int(info["safety_episode_violations"])
         state.train_violations += violations
+        # control steps that overran the robot's period (RobotTaskEnv); a simulated task has none
+        misses = int(info.get("episode_deadline_misses", 0))
+        if misses:
+            log.warning(
+                "episode %d: %d of %d control steps missed their deadline", state.episodes, misses, length
+            )
         progress.update(length)
         fraction = demo_fraction(
             state.env_step, cfg.demos.fraction_start, cfg.demos.fraction_end, cfg.demos.fraction_steps
@@ -568,6 +604,7 @@ def train(cfg: OnlineConfig) -> dict:
                 "demo_fraction": fraction,
                 "updates": state.updates,
                 "episode_seconds": round(time.perf_counter() - t0, 2),
+                "deadline_misses": misses,
                 **{k: round(v, 5) for k, v in infos.items() if isinstance(v, float)},
             },
         )
@@ -587,6 +624,4 @@ def train(cfg: OnlineConfig) -> dict:
             )
         sync.close()
     plot = plot_run(state, train_log, out / "plots" / "success_and_safety.png")
-    env.close()
-    eval_env.close()
     return {"state": state, "plot": plot, "policy": policy, "dataset": writer.root, "hub_sync": sync}

@@ -210,12 +210,13 @@ class ModemFranka(Robot):
         franky = self._franky
         self._stop_motion()  # a streamed Cartesian target may still be running
         home = list(self.config.home_joint_positions)
-        try:
-            self._arm.move(franky.JointWaypointMotion([franky.JointWaypoint(home)]))
-        except (franky.ControlException, franky.CommandException) as error:
-            self._fault("reflex", error)
-            # one more try after the recovery (motions are single-use); a second fault propagates
-            self._arm.move(franky.JointWaypointMotion([franky.JointWaypoint(home)]))
+        while True:  # retried after each counted recovery, within the budget (_fault raises beyond it)
+            try:
+                self._arm.move(franky.JointWaypointMotion([franky.JointWaypoint(home)]))  # single-use
+                break
+            except (franky.ControlException, franky.CommandException) as error:
+                self._fault("reflex", error)
+        self._consecutive_recoveries = 0
         if self._gripper is not None and not self.spec.has_gripper:
             self._command_gripper(self.spec.gripper_fixed_closure > 0.5, wait=True)
         elif self._gripper is not None:

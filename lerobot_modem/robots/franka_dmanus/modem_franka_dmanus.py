@@ -22,6 +22,18 @@ from lerobot_modem.robots.franka.config_modem_franka import ModemFrankaConfig
 from lerobot_modem.robots.franka_dmanus.config_modem_franka_dmanus import ModemFrankaDManusConfig
 
 
+def arm_hand_proprioception_names(hand_joints: tuple[str, ...] | list[str]) -> tuple[str, ...]:
+    """The in-hand task's `agent_pos` layout (41-D with the 10-joint hand): arm and hand joint
+    positions, their velocities, TCP position and quaternion w-x-y-z."""
+    return (
+        *(f"joint{i}.pos" for i in range(1, 8)),
+        *(f"{j}.pos" for j in hand_joints),
+        *(f"joint{i}.vel" for i in range(1, 8)),
+        *(f"{j}.vel" for j in hand_joints),
+        *("tcp.x", "tcp.y", "tcp.z", "tcp.qw", "tcp.qx", "tcp.qy", "tcp.qz"),
+    )
+
+
 class ModemFrankaDManus(Robot):
     config_class = ModemFrankaDManusConfig
     name = "modem_franka_dmanus"
@@ -48,19 +60,7 @@ class ModemFrankaDManus(Robot):
 
     @cached_property
     def proprioception_names(self) -> tuple[str, ...]:
-        return (
-            *(f"joint{i}.pos" for i in range(1, 8)),
-            *(f"{j}.pos" for j in self.joints),
-            *(f"joint{i}.vel" for i in range(1, 8)),
-            *(f"{j}.vel" for j in self.joints),
-            "tcp.x",
-            "tcp.y",
-            "tcp.z",
-            "tcp.qw",
-            "tcp.qx",
-            "tcp.qy",
-            "tcp.qz",
-        )
+        return arm_hand_proprioception_names(self.joints)
 
     @cached_property
     def observation_features(self) -> dict[str, type | tuple]:

@@ -1,0 +1,137 @@
+"""Where a run's episodes come from: a simulated task (`--env.type`) or a LeRobot robot (`--robot.type`).
+
+Both give the engine gymnasium envs with the same observation and info keys (`agent_pos`,
+`pixels`, `is_success`, `safety_violation`, `safety_episode_violations`), so the training loop has
+one code path. A robot is wrapped in `RobotTaskEnv`: every step paced to the control period,
+late steps reported, every robot fault counted as a safety violation. The robot is created first
+and connected only by `start()`, after the engine has checked the policy, the demos and the
+features against it, so a bad configuration fails before anything moves.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+from lerobot.configs import PolicyFeature
+from lerobot.envs.utils import env_to_policy_features
+from lerobot.robots.robot import Robot
+from lerobot.utils.feature_utils import dataset_to_policy_features, hw_to_dataset_features
+
+from lerobot_modem.envs.registration import ENV_ENTRY_POINTS
+from lerobot_modem.online.config import OnlineConfig
+from lerobot_modem.rewards import LuvColourDetector, rectangle_mask
+from lerobot_modem.robots.gym_env import RobotTaskEnv
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class EpisodeSource:
+    name: str
+    """Env type, or `<robot type>_<task>`: default dataset / output names."""
+    task: str
+    """Task key (planar_push, ...)."""
+    features: dict[str, PolicyFeature]
+    fps: float
+    episode_length: int
+    robot_type: str
+    """Written into the online dataset's metadata."""
+    env: gym.Env | None = None
+    eval_env: gym.Env | None = None
+    robot: Robot | None = None
+    reward_fn: Callable[[dict[str, Any]], tuple[float, bool]] | None = None
+    deadline_tolerance_s: float = 0.01
+
+    @property
+    def is_robot(self) -> bool:
+        return self.robot is not None
+
+    def start(self) -> None:
+        """Connect the robot (the arm may move to home) and wrap it; a simulated task is ready."""
+        if self.robot is None or self.env is not None:
+            return
+        self.robot.connect()
+        description = f"{self.task.replace('_', ' ')} ({self.robot.name})"
+        self.env = RobotTaskEnv(
+            self.robot,
+            self.episode_length,
+            reward_fn=self.reward_fn,
+            control_period_s=1.0 / self.fps,
+            deadline_tolerance_s=self.deadline_tolerance_s,
+            task_description=description,
+        )
+        self.eval_env = self.env  # one robot: evaluation episodes run on it between training episodes
+
+    def close(self) -> None:
+        """Stop: a robot is disconnected (which stops its motion) even if it never got wrapped."""
+        for env in {id(e): e for e in (self.env, self.eval_env) if e is not None}.values():
+            env.close()
+        if self.robot is not None and self.robot.is_connected:
+            self.robot.disconnect()
+
+
+def open_source(cfg: OnlineConfig) -> EpisodeSource:
+    if cfg.env is not None:
+        return EpisodeSource(
+            name=cfg.env.type,
+            task=cfg.env.task.split("-")[0],
+            features=env_to_policy_features(cfg.env),
+            fps=cfg.env.fps,
+            episode_length=cfg.env.episode_length,
+            robot_type="franka_sim",
+            env=gym.make(cfg.env.gym_id, **cfg.env.gym_kwargs),
+            eval_env=gym.make(cfg.env.gym_id, **cfg.env.gym_kwargs),
+        )
+    from lerobot.robots.utils import make_robot_from_config
+
+    robot = make_robot_from_config(cfg.robot)
+    task = cfg.robot.task
+    features = dataset_to_policy_features(
+        {
+            **hw_to_dataset_features(robot.observation_features, "observation"),
+            **hw_to_dataset_features(robot.action_features, "action"),
+        }
+    )
+    return EpisodeSource(
+        name=f"{cfg.robot.type}_{task}",
+        task=task,
+        features=features,
+        fps=cfg.control.fps,
+        episode_length=cfg.control.episode_length or ENV_ENTRY_POINTS[task][1],
+        robot_type=cfg.robot.type,
+        robot=robot,
+        reward_fn=robot_reward(cfg, robot),
+        deadline_tolerance_s=cfg.control.deadline_tolerance_s,
+    )
+
+
+def robot_reward(cfg: OnlineConfig, robot: Robot) -> Callable[[dict[str, Any]], tuple[float, bool]] | None:
+    source = cfg.reward.source
+    if source == "none":
+        log.warning("reward.source=none: online episodes get zero reward until they are labelled")
+        return None
+    if source == "robot":
+        task_reward = getattr(robot, "task_reward", None)
+        if not callable(task_reward):
+            raise ValueError(
+                f"reward.source=robot: {cfg.robot.type} computes no reward (no task_reward()); use "
+                "reward.source=colour (push tasks) or none"
+            )
+        return task_reward
+    camera = cfg.reward.camera
+    shape = robot.observation_features.get(camera)
+    if not isinstance(shape, tuple):
+        cameras = [k for k, v in robot.observation_features.items() if isinstance(v, tuple)]
+        raise ValueError(f"reward.camera: expected one of the robot's cameras {cameras}, got {camera!r}")
+    mask = rectangle_mask(shape[:2], *cfg.reward.mask)
+    detector = LuvColourDetector(target_uv=tuple(cfg.reward.target_uv), max_angle=cfg.reward.max_angle)
+
+    def colour_reward(observation: dict[str, Any]) -> tuple[float, bool]:
+        solved = bool(detector(observation[camera], mask))
+        return float(solved), solved
+
+    return colour_reward

@@ -1,0 +1,150 @@
+"""A simulated task behind LeRobot's `Robot` interface, with the real robots' features.
+
+Observation and action features are those of the real robot for the task (modem_franka's
+proprioception names, or modem_franka_dmanus's for in-hand; the task's action names), so data and
+policies move between `modem_sim` and the hardware unchanged. Safety violations are the
+simulator's monitor counts (demanded torque, contact force, joint velocity), accumulated like the
+real robots' fault counter. The task's own sparse reward is exposed by `task_reward()`: the
+simulator's ground truth standing in for a reward detector.
+"""
+
+from __future__ import annotations
+
+import importlib
+from functools import cached_property
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from lerobot.robots.robot import Robot
+
+from lerobot_modem.control.task_spaces import HAND_JOINT_NAMES, TASK_ACTION_SPACES
+from lerobot_modem.envs.registration import ENV_ENTRY_POINTS
+from lerobot_modem.robots.franka.modem_franka import PROPRIOCEPTION_NAMES
+from lerobot_modem.robots.franka_dmanus.modem_franka_dmanus import arm_hand_proprioception_names
+from lerobot_modem.robots.sim.config_modem_sim import ModemSimConfig
+
+
+class ModemSim(Robot):
+    config_class = ModemSimConfig
+    name = "modem_sim"
+
+    def __init__(self, config: ModemSimConfig) -> None:
+        super().__init__(config)
+        self.config = config
+        self.spec = TASK_ACTION_SPACES[config.task]
+        self.env: gym.Env | None = None
+        self._obs: dict[str, Any] | None = None
+        self._violations = 0
+        self._episode_violations = 0
+        self._reward, self._solved = 0.0, False
+        self._resets = 0
+
+    @cached_property
+    def proprioception_names(self) -> tuple[str, ...]:
+        if self.config.task == "in_hand_reorient":
+            return arm_hand_proprioception_names(HAND_JOINT_NAMES)
+        return PROPRIOCEPTION_NAMES
+
+    @cached_property
+    def camera_names(self) -> tuple[str, ...]:
+        if self.config.cameras:
+            return tuple(self.config.cameras)
+        module, _, name = ENV_ENTRY_POINTS[self.config.task][0].partition(":")
+        return tuple(getattr(importlib.import_module(module), name).default_cameras)
+
+    @cached_property
+    def observation_features(self) -> dict[str, type | tuple]:
+        size = self.config.image_size
+        images: dict[str, tuple] = {}
+        for cam in self.camera_names:
+            images[cam] = (size, size, 3)
+            if self.config.depth:
+                images[f"{cam}_depth"] = (size, size, 1)
+        return {**dict.fromkeys(self.proprioception_names, float), **images}
+
+    @cached_property
+    def action_features(self) -> dict[str, type]:
+        return dict.fromkeys(self.spec.names, float)
+
+    @property
+    def is_connected(self) -> bool:
+        return self.env is not None
+
+    @property
+    def is_calibrated(self) -> bool:
+        return True
+
+    @property
+    def safety_violations(self) -> int:
+        return self._violations
+
+    def calibrate(self) -> None:
+        pass
+
+    def configure(self) -> None:
+        pass
+
+    def connect(self, calibrate: bool = True) -> None:
+        import lerobot_modem.envs  # noqa: F401  (gymnasium ids)
+
+        if self.env is not None:
+            raise RuntimeError(f"{self} is already connected")
+        env = gym.make(
+            f"lerobot_modem/{self.config.task}-v0",
+            obs_type="pixels",
+            cameras=list(self.camera_names),
+            image_size=self.config.image_size,
+            depth=self.config.depth,
+            render_mode=None,
+        ).unwrapped
+        dim = env.observation_space["agent_pos"].shape[0]
+        if dim != len(self.proprioception_names):
+            env.close()
+            raise RuntimeError(
+                f"modem_sim {self.config.task}: the scene has {dim} proprioception values but the "
+                f"robot layout names {len(self.proprioception_names)}"
+            )
+        self.env = env
+        self.home()
+
+    def home(self) -> None:
+        """The scripted reset: a fresh scene from the next seed, the arm at its home posture."""
+        self._require()
+        self._obs, _ = self.env.reset(seed=self.config.seed + self._resets)
+        self._resets += 1
+        self._episode_violations = 0
+        self._reward, self._solved = 0.0, False
+
+    def get_observation(self) -> dict[str, Any]:
+        self._require()
+        obs = dict(zip(self.proprioception_names, self._obs["agent_pos"].tolist(), strict=True))
+        for key, image in self._obs.get("pixels", {}).items():
+            obs[key] = image.copy()
+        return obs
+
+    def send_action(self, action: dict[str, Any]) -> dict[str, float]:
+        self._require()
+        missing = [name for name in self.action_features if name not in action]
+        if missing:
+            raise ValueError(f"action is missing {missing}; expected the keys {list(self.action_features)}")
+        values = np.array([float(action[name]) for name in self.action_features], dtype=np.float32)
+        self._obs, reward, _, _, info = self.env.step(values)  # the task's pipeline rejects NaN
+        episode = int(info["safety_episode_violations"])
+        self._violations += episode - self._episode_violations
+        self._episode_violations = episode
+        self._reward, self._solved = float(reward), bool(info["is_success"])
+        return dict(zip(self.action_features, values.tolist(), strict=True))
+
+    def task_reward(self, observation: dict[str, Any] | None = None) -> tuple[float, bool]:
+        """The simulator's sparse reward and success after the last action."""
+        return self._reward, self._solved
+
+    def disconnect(self) -> None:
+        if self.env is not None:
+            self.env.close()
+            self.env = None
+
+    def _require(self) -> None:
+        if self.env is None:
+            raise RuntimeError(f"{self} is not connected; call connect() first")
