@@ -24,31 +24,17 @@ from lerobot.configs.types import FeatureType, PolicyFeature  # noqa: E402
 from lerobot.policies.tdmpc.configuration_tdmpc import TDMPCConfig  # noqa: E402
 from lerobot.policies.tdmpc.modeling_tdmpc import TDMPCPolicy  # noqa: E402
 
-from lerobot_modem.policy import ModemV2Config, ModemV2Policy  # noqa: E402
 from lerobot_modem.policy.modeling_modem_v2 import BC_LATENTS  # noqa: E402
 from lerobot_modem.policy.presets import visual_features  # noqa: E402
-from lerobot_modem.utils.bench import median_ms, print_keys  # noqa: E402
+from lerobot_modem.utils.bench import median_ms, print_keys, update_step, world_model_policy  # noqa: E402
 
 STATE, ACTION_DIM, HORIZON = 23, 6, 5
 
 
 def ours(method: str, size: int, batch: int, smoke: bool):
     inputs, outputs = visual_features(("top",), size, False, STATE, ACTION_DIM)
-    extra = dict(mlp_dim=32, latent_dim=16, num_samples=20, num_elites=4) if smoke else {}
-    cfg = ModemV2Config(
-        method=method,
-        input_features=inputs,
-        output_features=outputs,
-        device="cpu",
-        push_to_hub=False,
-        training_objective="world_model",
-        **extra,
-    )
-    torch.manual_seed(0)
-    policy = ModemV2Policy(cfg)
-    policy.initialize_learned_from_bc()
-    policy.set_phase("online")
-    policy.train()
+    policy = world_model_policy(inputs, outputs, method, smoke)
+    cfg = policy.config
     t_obs = len(cfg.observation_delta_indices)
     data = {k: torch.rand(batch, t_obs, *f.shape) for k, f in inputs.items()}
     data["action"] = torch.rand(batch, HORIZON, ACTION_DIM) * 2 - 1
@@ -84,23 +70,6 @@ def lerobot_tdmpc(size: int, batch: int):
     return policy, data
 
 
-def make_step(policy, data):
-    """One full update (forward, backward, clip, Adam, EMA) of `policy` on `data`; warmed up."""
-    params = [p for p in policy.parameters() if p.requires_grad]
-    optimizer = torch.optim.Adam(params, lr=3e-4)
-
-    def step():
-        loss, _ = policy.forward(dict(data))
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(params, 10.0)
-        optimizer.step()
-        policy.update()
-
-    step()
-    return step
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -124,7 +93,7 @@ def main() -> None:
         # a ratio of two runs measured minutes apart on a shared machine means little.
         runs = {m: ours(m, size, batch, args.smoke) for m in ("modem_v2", "modem_v1")}
         runs["tdmpc"] = lerobot_tdmpc(max(size, 64) if args.smoke else size, batch)
-        steps = {name: make_step(policy, data) for name, (policy, data) in runs.items()}
+        steps = {name: update_step(policy, data) for name, (policy, data) in runs.items()}
         times = {name: float("inf") for name in steps}
         for _ in range(reps):
             for name, step in steps.items():

@@ -8,6 +8,9 @@ from collections.abc import Callable
 
 import torch
 
+# Tiny network sizes for the benchmarks' --smoke runs (they check the scripts, not the numbers).
+SMOKE_SIZES: dict[str, int] = dict(mlp_dim=32, latent_dim=16, num_samples=20, num_elites=4)
+
 
 def median_ms(fn: Callable[[], object], repeats: int, warmup: int = 2, best: bool = False) -> float:
     """Median (or, with `best`, minimum) wall time of `fn` in ms after `warmup` untimed calls.
@@ -35,6 +38,53 @@ def matmul_gflops(
         ms = median_ms(lambda a=a, b=b: a @ b, repeats, best=True)
         best = max(best, 2 * m * k * n / (ms * 1e-3) / 1e9)
     return best
+
+
+def world_model_policy(
+    input_features: dict,
+    output_features: dict,
+    method: str = "modem_v2",
+    smoke: bool = False,
+    dataset_stats: dict[str, dict[str, torch.Tensor]] | None = None,
+):
+    """A MoDem-V2 policy as the online phase trains it (paper defaults, CPU): world-model
+    objective, learned encoder and actors initialised from the BC ones, train mode."""
+    from lerobot_modem.policy import ModemV2Config, ModemV2Policy
+
+    cfg = ModemV2Config(
+        method=method,
+        input_features=input_features,
+        output_features=output_features,
+        device="cpu",
+        push_to_hub=False,
+        training_objective="world_model",
+        **(SMOKE_SIZES if smoke else {}),
+    )
+    torch.manual_seed(0)
+    policy = ModemV2Policy(cfg, dataset_stats=dataset_stats)
+    policy.initialize_learned_from_bc()
+    policy.set_phase("online")
+    policy.train()
+    return policy
+
+
+def update_step(policy, data: dict[str, torch.Tensor], warmup: bool = True) -> Callable[[], None]:
+    """One full update (forward, backward, grad-norm clip, Adam step, EMA `update()`) of `policy`
+    on the batch `data`, as a function; called once here unless `warmup` is False."""
+    params = [p for p in policy.parameters() if p.requires_grad]
+    optimizer = torch.optim.Adam(params, lr=3e-4)
+
+    def step() -> None:
+        loss, _ = policy.forward(dict(data))
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(params, 10.0)
+        optimizer.step()
+        policy.update()
+
+    if warmup:
+        step()
+    return step
 
 
 def print_keys(values: dict[str, float | int | str]) -> None:

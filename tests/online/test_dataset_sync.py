@@ -1,18 +1,19 @@
-"""Online episodes -> LeRobotDataset, and the hub push path with the hub client faked."""
+"""Online episodes -> LeRobotDataset, and the hub push path with the hub faked at its HTTP boundary."""
 
-import fnmatch
+import json
 import os
 import shutil
 import subprocess
 import sys
-import threading
 from pathlib import Path
 
+import httpx
 import numpy as np
 import pytest
 
 from lerobot_modem.online.dataset_sync import EpisodeDatasetWriter, HubSync, lerobot_push
 from lerobot_modem.online.demos import BRANCH, dataset_features, step_frame
+from tests.online.fake_hub import FakeHub
 
 KEY = "observation.images.right"
 
@@ -109,92 +110,74 @@ def test_a_plain_dataset_folder_is_adopted_and_other_folders_refused(tmp_path):
     assert os.path.islink(tmp_path / "ds")
 
 
-class FakeHub:
-    """Stands in for the hub's side of HfApi: uploads land in a local folder."""
-
-    def __init__(self, remote: Path, failures: int = 0):
-        self.remote, self.failures, self.uploads = remote, failures, 0
-        self.lock = threading.Lock()
-
-    def api(self):
-        hub = self
-
-        class FakeHfApi:
-            def __init__(self, *args, **kwargs):
-                pass
-
-            def create_repo(self, repo_id, **kwargs):
-                (hub.remote / repo_id).mkdir(parents=True, exist_ok=True)
-
-            def upload_folder(self, repo_id, folder_path, ignore_patterns=None, **kwargs):
-                with hub.lock:
-                    if hub.failures > 0:
-                        hub.failures -= 1
-                        raise ConnectionError("hub unreachable")
-                    hub.uploads += 1
-                root = Path(folder_path)
-                for path in root.rglob("*"):
-                    rel = path.relative_to(root).as_posix()
-                    if path.is_file() and not any(
-                        fnmatch.fnmatch(rel, p + "*") for p in ignore_patterns or []
-                    ):
-                        target = hub.remote / repo_id / rel
-                        target.parent.mkdir(parents=True, exist_ok=True)
-                        shutil.copy2(path, target)
-
-            def delete_tag(self, *args, **kwargs):
-                pass
-
-            def create_tag(self, *args, **kwargs):
-                pass
-
-        return FakeHfApi
+REPO = "user/online"
 
 
 @pytest.fixture
 def fake_hub(tmp_path, monkeypatch):
-    import huggingface_hub.repocard
-    import lerobot.datasets.lerobot_dataset as lerobot_dataset
-
+    """huggingface_hub's HTTP client talks to an in-process fake of the hub (tests/online/fake_hub.py);
+    everything above the transport, LeRobot's push_to_hub included, is the real code."""
     hub = FakeHub(tmp_path / "remote")
-    monkeypatch.setattr(lerobot_dataset, "HfApi", hub.api())
-    monkeypatch.setattr(
-        huggingface_hub.repocard.RepoCard,
-        "push_to_hub",
-        lambda card, repo_id, **kw: (hub.remote / repo_id / "README.md").write_text(str(card)),
-    )
-    return hub
+    with hub.serving(monkeypatch):
+        yield hub
+    assert hub.unexpected == [], "the push path made requests the fake hub does not serve"
 
 
-def pushed_files_match(local: Path, remote: Path) -> bool:
-    files = [p for p in local.rglob("*") if p.is_file()]
-    return all((remote / p.relative_to(local)).read_bytes() == p.read_bytes() for p in files)
+def assert_hub_holds_the_dataset(hub: FakeHub, local: Path) -> None:
+    """The hub's main branch has exactly the dataset's files, byte for byte, plus a dataset card
+    describing the same dataset, and LeRobot's codebase-version tag is on the last commit."""
+    from lerobot.datasets.dataset_metadata import CODEBASE_VERSION
+
+    folder = local.resolve()  # the dataset root is a link to the current version's folder
+    expected = {p.relative_to(folder).as_posix(): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+    assert any(k.startswith("data/") for k in expected) and "meta/info.json" in expected
+    remote = hub.files(REPO)
+    card = remote.pop("README.md").decode()
+    assert sorted(remote) == sorted(expected)
+    assert [k for k in expected if remote[k] != expected[k]] == []
+    episodes = json.loads(expected["meta/info.json"])["total_episodes"]
+    assert "LeRobot" in card and f'"total_episodes": {episodes}' in card
+    repo = hub.repo(REPO)
+    assert repo.tags == {CODEBASE_VERSION: repo.head}
 
 
 def test_pushed_files_match_the_dataset(tmp_path, fake_hub):
     w = writer(tmp_path / "ds")
-    sync = HubSync(w, every=2, push=lerobot_push("user/online", None), staging=tmp_path / "stage")
+    sync = HubSync(w, every=2, push=lerobot_push(REPO, None), staging=tmp_path / "stage")
     for i in range(4):
         sync.episode_written(w.write_episode(frames(6, 10 * i)))
     assert sync.flush(4, timeout=60)
     sync.close()
-    remote = fake_hub.remote / "user/online"
-    assert pushed_files_match(tmp_path / "ds", remote)
-    assert (remote / "README.md").exists() and sync.pushed_episodes == 4
+    assert sync.pushed_episodes == 4 and sync.failures == 0
+    assert_hub_holds_the_dataset(fake_hub, tmp_path / "ds")
+    # The hub API calls LeRobot's push_to_hub makes, through huggingface_hub, to the fake.
+    assert {
+        "POST /api/repos/create",
+        "POST /api/datasets/user/online/preupload/main",
+        "POST /api/datasets/user/online/commit/main",
+        "POST /api/validate-yaml",
+        "DELETE /api/datasets/user/online/tag/v3.0",
+        "POST /api/datasets/user/online/tag/main",
+    } <= set(fake_hub.requests)
 
 
 def test_a_failed_push_is_retried_and_nothing_is_lost(tmp_path, fake_hub):
-    fake_hub.failures = 2
+    # The first push cannot reach the hub: the connection fails on its first request
+    # (create_repo). The second gets its data commit answered 503 once, which huggingface_hub
+    # itself retries a second later, and then has its dataset card's commit refused with a 503,
+    # which create_commit does not retry: the push raises with the hub half updated. Both failed
+    # pushes must be retried by HubSync, and the hub must end up with everything.
+    fake_hub.fail("create_repo", httpx.ConnectError)
+    fake_hub.fail("commit", 503, adding="meta/info.json")
+    fake_hub.fail("commit", 503, adding="README.md")
     w = writer(tmp_path / "ds")
-    sync = HubSync(
-        w, every=1, push=lerobot_push("user/online", None), staging=tmp_path / "stage", retry_seconds=0.05
-    )
+    sync = HubSync(w, every=1, push=lerobot_push(REPO, None), staging=tmp_path / "stage", retry_seconds=0.05)
     for i in range(3):
         sync.episode_written(w.write_episode(frames(6, 10 * i)))  # never blocks on the failing hub
     assert sync.flush(3, timeout=60)
     sync.close()
-    assert sync.failures == 2 and fake_hub.failures == 0
-    assert pushed_files_match(tmp_path / "ds", fake_hub.remote / "user/online")
+    assert fake_hub.injected == 3 and sync.failures == 2
+    assert_hub_holds_the_dataset(fake_hub, tmp_path / "ds")
 
 
 def test_push_every_must_be_positive(tmp_path):

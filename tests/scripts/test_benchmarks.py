@@ -51,4 +51,17 @@ def test_bench_update_prints_its_keys():
 
 def test_bench_replay_prints_its_keys(tmp_path):
     keys = keys_of("bench_replay.py", "--smoke", "--dir", str(tmp_path / "replay"))
-    assert keys["replay_samples_per_s"] > 0 and keys["replay_rss_gb_2000"] > 0
+    for key in (
+        "replay_rss_gb_2000",
+        "replay_rss_fraction_of_frames",
+        "replay_samples_per_s",
+        "update_ms",
+        "sampling_speedup_over_update",
+        "peak_rss_gb_with_update",
+    ):
+        assert key in keys and keys[key] > 0, key
+    # The update's peak includes the replay's RSS; the ratio is computed from the two printed times.
+    assert keys["peak_rss_gb_with_update"] >= keys["replay_rss_gb_2000"]
+    expected = keys["update_ms"] / keys["replay_sample_ms"]
+    assert keys["sampling_speedup_over_update"] == pytest.approx(expected, rel=1e-2)
+    assert not (tmp_path / "replay").exists(), "the script removes its replay files"
