@@ -19,7 +19,7 @@ from lerobot_modem.datasets import SAFETY_KINDS, read_recording_summary, split_c
 from lerobot_modem.envs.record import RecordConfig, record_dataset
 from lerobot_modem.online.demos import load_demo_episodes
 from lerobot_modem.policy import ModemV2Config
-from tests.online.test_dataset_sync import FakeHub
+from tests.online.fake_hub import FakeHub
 from tests.policy.test_lerobot_train import train
 
 BIN = Path(sys.executable).parent
@@ -131,23 +131,20 @@ def test_resume_appends_after_the_used_seeds(tmp_path):
 
 
 def test_push_to_hub_sends_the_dataset_and_its_card(tmp_path, monkeypatch):
-    import huggingface_hub.repocard
-    import lerobot.datasets.lerobot_dataset as lerobot_dataset
-
     hub = FakeHub(tmp_path / "remote")
-    monkeypatch.setattr(lerobot_dataset, "HfApi", hub.api())
-    monkeypatch.setattr(
-        huggingface_hub.repocard.RepoCard,
-        "push_to_hub",
-        lambda card, repo_id, **kw: (hub.remote / repo_id / "README.md").write_text(str(card)),
-    )
     root = tmp_path / "ds"
-    record_dataset(config("modem_incline_push", root, "user/incline_demos", num_episodes=1, push_to_hub=True))
-    remote = hub.remote / "user/incline_demos"
-    assert hub.uploads == 1
-    assert (remote / "meta" / "info.json").read_bytes() == (root / "meta" / "info.json").read_bytes()
-    assert list(remote.glob("data/*/*.parquet")) and not (remote / "images").exists()
-    header, body = split_card((remote / "README.md").read_text())
+    with hub.serving(monkeypatch):  # LeRobot's push_to_hub, huggingface_hub faked at its HTTP transport
+        record_dataset(
+            config("modem_incline_push", root, "user/incline_demos", num_episodes=1, push_to_hub=True)
+        )
+    assert hub.unexpected == []
+    remote = hub.files("user/incline_demos")
+    local = {p.relative_to(root).as_posix(): p.read_bytes() for p in root.rglob("*") if p.is_file()}
+    assert {k: v for k, v in remote.items() if k != "README.md"} == {
+        k: v for k, v in local.items() if not k.startswith("images/") and k != "README.md"
+    }
+    assert any(k.startswith("data/") and k.endswith(".parquet") for k in remote)
+    header, body = split_card(remote["README.md"].decode())
     assert header["tags"] == ["LeRobot", "MoDem-V2", "incline_push"] and header["license"] == "apache-2.0"
     assert "Push the yellow capsule up the incline" in body and "## This recording" in body
 
