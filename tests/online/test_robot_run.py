@@ -131,6 +131,16 @@ def test_bad_configurations_fail_before_the_robot_connects(tmp_path, demos, monk
         ValueError, match=r"demos local/planar_demos: missing features \['observation.images.left'\]"
     ):
         train(robot_run(tmp_path / "a2", demos, robot=bin_pick))
+    from lerobot.datasets.dataset_tools import remove_feature
+
+    unrewarded = tmp_path / "no_reward"  # as lerobot-record leaves demos before labelling
+    remove_feature(
+        LeRobotDataset("local/planar_demos", root=demos), "next.reward", unrewarded, "local/no_reward"
+    )
+    with pytest.raises(ValueError, match=r"demos local/no_reward: missing features \['next.reward'\]"):
+        cfg = robot_run(tmp_path / "a3", demos)
+        cfg.demos = DemoConfig(repo_id="local/no_reward", root=str(unrewarded), num_episodes=2)
+        train(cfg)
     with pytest.raises(ValueError, match="demos.repo_id: a robot run learns from recorded demos"):
         cfg = robot_run(tmp_path / "b", demos)
         cfg.demos = DemoConfig()
