@@ -9,8 +9,9 @@ import pytest
 from lerobot_modem.envs import ModemPlanarPushEnvConfig
 from lerobot_modem.online.config import DemoConfig, EvalConfig, OnlineConfig
 from lerobot_modem.online.engine import train
-from lerobot_modem.policy import ModemV2Config, ModemV2Policy
+from lerobot_modem.policy import ModemV2Policy
 from lerobot_modem.policy.schedules import agency_alpha, demo_fraction, planning_horizon
+from tests.online.helpers import tiny_online_policy
 
 pytestmark = pytest.mark.slow
 
@@ -18,11 +19,7 @@ pytestmark = pytest.mark.slow
 def tiny(out, total=200, **kw) -> OnlineConfig:
     return OnlineConfig(
         env=ModemPlanarPushEnvConfig(image_size=32),
-        policy=ModemV2Config(
-            device="cpu", push_to_hub=False, latent_dim=16, mlp_dim=32, encoder_dim=32, num_channels=8,
-            num_samples=30, num_elites=6, horizon=3, ensemble_size=3,
-            seed_steps=100, agency_ramp_steps=100, horizon_ramp_steps=100,
-        ),
+        policy=tiny_online_policy(seed_steps=100),
         demos=DemoConfig(num_episodes=2, fraction_steps=400),
         eval=EvalConfig(freq=100, episodes=2),
         output_dir=out, total_steps=total, bc_steps=5, initial_fit_updates=4, batch_size=8, save_freq=100,

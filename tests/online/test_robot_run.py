@@ -20,6 +20,7 @@ from lerobot_modem.online.demos import record
 from lerobot_modem.online.engine import train
 from lerobot_modem.policy import ModemV2Config
 from lerobot_modem.robots import ModemSim, ModemSimConfig, SafetyStopError
+from tests.online.helpers import tiny_online_policy
 
 pytestmark = pytest.mark.slow
 KEYS = ["observation.images.right"]
@@ -39,11 +40,7 @@ def demos(tmp_path_factory):
 def robot_run(out, demos, total=150, robot=None, **kw) -> OnlineConfig:
     return OnlineConfig(
         robot=robot or ModemSimConfig(task="planar_push", image_size=32, seed=5),
-        policy=ModemV2Config(
-            device="cpu", push_to_hub=False, latent_dim=16, mlp_dim=32, encoder_dim=32, num_channels=8,
-            num_samples=30, num_elites=6, horizon=3, ensemble_size=3,
-            seed_steps=100, agency_ramp_steps=100, horizon_ramp_steps=100,
-        ),
+        policy=tiny_online_policy(seed_steps=100),
         demos=DemoConfig(repo_id="local/planar_demos", root=str(demos), num_episodes=2),
         eval=EvalConfig(freq=1000, episodes=1),
         output_dir=out, total_steps=total, bc_steps=5, initial_fit_updates=4, batch_size=8, save_freq=50,

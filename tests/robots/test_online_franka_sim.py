@@ -17,8 +17,8 @@ from lerobot_modem.envs.experts import make_expert
 from lerobot_modem.online.config import ControlConfig, DemoConfig, EvalConfig, OnlineConfig, RobotRewardConfig
 from lerobot_modem.online.demos import record
 from lerobot_modem.online.engine import train
-from lerobot_modem.policy import ModemV2Config
 from lerobot_modem.robots import ModemFranka
+from tests.online.helpers import tiny_online_policy
 from tests.robots.config_fake_camera import FakeCameraConfig
 from tests.robots.conftest import sim_franka_config
 
@@ -48,21 +48,7 @@ def test_online_engine_runs_a_session_on_the_simulated_franka(franka_sim_host, t
             robot=sim_franka_config(franka_sim_host, tmp_path / "calibration", cameras=cameras),
             control=ControlConfig(episode_length=40),
             reward=RobotRewardConfig(source="none"),  # bin pick is labelled after the episode
-            policy=ModemV2Config(
-                device="cpu",
-                push_to_hub=False,
-                latent_dim=16,
-                mlp_dim=32,
-                encoder_dim=32,
-                num_channels=8,
-                num_samples=30,
-                num_elites=6,
-                horizon=3,
-                ensemble_size=3,
-                seed_steps=40,
-                agency_ramp_steps=40,
-                horizon_ramp_steps=40,
-            ),
+            policy=tiny_online_policy(seed_steps=40),
             demos=DemoConfig(repo_id="local/pick_demos", root=str(demos), num_episodes=2),
             eval=EvalConfig(freq=1000, episodes=1),
             output_dir=out,
