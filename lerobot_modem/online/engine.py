@@ -214,6 +214,8 @@ def plot_run(state: RunState, train_log: Path, out: Path) -> Path:
             color="tab:red",
         )
     ax2.set(xlabel="env steps", ylabel="cumulative safety violations", title="Safety (training episodes)")
+    ax2.set_ylim(bottom=0)  # counts: a flat zero line must read as zero, not float mid-axis
+    ax2.set_xlim(left=0)
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
     fig.tight_layout()
