@@ -473,3 +473,41 @@ class ModemFrankaEnv(gym.Env):
     def _add_time(self, key: str, t0: float) -> None:
         if self._timing:
             self.timings[key] += time.perf_counter() - t0
+
+
+class FreeObjectGoalEnv(ModemFrankaEnv):
+    """A task with one free-floating rigid `object` (MJCF joint and body named "object") that is
+    solved when the object's centre is within `success_distance` of the fixed `goal` (planar push,
+    bin pick). Subclasses set `goal`, `success_distance` and `_reset_task`."""
+
+    goal: ClassVar[np.ndarray]
+    success_distance: ClassVar[float]
+    object_state_dim = 10  # object position (3), object quaternion (4), goal position (3)
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self._obj_qpos = int(self.model.jnt_qposadr[self.model.joint("object").id])
+        self._obj_body = self.model.body("object").id
+
+    def _place_object(self, position: np.ndarray, yaw: float = 0.0) -> None:
+        quat = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+        self.data.qpos[self._obj_qpos : self._obj_qpos + 7] = np.concatenate((position, quat))
+
+    @property
+    def object_position(self) -> np.ndarray:
+        return self.data.xpos[self._obj_body].copy()
+
+    @property
+    def object_yaw(self) -> float:
+        w, x, y, z = self.data.xquat[self._obj_body]
+        return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+    @property
+    def goal_position(self) -> np.ndarray:
+        return self.goal.copy()
+
+    def _object_state(self) -> np.ndarray:
+        return np.concatenate((self.data.xpos[self._obj_body], self.data.xquat[self._obj_body], self.goal))
+
+    def _is_solved(self) -> bool:
+        return bool(np.linalg.norm(self.data.xpos[self._obj_body] - self.goal) < self.success_distance)
