@@ -98,18 +98,81 @@ def conv_stack(
     return net, channels * size * size
 
 
+# Row chunks of a no-grad conv pass keep every activation below glibc's largest mmap threshold
+# (32 MiB), so the allocator reuses heap pages instead of faulting fresh ones in on each call;
+# the smaller working set also stays closer to the caches.
+_CONV_CHUNK_BYTES = 28 << 20
+
+
+def conv_forward(net: nn.Sequential, x: Tensor) -> Tensor:
+    """Run a `conv_stack` with in-place ReLUs (a conv's backward needs its input, not its output,
+    so this is safe under autograd too). Without autograd, a large batch runs in row chunks
+    (outputs are per row, so chunking changes nothing but the memory traffic)."""
+    first = next(m for m in net if isinstance(m, nn.Conv2d))
+    size = [(d - k) // s + 1 for d, k, s in zip(x.shape[-2:], first.kernel_size, first.stride, strict=True)]
+    row_bytes = first.out_channels * size[0] * size[1] * x.element_size()
+    if torch.is_grad_enabled() or len(x) * row_bytes <= _CONV_CHUNK_BYTES:
+        return _conv_rows(net, x)
+    chunks = math.ceil(len(x) * row_bytes / _CONV_CHUNK_BYTES)
+    return torch.cat([_conv_rows(net, part) for part in x.chunk(chunks)])
+
+
+def _conv_rows(net: nn.Sequential, x: Tensor) -> Tensor:
+    for layer in net:
+        x = F.relu_(x) if isinstance(layer, nn.ReLU) else layer(x)
+    return x
+
+
 def random_shift(images: Tensor, pad: int, generator: torch.Generator | None = None) -> Tensor:
     """DrQ-style random shift: replicate-pad by `pad` px and crop back at an integer offset drawn
-    independently per image. (N, C, H, W) -> (N, C, H, W).
+    independently per image. (..., C, H, W) -> (..., C, H, W), channels-last in memory.
 
-    One gather over channels-last pixels (measured faster on CPU than per-offset slice copies
-    or two axis-wise gathers)."""
+    `images` may be any strided view, e.g. the frame stacks of a training window (T, B, F*C, H, W)
+    that share frames: no copy of the whole batch is made before the crop. Offsets are drawn as
+    dy (all images, row-major over the leading dims), then dx; image i is then
+    padded[i, :, dy_i : dy_i + H, dx_i : dx_i + W] of its replicate-padded version."""
     if pad <= 0:
         return images
+    *lead, _, h, w = images.shape
+    n = math.prod(lead)
+    dy = torch.randint(0, 2 * pad + 1, (n,), generator=generator)
+    dx = torch.randint(0, 2 * pad + 1, (n,), generator=generator)
+    if images.device.type != "cpu" or pad >= min(h, w):
+        return _shift_gather(images.reshape(n, *images.shape[-3:]), pad, dy, dx).view(images.shape)
+    return _shift_copy(images, dy - pad, dx - pad)
+
+
+def _shift_copy(images: Tensor, sy: Tensor, sx: Tensor) -> Tensor:
+    """CPU: output pixel (y, x) of image i is source pixel (clamp(y + sy_i), clamp(x + sx_i)).
+
+    Per image, one copy of the in-range block straight from the (unpadded, possibly strided)
+    source into channels-last rows, then the replicated border rows and columns copied from the
+    output's own edge. This reads and writes each pixel once and never materialises the padded
+    batch; measured ~3x faster on CPU than padding the batch and gathering every pixel."""
+    *lead, c, h, w = images.shape
+    out = images.new_empty(len(sy), h, w, c)
+    sources = [images]
+    for _ in lead:
+        sources = [img for x in sources for img in x.unbind(0)]
+    for o, img, a, b in zip(out.unbind(0), sources, sy.tolist(), sx.tolist(), strict=True):
+        y0, y1, x0, x1 = max(0, -a), h - max(0, a), max(0, -b), w - max(0, b)
+        o[y0:y1, x0:x1].copy_(img[:, y0 + a : y1 + a, x0 + b : x1 + b].permute(1, 2, 0))
+        if y0:
+            o[:y0, x0:x1] = o[y0 : y0 + 1, x0:x1]
+        if y1 < h:
+            o[y1:, x0:x1] = o[y1 - 1 : y1, x0:x1]
+        if x0:
+            o[:, :x0] = o[:, x0 : x0 + 1]
+        if x1 < w:
+            o[:, x1:] = o[:, x1 - 1 : x1]
+    return out.view(*lead, h, w, c).movedim(-1, -3)
+
+
+def _shift_gather(images: Tensor, pad: int, dy: Tensor, dx: Tensor) -> Tensor:
+    """Any device: one gather over channels-last pixels of the replicate-padded batch (N, C, H, W)."""
     n, _, h, w = images.shape
+    dy, dx = dy.to(images.device), dx.to(images.device)
     padded = F.pad(images, (pad, pad, pad, pad), mode="replicate")
-    dy = torch.randint(0, 2 * pad + 1, (n,), generator=generator).to(images.device)
-    dx = torch.randint(0, 2 * pad + 1, (n,), generator=generator).to(images.device)
     rows = (torch.arange(h, device=images.device)[None] + dy[:, None])[:, None, :, None]
     cols = (torch.arange(w, device=images.device)[None] + dx[:, None])[:, None, None, :]
     batch = torch.arange(n, device=images.device)[:, None, None, None]

@@ -43,16 +43,14 @@ class Sequence:
 
 
 def augment(images: dict[str, Tensor], pad: int, enabled: bool) -> dict[str, Tensor]:
-    """Independent random shift per image, per camera and per time step (never at planning)."""
+    """Independent random shift per image, per camera and per time step (never at planning).
+
+    images[cam]: (..., F*C, H, W), e.g. the window's frame stacks as views (T, B, F*C, H, W):
+    the crop reads them in place, so the stacks are never copied before it. The shifted frames
+    are channels-last in memory, which the convs consume directly."""
     if not enabled or pad <= 0:
         return images
-    out = {}
-    for cam, x in images.items():
-        flat = x.reshape(-1, *x.shape[-3:])
-        # view, not reshape: the shifted frames are channels-last in memory, which the convs
-        # consume directly (a reshape would copy the whole window back to NCHW first).
-        out[cam] = random_shift(flat, pad).view(x.shape)
-    return out
+    return {cam: random_shift(x, pad) for cam, x in images.items()}
 
 
 def _flat(images: dict[str, Tensor]) -> dict[str, Tensor]:

@@ -22,6 +22,7 @@ from lerobot_modem.policy.configuration_modem_v2 import ModemV2Config
 from lerobot_modem.policy.layers import (
     EnsembleLayerNorm,
     EnsembleLinear,
+    conv_forward,
     conv_stack,
     mlp,
     mlp_forward,
@@ -57,7 +58,7 @@ class Encoder(nn.Module):
         """images[cam]: (N, F*C, H, W) in [0, 1]; state: (N, D) normalised -> z: (N, latent)."""
         x = mlp_forward(self.state, state)
         for cam in self.cameras:
-            x = x + self.heads[cam](self.convs[cam](images[cam]))
+            x = x + self.heads[cam](conv_forward(self.convs[cam], images[cam]))
         return mlp_forward(self.fuse, x)
 
 

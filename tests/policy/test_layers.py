@@ -1,8 +1,10 @@
+import pytest
 import torch
 import torch.nn.functional as F  # noqa: N812
 
-from lerobot_modem.policy import ModemV2Policy
-from lerobot_modem.policy.layers import random_shift
+from lerobot_modem.policy import ModemV2Policy, layers
+from lerobot_modem.policy.layers import _shift_gather, conv_forward, conv_stack, random_shift
+from lerobot_modem.policy.objectives import augment
 from tests.policy.conftest import tiny_config, training_batch
 
 
@@ -34,3 +36,105 @@ def test_all_window_stacks_equal_the_per_step_stacks():
     for cam in cfg.camera_names:
         expected = torch.stack([policy._stack_window(batch, t)[cam] for t in range(steps)], 0)
         assert torch.equal(stacked[cam], expected)
+
+
+def _reference_shift(images: torch.Tensor, pad: int, seed: int) -> torch.Tensor:
+    """The definition: offsets dy (all images) then dx drawn from `seed`; image i is the crop
+    padded[i, :, dy_i : dy_i + H, dx_i : dx_i + W] of its replicate-padded version."""
+    flat = images.reshape(-1, *images.shape[-3:])
+    g = torch.Generator().manual_seed(seed)
+    dy = torch.randint(0, 2 * pad + 1, (len(flat),), generator=g)
+    dx = torch.randint(0, 2 * pad + 1, (len(flat),), generator=g)
+    padded = F.pad(flat, (pad, pad, pad, pad), mode="replicate")
+    h, w = images.shape[-2:]
+    crops = [
+        padded[i, :, a : a + h, b : b + w]
+        for i, (a, b) in enumerate(zip(dy.tolist(), dx.tolist(), strict=True))
+    ]
+    return torch.stack(crops).reshape(images.shape)
+
+
+@pytest.mark.parametrize("pad", [1, 3, 5])
+def test_random_shift_equals_the_padded_crop_definition_on_strided_frame_stacks(pad):
+    # A window's frame stacks as views (T, B, F*C, H, W) that share frames, as forward() builds
+    # them: the crop reads them in place and must equal the definition image by image.
+    torch.manual_seed(0)
+    b, f, c, h, w, steps = 3, 2, 3, 12, 10, 4
+    frames = torch.rand(b, f - 1 + steps, c, h, w)
+    stacks = frames.unfold(1, f, 1).permute(1, 0, 5, 2, 3, 4).reshape(steps, b, f * c, h, w)
+    assert not stacks.is_contiguous()
+    out = random_shift(stacks, pad, torch.Generator().manual_seed(7))
+    assert out.shape == stacks.shape
+    assert torch.equal(out, _reference_shift(stacks, pad, 7))
+    # Same offsets through the any-device gather path.
+    g = torch.Generator().manual_seed(7)
+    n = steps * b
+    dy = torch.randint(0, 2 * pad + 1, (n,), generator=g)
+    dx = torch.randint(0, 2 * pad + 1, (n,), generator=g)
+    flat = stacks.reshape(n, f * c, h, w)
+    assert torch.equal(_shift_gather(flat, pad, dy, dx).view(stacks.shape), out)
+    # Channels-last frames, and the (T*B) batch the encoders take is a view, not a copy.
+    flat_out = out.reshape(n, f * c, h, w)
+    assert flat_out.data_ptr() == out.data_ptr()
+    assert flat_out.is_contiguous(memory_format=torch.channels_last)
+
+
+def test_random_shift_offsets_stay_within_pad_and_are_independent_per_image():
+    # Each image is a ramp (value = its row * 100 + its column), so the offset of a crop can be
+    # read off its centre pixel: the shift is an integer in [-pad, pad] on each axis.
+    pad, n, h, w = 3, 400, 16, 16
+    ramp = (torch.arange(h)[:, None] * 100 + torch.arange(w)[None]).float()
+    images = ramp.expand(n, 2, h, w)  # a stride-0 batch: any strides are accepted
+    out = random_shift(images, pad, torch.Generator().manual_seed(0))
+    centre = out[:, 0, h // 2, w // 2]
+    sy = torch.div(centre, 100, rounding_mode="floor") - h // 2
+    sx = centre % 100 - w // 2
+    assert sy.abs().max() <= pad and sx.abs().max() <= pad
+    assert set(sy.long().tolist()) == set(range(-pad, pad + 1))
+    assert set(sx.long().tolist()) == set(range(-pad, pad + 1))
+    assert abs(torch.corrcoef(torch.stack([sy, sx]))[0, 1]) < 0.2  # dy and dx drawn independently
+    assert torch.equal(out[:, 0], out[:, 1])  # every channel of one image moves together
+    assert torch.equal(
+        out[:, 0],
+        ramp[
+            (torch.arange(h)[None, :, None] + sy[:, None, None].long()).clamp(0, h - 1),
+            (torch.arange(w)[None, None, :] + sx[:, None, None].long()).clamp(0, w - 1),
+        ],
+    )
+
+
+def test_augment_shifts_each_window_step_independently_and_the_stacked_frames_together():
+    # One frame stack (both of its frames) is one image with one shift; every step t and every
+    # sample b of a window gets its own shift (ALGORITHM.md: augmentation in every model update).
+    cfg = tiny_config(training_objective="world_model", features=dict(cameras=("top",)))
+    policy = ModemV2Policy(cfg)
+    batch = training_batch(cfg, batch=6)
+    key = cfg.camera_keys("top")[0]
+    h = cfg.image_size[0]
+    ramp = (torch.arange(h)[:, None] * 100 + torch.arange(h)[None]).float()
+    batch[key] = ramp.expand_as(batch[key]).clone()
+    steps = cfg.horizon + 1
+    stacks = policy._stack_all_windows(batch, steps)
+    torch.manual_seed(3)
+    out = augment(stacks, 3, True)["top"]  # (T, B, F*C, H, W)
+    assert torch.equal(augment(stacks, 3, False)["top"], stacks["top"])
+    centre = out[..., h // 2, h // 2]  # (T, B, F*C)
+    assert (centre == centre[..., :1]).all()  # all frames and channels of one stack move together
+    offsets = centre[..., 0].flatten().tolist()
+    assert len(set(offsets)) > steps  # steps and samples differ
+
+
+def test_conv_forward_equals_the_sequential_stack_in_chunks_and_with_autograd(monkeypatch):
+    torch.manual_seed(0)
+    net, _ = conv_stack(6, 8, 32, 6)
+    x = torch.rand(10, 6, 32, 32).contiguous(memory_format=torch.channels_last)
+    expected = net(x)
+    monkeypatch.setattr(layers, "_CONV_CHUNK_BYTES", 3 * 8 * 13 * 13 * 4)  # 4 chunks of <= 3 rows
+    with torch.no_grad():
+        assert torch.allclose(conv_forward(net, x), expected, atol=1e-6)
+    out = conv_forward(net, x)  # in-place ReLUs under autograd: same values and gradients
+    assert torch.allclose(out, expected, atol=1e-6)
+    grads = torch.autograd.grad(out.square().sum(), list(net.parameters()))
+    expected_grads = torch.autograd.grad(expected.square().sum(), list(net.parameters()))
+    for g, e in zip(grads, expected_grads, strict=True):
+        assert torch.allclose(g, e, atol=1e-5)
