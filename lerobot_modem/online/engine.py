@@ -434,7 +434,11 @@ def _run(cfg: OnlineConfig, source, rng: np.random.Generator) -> dict:
         return torch.optim.Adam(params, lr=policy.config.optimizer_lr)
 
     def update(optimizer, fraction: float) -> dict:
-        arrays, parts, weights, n_demo = sample_mixed(demos, online, cfg.batch_size, fraction, rng)
+        if policy.objective == "bc":  # phase 1: every demo observation, no windows, no priorities
+            arrays, parts, n_demo = demos.sample_observations(cfg.batch_size, rng), [], cfg.batch_size
+            weights = np.ones(cfg.batch_size, np.float32)
+        else:
+            arrays, parts, weights, n_demo = sample_mixed(demos, online, cfg.batch_size, fraction, rng)
         batch = pre(replay_batch(arrays, image_keys))
         batch[PER_WEIGHTS] = torch.from_numpy(weights)
         if policy.objective == "world_model":

@@ -146,6 +146,23 @@ class EpisodeReplay:
         self._release_frame_pages()
         return window, starts, weights.astype(np.float32)
 
+    def sample_observations(self, batch_size: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        """Single (frame-stacked) observations with their action, uniform over every row: what BC
+        trains on. Unlike `sample`, the last H rows of each episode are included (BC needs no
+        future), and only the F frames the BC loss reads are copied, not the whole window.
+
+        Arrays: images[key] (B, F, H, W, C) uint8, state (B, F, D), action (B, 1, A), reward (B, 1)."""
+        if self.size == 0:
+            raise ValueError("replay: no observation to sample yet")
+        rows = rng.integers(0, self.size, batch_size)
+        stack = self.frame_stack_rows(rows)
+        out = {f"image:{k}": np.asarray(v[stack]) for k, v in self.images.items()}
+        out["state"] = np.asarray(self.state[stack])
+        out["action"] = np.asarray(self.action[rows, None])
+        out["reward"] = np.asarray(self.reward[rows, None])
+        self._release_frame_pages()
+        return out
+
     def _release_frame_pages(self) -> None:
         """Unmap the frame pages a sample touched: they stay in the OS page cache (cheap to read
         again) but leave this process's RSS, which therefore does not grow with the replay."""

@@ -48,6 +48,19 @@ def test_frame_stack_repeats_the_episode_start():
     assert window["image:observation.images.cam"].shape == (2, 5, 4, 4, 3)
 
 
+def test_bc_observations_cover_every_row_and_stack_inside_their_episode():
+    r = make()
+    arrays = r.sample_observations(3000, np.random.default_rng(0))
+    rows = arrays["state"][:, -1, 0]  # state = t + episode offset
+    assert set(rows.astype(int)) == set(range(10)) | set(range(100, 108)) | set(range(200, 212))
+    assert arrays["state"].shape == (3000, F, 2) and arrays["action"].shape == (3000, 1, 2)
+    assert arrays["image:observation.images.cam"].shape == (3000, F, 4, 4, 3)
+    # frame stacks repeat the episode start instead of reaching into the previous episode
+    first = arrays["state"][:, 0, 0]
+    assert (np.floor(first / 100) == np.floor(rows / 100)).all() and (rows - first <= F - 1).all()
+    np.testing.assert_array_equal(arrays["action"][:, 0, 0], rows)  # the action taken at that row
+
+
 def test_sampling_follows_priorities_and_weights_correct_for_it():
     r = make()
     starts = np.flatnonzero(r.priority[: r.size] > 0)
