@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Iterator
 
 import torch
 import torch.nn.functional as F  # noqa: N812
@@ -131,6 +133,20 @@ def random_shift(images: Tensor, pad: int, generator: torch.Generator | None = N
     that share frames: no copy of the whole batch is made before the crop. Offsets are drawn as
     dy (all images, row-major over the leading dims), then dx; image i is then
     padded[i, :, dy_i : dy_i + H, dx_i : dx_i + W] of its replicate-padded version."""
+    return _random_shift(images, pad, generator, split=False)
+
+
+def random_shift_steps(images: Tensor, pad: int, generator: torch.Generator | None = None) -> list[Tensor]:
+    """`random_shift` of (T, ..., C, H, W) as T tensors, `random_shift(images)[t]` each (same draws,
+    same values), each in its own buffer: a window's T smaller allocations are served from pages
+    the allocator already holds, where one buffer for the whole window (over glibc's 32 MiB mmap
+    threshold at 64 px, batch 256) is faulted in afresh at every update."""
+    if pad <= 0:
+        return list(images.unbind(0))
+    return _random_shift(images, pad, generator, split=True)
+
+
+def _random_shift(images: Tensor, pad: int, generator: torch.Generator | None, split: bool):
     if pad <= 0:
         return images
     *lead, _, h, w = images.shape
@@ -138,23 +154,28 @@ def random_shift(images: Tensor, pad: int, generator: torch.Generator | None = N
     dy = torch.randint(0, 2 * pad + 1, (n,), generator=generator)
     dx = torch.randint(0, 2 * pad + 1, (n,), generator=generator)
     if images.device.type != "cpu" or pad >= min(h, w):
-        return _shift_gather(images.reshape(n, *images.shape[-3:]), pad, dy, dx).view(images.shape)
-    return _shift_copy(images, dy - pad, dx - pad)
+        out = _shift_gather(images.reshape(n, *images.shape[-3:]), pad, dy, dx).view(images.shape)
+        return list(out.unbind(0)) if split else out
+    offsets = zip((dy - pad).tolist(), (dx - pad).tolist(), strict=True)
+    parts = [_shift_copy(part, offsets) for part in (images.unbind(0) if split else [images])]
+    return parts if split else parts[0]
 
 
-def _shift_copy(images: Tensor, sy: Tensor, sx: Tensor) -> Tensor:
-    """CPU: output pixel (y, x) of image i is source pixel (clamp(y + sy_i), clamp(x + sx_i)).
+def _shift_copy(images: Tensor, offsets: Iterator[tuple[int, int]]) -> Tensor:
+    """CPU: output pixel (y, x) of image i is source pixel (clamp(y + sy_i), clamp(x + sx_i)),
+    (sy_i, sx_i) taken from `offsets` in row-major order of the leading dims.
 
     Per image, one copy of the in-range block straight from the (unpadded, possibly strided)
     source into channels-last rows, then the replicated border rows and columns copied from the
     output's own edge. This reads and writes each pixel once and never materialises the padded
     batch; measured ~3x faster on CPU than padding the batch and gathering every pixel."""
     *lead, c, h, w = images.shape
-    out = images.new_empty(len(sy), h, w, c)
+    n = math.prod(lead)
+    out = images.new_empty(n, h, w, c)
     sources = [images]
     for _ in lead:
         sources = [img for x in sources for img in x.unbind(0)]
-    for o, img, a, b in zip(out.unbind(0), sources, sy.tolist(), sx.tolist(), strict=True):
+    for o, img, (a, b) in zip(out.unbind(0), sources, itertools.islice(offsets, n), strict=True):
         y0, y1, x0, x1 = max(0, -a), h - max(0, a), max(0, -b), w - max(0, b)
         o[y0:y1, x0:x1].copy_(img[:, y0 + a : y1 + a, x0 + b : x1 + b].permute(1, 2, 0))
         if y0:

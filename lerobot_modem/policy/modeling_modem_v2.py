@@ -24,7 +24,7 @@ from torch import Tensor
 
 from lerobot_modem.policy.configuration_modem_v2 import ModemV2Config
 from lerobot_modem.policy.layers import default_shift_pad
-from lerobot_modem.policy.objectives import Sequence, augment, bc_loss, world_model_loss
+from lerobot_modem.policy.objectives import Sequence, augment, augment_steps, bc_loss, world_model_loss
 from lerobot_modem.policy.planner import PlanInfo, PlannerState, PlanSettings, plan, planning_copy
 from lerobot_modem.policy.schedules import agency_alpha, planning_horizon
 from lerobot_modem.policy.world_model import WorldModel
@@ -146,8 +146,7 @@ class ModemV2Policy(PreTrainedPolicy):
                 f"got {type(reward).__name__}. Does the dataset have a '{REWARD}' feature?"
             )
         horizon = cfg.horizon
-        images = self._stack_all_windows(batch, horizon + 1)
-        images = augment(images, pad, self.training)
+        images = augment_steps(self._stack_all_windows(batch, horizon + 1), pad, self.training)
         state = torch.stack([self._state(batch, t) for t in range(horizon + 1)], 0)
         valid = ~batch.get(f"{ACTION}_is_pad", torch.zeros_like(action[..., 0], dtype=torch.bool))
         for key in self.config.used_image_keys + [OBS_STATE]:

@@ -24,7 +24,7 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 from torch import Tensor
 
-from lerobot_modem.policy.layers import random_shift
+from lerobot_modem.policy.layers import random_shift, random_shift_steps
 from lerobot_modem.policy.world_model import WorldModel
 
 
@@ -32,10 +32,11 @@ from lerobot_modem.policy.world_model import WorldModel
 class Sequence:
     """A batch of H-step subtrajectories, already frame-stacked (time-major).
 
-    images[cam]: (T, B, F*C, H, W) with T = H + 1; state: (T, B, D); action: (H, B, A);
+    images[cam]: T = H + 1 frame-stack batches (B, F*C, H, W), as a (T, B, F*C, H, W) tensor or a
+    list of T tensors (what `augment_steps` returns); state: (T, B, D); action: (H, B, A);
     reward: (H, B); valid: (H, B) bool, False where a step is padding past the episode end."""
 
-    images: dict[str, Tensor]
+    images: dict[str, Tensor | list[Tensor]]
     state: Tensor
     action: Tensor
     reward: Tensor
@@ -53,8 +54,12 @@ def augment(images: dict[str, Tensor], pad: int, enabled: bool) -> dict[str, Ten
     return {cam: random_shift(x, pad) for cam, x in images.items()}
 
 
-def _flat(images: dict[str, Tensor]) -> dict[str, Tensor]:
-    return {k: v.reshape(-1, *v.shape[-3:]) for k, v in images.items()}
+def augment_steps(images: dict[str, Tensor], pad: int, enabled: bool) -> dict[str, list[Tensor]]:
+    """`augment` of a window's frame stacks (T, B, F*C, H, W) -> T batches (B, F*C, H, W) per
+    camera (the same shifts and values as `augment`, each step in its own buffer)."""
+    if not enabled or pad <= 0:
+        return {cam: list(x.unbind(0)) for cam, x in images.items()}
+    return {cam: random_shift_steps(x, pad) for cam, x in images.items()}
 
 
 def bc_loss(
@@ -102,17 +107,18 @@ def world_model_loss(
     window, when cached by the caller (else computed here, from the augmented frames)."""
     cfg = model.cfg
     k, horizon, b = cfg.ensemble_size, seq.action.shape[0], seq.action.shape[1]
-    flat_images = _flat(seq.images)
-    flat_state = seq.state.reshape(-1, seq.state.shape[-1])
+
+    def step(t: int) -> dict[str, Tensor]:
+        return {c: v[t] for c, v in seq.images.items()}
+
+    # One encoder pass per step: latents are per row, so this equals one pass over the window,
+    # and each step's frames are one buffer of `augment_steps` (no window-sized copy).
     with torch.no_grad():
         if bc_latents is None:
-            bc_latents = model.encode(flat_images, flat_state, which="bc").reshape(horizon + 1, b, -1)
+            bc_latents = torch.stack([model.encode(step(t), seq.state[t], "bc") for t in range(horizon + 1)])
         z_bc = bc_latents
-        next_z = target.encode(
-            {c: v[b:] for c, v in flat_images.items()}, flat_state[b:], which="learned"
-        ).reshape(horizon, b, -1)
-    first = {c: v[:b] for c, v in flat_images.items()}
-    z = model.encode(first, flat_state[:b], which="learned")
+        next_z = torch.stack([target.encode(step(t), seq.state[t], "learned") for t in range(1, horizon + 1)])
+    z = model.encode(step(0), seq.state[0], which="learned")
     if not train_encoder:
         z = z.detach()
     zs = [z.detach()]

@@ -3,8 +3,14 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 
 from lerobot_modem.policy import ModemV2Policy, layers
-from lerobot_modem.policy.layers import _shift_gather, conv_forward, conv_stack, random_shift
-from lerobot_modem.policy.objectives import augment
+from lerobot_modem.policy.layers import (
+    _shift_gather,
+    conv_forward,
+    conv_stack,
+    random_shift,
+    random_shift_steps,
+)
+from lerobot_modem.policy.objectives import augment, augment_steps
 from tests.policy.conftest import tiny_config, training_batch
 
 
@@ -77,6 +83,11 @@ def test_random_shift_equals_the_padded_crop_definition_on_strided_frame_stacks(
     flat_out = out.reshape(n, f * c, h, w)
     assert flat_out.data_ptr() == out.data_ptr()
     assert flat_out.is_contiguous(memory_format=torch.channels_last)
+    # Per step, in separate buffers: the same draws and values.
+    per_step = random_shift_steps(stacks, pad, torch.Generator().manual_seed(7))
+    assert len(per_step) == steps
+    for t, x in enumerate(per_step):
+        assert torch.equal(x, out[t]) and x.is_contiguous(memory_format=torch.channels_last)
 
 
 def test_random_shift_offsets_stay_within_pad_and_are_independent_per_image():
@@ -118,6 +129,9 @@ def test_augment_shifts_each_window_step_independently_and_the_stacked_frames_to
     torch.manual_seed(3)
     out = augment(stacks, 3, True)["top"]  # (T, B, F*C, H, W)
     assert torch.equal(augment(stacks, 3, False)["top"], stacks["top"])
+    torch.manual_seed(3)
+    assert torch.equal(torch.stack(augment_steps(stacks, 3, True)["top"]), out)
+    assert torch.equal(torch.stack(augment_steps(stacks, 3, False)["top"]), stacks["top"])
     centre = out[..., h // 2, h // 2]  # (T, B, F*C)
     assert (centre == centre[..., :1]).all()  # all frames and channels of one stack move together
     offsets = centre[..., 0].flatten().tolist()
