@@ -121,25 +121,39 @@ def world_model_loss(
     z = model.encode(step(0), seq.state[0], which="learned")
     if not train_encoder:
         z = z.detach()
-    zs = [z.detach()]
-    consistency = reward_loss = value_loss = priority = torch.zeros(b, device=z.device)
+    # The latent rollout is the only sequential part; every other term is a function of (t, b)
+    # and is evaluated for all H steps at once, as (H * B)-row batches.
+    zs, r_hat = [z], []
     for t in range(horizon):
-        a_t, r_t = seq.action[t], seq.reward[t]
-        q_bc = model.q(z_bc[t][None].expand(2, -1, -1), a_t[None].expand(2, -1, -1), heads=slice(0, 2))
-        heads = model.q_heads(slice(1, None))
-        n_heads = 2 * (k - 1)
-        q_learned = model.q(z[None].expand(n_heads, -1, -1), a_t[None].expand(n_heads, -1, -1), heads=heads)
-        q = torch.cat([q_bc, q_learned], 0).reshape(k, 2, b)
-        z, r_hat = model.next(z, a_t)
-        y = td_targets(model, target, z_bc[t + 1], next_z[t], r_t)  # (K, B)
-        w_t = (cfg.rho**t) * seq.valid[t].float()
-        consistency = consistency + w_t * ((z - next_z[t]) ** 2).mean(-1).clamp(max=cfg.loss_clamp)
-        reward_loss = reward_loss + w_t * ((r_hat - r_t) ** 2).clamp(max=cfg.loss_clamp)
-        td = ((q - y[:, None]) ** 2).sum(1).mean(0)  # mean over critics of the sum over two heads
-        value_loss = value_loss + w_t * td.clamp(max=cfg.loss_clamp)
-        # PER priority from the learned critics only (the BC critic scores another policy).
-        priority = priority + w_t * (q[1:] - y[1:, None]).abs().mean((0, 1)).detach()
-        zs.append(z.detach())
+        z, r_t = model.next(z, seq.action[t])
+        zs.append(z)
+        r_hat.append(r_t)
+    z_roll, r_hat = torch.stack(zs), torch.stack(r_hat)  # (H+1, B, L), (H, B)
+    rows = horizon * b
+    a = seq.action.reshape(1, rows, -1)
+    n_heads = 2 * (k - 1)
+    q_bc = model.q(
+        z_bc[:horizon].reshape(1, rows, -1).expand(2, -1, -1), a.expand(2, -1, -1), heads=slice(0, 2)
+    )
+    q_learned = model.q(
+        z_roll[:horizon].reshape(1, rows, -1).expand(n_heads, -1, -1),
+        a.expand(n_heads, -1, -1),
+        heads=model.q_heads(slice(1, None)),
+    )
+    q = torch.cat([q_bc, q_learned], 0).reshape(k, 2, horizon, b)
+    y = td_targets(
+        model, target, z_bc[1:].reshape(rows, -1), next_z.reshape(rows, -1), seq.reward.reshape(rows)
+    )
+    y = y.reshape(k, 1, horizon, b)
+    rho = torch.tensor([cfg.rho**t for t in range(horizon)], dtype=z.dtype, device=z.device)
+    w = rho[:, None] * seq.valid.to(z.dtype)  # (H, B)
+    clamp = cfg.loss_clamp
+    consistency = (w * ((z_roll[1:] - next_z) ** 2).mean(-1).clamp(max=clamp)).sum(0)
+    reward_loss = (w * ((r_hat - seq.reward) ** 2).clamp(max=clamp)).sum(0)
+    td = ((q - y) ** 2).sum(1).mean(0)  # mean over critics of the sum over two heads: (H, B)
+    value_loss = (w * td.clamp(max=clamp)).sum(0)
+    # PER priority from the learned critics only (the BC critic scores another policy).
+    priority = (w * (q[1:] - y[1:]).detach().abs().mean((0, 1))).sum(0)
     per_sample = (
         cfg.consistency_coef * consistency + cfg.reward_coef * reward_loss + cfg.value_coef * value_loss
     )
@@ -156,7 +170,7 @@ def world_model_loss(
     }
     loss = model_loss
     if train_actors:
-        pi = actor_loss(model, torch.stack(zs, 0))
+        pi = actor_loss(model, z_roll.detach())
         info["pi_loss"] = pi.detach()
         loss = loss + pi
     return loss, info

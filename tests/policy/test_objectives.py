@@ -1,3 +1,4 @@
+import pytest
 import torch
 
 from lerobot_modem.policy import ModemV2Policy
@@ -167,3 +168,97 @@ def test_cached_bc_latents_give_the_same_loss():
     torch.manual_seed(0)
     cached, _ = policy.forward({**batch, BC_LATENTS: torch.stack(z, 1).detach()})
     assert torch.allclose(direct, cached)
+
+
+def _reference_world_model_loss(model, target, seq, weights, bc_latents):
+    """The objective written step by step (as it was before the Q terms were batched over the
+    horizon): the batched `world_model_loss` must compute exactly this."""
+    cfg = model.cfg
+    k, horizon, b = cfg.ensemble_size, seq.action.shape[0], seq.action.shape[1]
+    with torch.no_grad():
+        next_z = torch.stack(
+            [
+                target.encode({c: v[t] for c, v in seq.images.items()}, seq.state[t], "learned")
+                for t in range(1, horizon + 1)
+            ]
+        )
+    z = model.encode({c: v[0] for c, v in seq.images.items()}, seq.state[0], "learned")
+    zs = [z.detach()]
+    consistency = reward_loss = value_loss = priority = torch.zeros(b)
+    for t in range(horizon):
+        a_t, r_t = seq.action[t], seq.reward[t]
+        q_bc = model.q(bc_latents[t][None].expand(2, -1, -1), a_t[None].expand(2, -1, -1), heads=slice(0, 2))
+        n = 2 * (k - 1)
+        q_learned = model.q(
+            z[None].expand(n, -1, -1), a_t[None].expand(n, -1, -1), heads=model.q_heads(slice(1, None))
+        )
+        q = torch.cat([q_bc, q_learned], 0).reshape(k, 2, b)
+        z, r_hat = model.next(z, a_t)
+        y = td_targets(model, target, bc_latents[t + 1], next_z[t], r_t)
+        w_t = (cfg.rho**t) * seq.valid[t].float()
+        consistency = consistency + w_t * ((z - next_z[t]) ** 2).mean(-1).clamp(max=cfg.loss_clamp)
+        reward_loss = reward_loss + w_t * ((r_hat - r_t) ** 2).clamp(max=cfg.loss_clamp)
+        td = ((q - y[:, None]) ** 2).sum(1).mean(0)
+        value_loss = value_loss + w_t * td.clamp(max=cfg.loss_clamp)
+        priority = priority + w_t * (q[1:] - y[1:, None]).abs().mean((0, 1)).detach()
+        zs.append(z.detach())
+    per_sample = (
+        cfg.consistency_coef * consistency + cfg.reward_coef * reward_loss + cfg.value_coef * value_loss
+    )
+    model_loss = (weights * per_sample).mean() / horizon
+    info = {
+        "consistency_loss": consistency.mean() / horizon,
+        "reward_loss": reward_loss.mean() / horizon,
+        "value_loss": value_loss.mean() / horizon,
+        "model_loss": model_loss,
+        "priority": priority.clamp(max=cfg.loss_clamp),
+    }
+    pi = actor_loss(model, torch.stack(zs, 0))
+    info["pi_loss"] = pi
+    return model_loss + pi, info
+
+
+@pytest.mark.parametrize("method", ["modem_v2", "modem_v1"])
+def test_world_model_loss_equals_the_step_by_step_objective(method):
+    from lerobot_modem.policy.objectives import Sequence, world_model_loss
+
+    torch.manual_seed(0)
+    policy = ModemV2Policy(tiny_config(method, training_objective="world_model", actor_std=0.0))
+    policy.initialize_learned_from_bc()
+    with torch.no_grad():
+        for m in (policy.model, policy.model_target):
+            m.q3.weight.normal_()
+            m.reward[-1].weight.normal_()
+    cfg, model, target = policy.config, policy.model, policy.model_target
+    g = torch.Generator().manual_seed(1)
+    b, h = 6, cfg.horizon
+    images = {
+        cam: torch.rand(h + 1, b, 3 * cfg.frame_stack, *cfg.image_size, generator=g)
+        for cam in cfg.camera_names
+    }
+    seq = Sequence(
+        images,
+        torch.randn(h + 1, b, 7, generator=g),
+        torch.rand(h, b, 4, generator=g) * 2 - 1,
+        torch.rand(h, b, generator=g),
+        torch.rand(h, b, generator=g) > 0.2,
+    )
+    bc_latents = torch.randn(h + 1, b, cfg.latent_dim, generator=g)
+    weights = torch.rand(b, generator=g) + 0.5
+    params = [p for p in model.parameters() if p.requires_grad]
+
+    def run(loss_and_info):
+        model.zero_grad()
+        loss, info = loss_and_info
+        loss.backward()
+        return loss.detach(), info, [None if p.grad is None else p.grad.clone() for p in params]
+
+    loss, info, grads = run(world_model_loss(model, target, seq, weights, True, True, bc_latents=bc_latents))
+    ref_loss, ref_info, ref_grads = run(_reference_world_model_loss(model, target, seq, weights, bc_latents))
+    assert torch.allclose(loss, ref_loss, rtol=1e-5, atol=1e-6)
+    for key, value in ref_info.items():
+        assert torch.allclose(info[key], value.detach(), rtol=1e-5, atol=1e-6), key
+    for p_grad, ref in zip(grads, ref_grads, strict=True):
+        assert (p_grad is None) == (ref is None)
+        if ref is not None:
+            assert torch.allclose(p_grad, ref, rtol=1e-4, atol=1e-6)
