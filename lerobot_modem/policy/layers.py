@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import itertools
 import math
-from collections.abc import Iterator
 
 import torch
 import torch.nn.functional as F  # noqa: N812
@@ -133,7 +131,10 @@ def random_shift(images: Tensor, pad: int, generator: torch.Generator | None = N
     that share frames: no copy of the whole batch is made before the crop. Offsets are drawn as
     dy (all images, row-major over the leading dims), then dx; image i is then
     padded[i, :, dy_i : dy_i + H, dx_i : dx_i + W] of its replicate-padded version."""
-    return _random_shift(images, pad, generator, split=False)
+    if pad <= 0:
+        return images
+    dy, dx = _shift_offsets(images, pad, generator)
+    return _shift_rows(images, pad, dy, dx)
 
 
 def random_shift_steps(images: Tensor, pad: int, generator: torch.Generator | None = None) -> list[Tensor]:
@@ -143,61 +144,60 @@ def random_shift_steps(images: Tensor, pad: int, generator: torch.Generator | No
     threshold at 64 px, batch 256) is faulted in afresh at every update."""
     if pad <= 0:
         return list(images.unbind(0))
-    return _random_shift(images, pad, generator, split=True)
+    dy, dx = _shift_offsets(images, pad, generator)
+    per_step = len(dy) // len(images)
+    return [
+        _shift_rows(x, pad, dy[t * per_step : (t + 1) * per_step], dx[t * per_step : (t + 1) * per_step])
+        for t, x in enumerate(images.unbind(0))
+    ]
 
 
-def _random_shift(images: Tensor, pad: int, generator: torch.Generator | None, split: bool):
-    if pad <= 0:
-        return images
-    *lead, _, h, w = images.shape
-    n = math.prod(lead)
+def _shift_offsets(images: Tensor, pad: int, generator: torch.Generator | None) -> tuple[Tensor, Tensor]:
+    n = math.prod(images.shape[:-3])
     dy = torch.randint(0, 2 * pad + 1, (n,), generator=generator)
     dx = torch.randint(0, 2 * pad + 1, (n,), generator=generator)
-    if images.device.type != "cpu" or pad >= min(h, w):
-        out = _shift_gather(images.reshape(n, *images.shape[-3:]), pad, dy, dx).view(images.shape)
-        return list(out.unbind(0)) if split else out
-    offsets = zip((dy - pad).tolist(), (dx - pad).tolist(), strict=True)
-    parts = [_shift_copy(part, offsets) for part in (images.unbind(0) if split else [images])]
-    return parts if split else parts[0]
+    return dy.to(images.device), dx.to(images.device)
 
 
-def _shift_copy(images: Tensor, offsets: Iterator[tuple[int, int]]) -> Tensor:
-    """CPU: output pixel (y, x) of image i is source pixel (clamp(y + sy_i), clamp(x + sx_i)),
-    (sy_i, sx_i) taken from `offsets` in row-major order of the leading dims.
+# Frames per block of `_shift_rows` on CPU: the padded block stays in the CPU cache between
+# being written and being cropped.
+_SHIFT_BLOCK_BYTES = 4 << 20
 
-    Per image, one copy of the in-range block straight from the (unpadded, possibly strided)
-    source into channels-last rows, then the replicated border rows and columns copied from the
-    output's own edge. This reads and writes each pixel once and never materialises the padded
-    batch; measured ~3x faster on CPU than padding the batch and gathering every pixel."""
+
+def _shift_rows(images: Tensor, pad: int, dy: Tensor, dx: Tensor) -> Tensor:
+    """Integer-shift crops as whole pixel rows: no per-pixel gather, no per-image loop.
+
+    Block by block, the frames are copied into channels-last rows padded by `pad` replicated
+    columns; every output row (W pixels, W*C contiguous values) then starts at a multiple of C
+    in that buffer, so the crops are one `index_select` of rows from an overlapping (rows, W*C)
+    view of it, and the replicated rows above and below are a clamp of the source row index."""
     *lead, c, h, w = images.shape
-    n = math.prod(lead)
+    n, wp = len(dy), w + 2 * pad
     out = images.new_empty(n, h, w, c)
-    sources = [images]
-    for _ in lead:
-        sources = [img for x in sources for img in x.unbind(0)]
-    for o, img, (a, b) in zip(out.unbind(0), sources, itertools.islice(offsets, n), strict=True):
-        y0, y1, x0, x1 = max(0, -a), h - max(0, a), max(0, -b), w - max(0, b)
-        o[y0:y1, x0:x1].copy_(img[:, y0 + a : y1 + a, x0 + b : x1 + b].permute(1, 2, 0))
-        if y0:
-            o[:y0, x0:x1] = o[y0 : y0 + 1, x0:x1]
-        if y1 < h:
-            o[y1:, x0:x1] = o[y1 - 1 : y1, x0:x1]
-        if x0:
-            o[:, :x0] = o[:, x0 : x0 + 1]
-        if x1 < w:
-            o[:, x1:] = o[:, x1 - 1 : x1]
+    batches = [images.reshape(1, c, h, w)] if images.dim() == 3 else [images]
+    while batches[0].dim() > 4:  # a view that does not flatten (frame stacks): walk its lead dims
+        batches = [x for batch in batches for x in batch.unbind(0)]
+    m = len(batches[0])
+    image_bytes = h * wp * c * images.element_size()
+    block = max(1, _SHIFT_BLOCK_BYTES // image_bytes) if images.device.type == "cpu" else m
+    buf = images.new_empty(min(block, m), h, wp, c)
+    arange = torch.arange(max(n, h), device=images.device)
+    src_rows = (arange[None, :h] + (dy[:, None] - pad)).clamp_(0, h - 1)  # (N, H)
+    in_block = (arange[:n] % m) % block  # image index inside its block
+    starts = ((in_block[:, None] * h + src_rows) * wp + dx[:, None]).view(-1)  # in units of C
+    out_rows = out.view(n * h, w * c)
+    i = 0
+    for batch in batches:
+        for part in batch.split(block):
+            k = len(part)
+            b = buf[:k]
+            b[:, :, pad : pad + w].copy_(part.permute(0, 2, 3, 1))
+            b[:, :, :pad] = b[:, :, pad : pad + 1]
+            b[:, :, pad + w :] = b[:, :, pad + w - 1 : pad + w]
+            rows = buf.view(-1).as_strided((k * h * wp - w + 1, w * c), (c, 1))
+            torch.index_select(rows, 0, starts[i * h : (i + k) * h], out=out_rows[i * h : (i + k) * h])
+            i += k
     return out.view(*lead, h, w, c).movedim(-1, -3)
-
-
-def _shift_gather(images: Tensor, pad: int, dy: Tensor, dx: Tensor) -> Tensor:
-    """Any device: one gather over channels-last pixels of the replicate-padded batch (N, C, H, W)."""
-    n, _, h, w = images.shape
-    dy, dx = dy.to(images.device), dx.to(images.device)
-    padded = F.pad(images, (pad, pad, pad, pad), mode="replicate")
-    rows = (torch.arange(h, device=images.device)[None] + dy[:, None])[:, None, :, None]
-    cols = (torch.arange(w, device=images.device)[None] + dx[:, None])[:, None, None, :]
-    batch = torch.arange(n, device=images.device)[:, None, None, None]
-    return padded.permute(0, 2, 3, 1)[batch, rows, cols].squeeze(1).permute(0, 3, 1, 2)
 
 
 def truncated_noise_action(

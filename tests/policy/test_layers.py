@@ -4,7 +4,6 @@ import torch.nn.functional as F  # noqa: N812
 
 from lerobot_modem.policy import ModemV2Policy, layers
 from lerobot_modem.policy.layers import (
-    _shift_gather,
     conv_forward,
     conv_stack,
     random_shift,
@@ -60,27 +59,23 @@ def _reference_shift(images: torch.Tensor, pad: int, seed: int) -> torch.Tensor:
     return torch.stack(crops).reshape(images.shape)
 
 
-@pytest.mark.parametrize("pad", [1, 3, 5])
-def test_random_shift_equals_the_padded_crop_definition_on_strided_frame_stacks(pad):
+@pytest.mark.parametrize("block", [None, 1, 2])  # images per CPU block (None: all in one)
+@pytest.mark.parametrize("pad", [1, 3, 5, 12])  # 12: more than the image width
+def test_random_shift_equals_the_padded_crop_definition_on_strided_frame_stacks(pad, block, monkeypatch):
     # A window's frame stacks as views (T, B, F*C, H, W) that share frames, as forward() builds
     # them: the crop reads them in place and must equal the definition image by image.
     torch.manual_seed(0)
     b, f, c, h, w, steps = 3, 2, 3, 12, 10, 4
+    if block is not None:
+        monkeypatch.setattr(layers, "_SHIFT_BLOCK_BYTES", block * h * (w + 2 * pad) * f * c * 4)
     frames = torch.rand(b, f - 1 + steps, c, h, w)
     stacks = frames.unfold(1, f, 1).permute(1, 0, 5, 2, 3, 4).reshape(steps, b, f * c, h, w)
     assert not stacks.is_contiguous()
     out = random_shift(stacks, pad, torch.Generator().manual_seed(7))
     assert out.shape == stacks.shape
     assert torch.equal(out, _reference_shift(stacks, pad, 7))
-    # Same offsets through the any-device gather path.
-    g = torch.Generator().manual_seed(7)
-    n = steps * b
-    dy = torch.randint(0, 2 * pad + 1, (n,), generator=g)
-    dx = torch.randint(0, 2 * pad + 1, (n,), generator=g)
-    flat = stacks.reshape(n, f * c, h, w)
-    assert torch.equal(_shift_gather(flat, pad, dy, dx).view(stacks.shape), out)
     # Channels-last frames, and the (T*B) batch the encoders take is a view, not a copy.
-    flat_out = out.reshape(n, f * c, h, w)
+    flat_out = out.reshape(steps * b, f * c, h, w)
     assert flat_out.data_ptr() == out.data_ptr()
     assert flat_out.is_contiguous(memory_format=torch.channels_last)
     # Per step, in separate buffers: the same draws and values.
