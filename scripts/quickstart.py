@@ -39,7 +39,15 @@ def main() -> None:
     parser.add_argument("--online-steps", type=int, default=600, help="env steps after seeding")
     parser.add_argument("--seed-steps", type=int, default=500)
     parser.add_argument("--eval-episodes", type=int, default=10)
-    parser.add_argument("--batch-size", type=int, default=32)
+    parser.add_argument("--batch-size", type=int, default=64)
+    parser.add_argument("--bc-steps", type=int, default=4000, help="BC gradient steps on the 10 demos")
+    parser.add_argument(
+        "--agency-ramp-steps",
+        type=int,
+        default=5000,
+        help="online steps over which alpha goes 0 -> 1 (the demo ends early in the transfer, as a "
+        "first hour on the robot would: the model is far from ready to take over)",
+    )
     parser.add_argument("--image-size", type=int, default=64)
     args = parser.parse_args()
 
@@ -53,7 +61,7 @@ def main() -> None:
             device="cpu",
             push_to_hub=False,
             seed_steps=args.seed_steps,
-            agency_ramp_steps=max(1, args.online_steps // 2),
+            agency_ramp_steps=args.agency_ramp_steps,
             horizon_ramp_steps=max(1, total),
             **CPU_REALTIME,
         ),
@@ -62,6 +70,7 @@ def main() -> None:
         replay=ReplayConfig(),
         output_dir=out,
         total_steps=total,
+        bc_steps=args.bc_steps,
         initial_fit_updates=args.seed_steps // 4,
         batch_size=args.batch_size,
         save_freq=total,
