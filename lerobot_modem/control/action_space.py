@@ -91,6 +91,21 @@ class ActionSpaceSpec:
     def dim(self) -> int:
         return len(self.names)
 
+    def vector_from(self, action: dict, device: str) -> np.ndarray:
+        """A robot's action dict -> the normalised vector in `names` order; the keys must be
+        exactly `names` and the values numbers, else ValueError naming `device` and the keys."""
+        missing = [n for n in self.names if n not in action]
+        unknown = [k for k in action if k not in self.names]
+        if missing or unknown:
+            raise ValueError(
+                f"action for {device} (task {self.task}) must have exactly the keys {list(self.names)}; "
+                f"missing {missing}, unknown {unknown}"
+            )
+        try:
+            return np.array([float(action[n]) for n in self.names])
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"action values must be numbers for keys {list(self.names)}: {error}") from None
+
 
 @dataclass
 class EECommand:

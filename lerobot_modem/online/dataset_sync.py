@@ -84,9 +84,8 @@ class EpisodeDatasetWriter:
             for path in stage.rglob("*"):  # on disk before it becomes current (power loss too)
                 if path.is_file() and path.stat().st_nlink == 1:
                     _fsync(path)
-            version = self.versions / f"{total:06d}"
-            if version != current:
-                shutil.rmtree(version, ignore_errors=True)  # an earlier attempt that never became current
+            version = self.versions / f"{total:06d}"  # one episode more than `current`, never it
+            shutil.rmtree(version, ignore_errors=True)  # an earlier attempt that never became current
             os.rename(stage, version)
             self._point_to(version)
             if current is not None and current.parent == self.versions:

@@ -252,7 +252,7 @@ class ModemFranka(Robot):
         """Send one normalised action; returns the normalised command actually sent (after clip,
         step limit and EMA)."""
         self._require_arm()
-        vector = self._action_vector(action)  # bad keys or values raise before anything moves
+        vector = self.spec.vector_from(action, self.name)  # bad keys or values raise before anything moves
         franky = self._franky
         faults_before = self.safety.safety_violations
         try:
@@ -292,20 +292,6 @@ class ModemFranka(Robot):
     def _require_arm(self) -> None:
         if self._arm is None:
             raise DeviceNotConnectedError(f"{self} is not connected; call connect() first")
-
-    def _action_vector(self, action: dict[str, Any]) -> np.ndarray:
-        names = self.spec.names
-        missing = [n for n in names if n not in action]
-        unknown = [k for k in action if k not in names]
-        if missing or unknown:
-            raise ValueError(
-                f"action for {self.name} (task {self.spec.task}) must have exactly the keys {list(names)}; "
-                f"missing {missing}, unknown {unknown}"
-            )
-        try:
-            return np.array([float(action[n]) for n in names])
-        except (TypeError, ValueError) as error:
-            raise ValueError(f"action values must be numbers for keys {list(names)}: {error}") from None
 
     def _measured_tcp(self) -> tuple[np.ndarray, float]:
         tcp = self.frames.tcp_world(self._arm.state.O_T_EE.matrix)

@@ -125,10 +125,7 @@ class ModemSim(Robot):
 
     def send_action(self, action: dict[str, Any]) -> dict[str, float]:
         self._require()
-        missing = [name for name in self.action_features if name not in action]
-        if missing:
-            raise ValueError(f"action is missing {missing}; expected the keys {list(self.action_features)}")
-        values = np.array([float(action[name]) for name in self.action_features], dtype=np.float32)
+        values = self.spec.vector_from(action, self.name).astype(np.float32)
         self._obs, reward, _, _, info = self.env.step(values)  # the task's pipeline rejects NaN
         episode = int(info["safety_episode_violations"])
         self._violations += episode - self._episode_violations
