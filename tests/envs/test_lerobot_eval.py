@@ -8,20 +8,23 @@ import sys
 from pathlib import Path
 
 import gymnasium as gym
-import numpy as np
 import pytest
 import torch
 from lerobot.envs.configs import EnvConfig
-from lerobot.envs.utils import env_to_policy_features
+from lerobot.envs.utils import env_to_policy_features, preprocess_observation
 
 import lerobot_modem.envs  # noqa: F401
+from lerobot_modem.envs.experts import make_expert
 from lerobot_modem.policy import ModemV2Config, ModemV2Policy, make_modem_v2_pre_post_processors
 
 REPO = Path(__file__).resolve().parents[2]
 IMAGE = 32
 
 
-def small_checkpoint(path: Path, env_type: str) -> None:
+def small_checkpoint(path: Path, env_type: str, steps: int = 16, bc_updates: int = 30) -> float:
+    """A small BC checkpoint: behaviour cloning of the task's scripted expert on `steps` env
+    steps of its own rollout (what a user's demos would give), saved with its processors.
+    Returns the BC loss before / after the updates, so the test can see that it learnt."""
     env_cfg = EnvConfig.get_choice_class(env_type)(image_size=IMAGE)
     features = env_to_policy_features(env_cfg)
     cfg = ModemV2Config(
@@ -37,21 +40,48 @@ def small_checkpoint(path: Path, env_type: str) -> None:
         num_elites=6,
         horizon=3,
     )
-    # state statistics from a short rollout of the real env, as a dataset would provide
-    env = gym.make(env_cfg.gym_id, **{**env_cfg.gym_kwargs, "obs_type": "state"})
+    env = gym.make(env_cfg.gym_id, **env_cfg.gym_kwargs)
+    expert = make_expert(env_type.removeprefix("modem_"))
+    expert.reset(0)
     obs, _ = env.reset(seed=0)
-    states = [obs["agent_pos"]]
-    for _ in range(10):
-        obs, *_ = env.step(env.action_space.sample())
-        states.append(obs["agent_pos"])
+    frames, actions = [], []
+    for _ in range(steps):
+        action = expert.act(env)
+        frames.append(preprocess_observation({k: _batched(v) for k, v in obs.items()}))
+        actions.append(torch.from_numpy(action))
+        obs, *_ = env.step(action)
     env.close()
-    states = torch.from_numpy(np.stack(states))
+    # state statistics from the rollout, as a dataset would provide
+    states = torch.cat([f["observation.state"] for f in frames])
     stats = {"observation.state": {"mean": states.mean(0), "std": states.std(0) + 1e-3}}
-    policy = ModemV2Policy(cfg)
-    policy.save_pretrained(path)
     pre, post = make_modem_v2_pre_post_processors(cfg, dataset_stats=stats)
+    # BC windows (B, frame_stack, ...) ending at each step, as LeRobot's delta timestamps give them
+    f = cfg.frame_stack
+    ends = range(f - 1, steps)
+    batch = {
+        key: torch.stack([torch.cat([frames[t - i][key] for i in reversed(range(f))]) for t in ends])
+        for key in frames[0]
+    }
+    batch = pre({**batch, "action": torch.stack([actions[t] for t in ends])[:, None]})
+    torch.manual_seed(0)
+    policy = ModemV2Policy(cfg).train()
+    optim = torch.optim.Adam(policy.model.bc_parameters(), lr=3e-3)
+    losses = []
+    for _ in range(bc_updates):
+        loss, _ = policy.forward(batch)
+        optim.zero_grad()
+        loss.backward()
+        optim.step()
+        losses.append(loss.item())
+    policy.initialize_learned_from_bc()
+    policy.save_pretrained(path)
     pre.save_pretrained(path)
     post.save_pretrained(path)
+    return losses[0], losses[-1]
+
+
+def _batched(value):
+    return {k: v[None] for k, v in value.items()} if isinstance(value, dict) else value[None]
 
 
 @pytest.mark.slow
@@ -66,7 +96,8 @@ def test_lerobot_eval_runs_our_env_type(tmp_path, env_type):
     except importlib.metadata.PackageNotFoundError:
         pytest.skip("lerobot_policy_modem_v2 is not installed (`make install`)")
     ckpt = tmp_path / "checkpoint"
-    small_checkpoint(ckpt, env_type)
+    first, last = small_checkpoint(ckpt, env_type)
+    assert last < first, (first, last)  # the checkpoint is BC-trained, not an initialisation
     out = tmp_path / "eval"
     env = {**os.environ, "PYTHONPATH": str(REPO), "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1"}
     cmd = [
