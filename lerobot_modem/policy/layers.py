@@ -30,15 +30,29 @@ def mlp(in_dim: int, hidden: int, out_dim: int, zero_last: bool = False) -> nn.S
     return net
 
 
+def elu(x: Tensor) -> Tensor:
+    """ELU; without autograd, in place and, for float32 on CPU, as max(x, exp(min(x, 0)) - 1).
+
+    PyTorch's CPU ELU goes through expm1, which is several times slower than its vectorised
+    exp, and the planner is bound by its activations, not its matmuls. exp - 1 differs from
+    expm1 by at most 6e-8 in absolute value (float32). Not for bf16 tensors: there exp(x) is
+    rounded to 8 bits before the - 1, which would lose the small negative values."""
+    if torch.is_grad_enabled():
+        return F.elu(x)
+    if x.dtype != torch.float32 or x.device.type != "cpu":
+        return F.elu_(x)
+    neg = torch.clamp(x, max=0.0).exp_().sub_(1.0)
+    return torch.maximum(x, neg, out=x)
+
+
 def mlp_forward(net: nn.Sequential, x: Tensor) -> Tensor:
     """Run an `mlp` with in-place activations when no graph is recorded (planning): the
     planner is bound by memory traffic of its activations on CPU, not by its matmuls."""
-    inplace = not torch.is_grad_enabled()
     layers = [m for m in net if isinstance(m, nn.Linear)]
     for i, layer in enumerate(layers):
         x = F.linear(x.to(layer.weight.dtype), layer.weight, layer.bias)
         if i < len(layers) - 1:
-            x = F.elu(x, inplace=inplace)
+            x = elu(x)
     return x
 
 

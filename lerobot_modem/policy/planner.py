@@ -81,6 +81,14 @@ def planning_copy(model: WorldModel, dtype: torch.dtype) -> WorldModel:
     # near-tied trajectories, and these layers are a negligible share of the FLOPs.
     low.q3.float()
     low.reward[-1].float()
+    # The critics' first layer (latent + 6 action inputs, ~2% of the FLOPs) and its LayerNorm:
+    # see WorldModel.q_terminal.
+    low.q1.float()
+    low.q1_norm.float()
+    # So do the encoders (one observation per call, ~5% of the FLOPs): a bf16 latent carries
+    # bf16's relative error into every trajectory at once, which was half of the value error.
+    low.encoder.float()
+    low.encoder_bc.float()
     return low
 
 
@@ -100,8 +108,8 @@ def plan(
     """One control step of Algorithm 1 for a batch of B observations -> actions (B, A) in [-1, 1]."""
     cfg = model.cfg
     planner_state = planner_state or PlannerState()
-    images = {k: v.to(model.dtype) for k, v in images.items()}
-    state = state.to(model.dtype)
+    images = {k: v.float() for k, v in images.items()}
+    state = state.float()
     batch, device = state.shape[0], state.device
     action = torch.zeros(batch, model.action_dim, device=device)
 

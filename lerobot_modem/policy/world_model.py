@@ -24,6 +24,7 @@ from lerobot_modem.policy.layers import (
     EnsembleLinear,
     conv_forward,
     conv_stack,
+    elu,
     mlp,
     mlp_forward,
     orthogonal_init,
@@ -85,8 +86,9 @@ class WorldModel(nn.Module):
 
     # --- h -------------------------------------------------------------------------------------
     def encode(self, images: dict[str, Tensor], state: Tensor, which: str) -> Tensor:
+        """z in the dtype of the latent networks (a planning copy keeps its encoders float32)."""
         encoder = self.encoder_bc if which == "bc" else self.encoder
-        return encoder(images, state)
+        return encoder(images, state).to(self.dtype)
 
     # --- d, R ----------------------------------------------------------------------------------
     def next(self, z: Tensor, a: Tensor) -> tuple[Tensor, Tensor]:
@@ -102,9 +104,8 @@ class WorldModel(nn.Module):
         generator: torch.Generator | None = None,
     ) -> Tensor:
         """Actors `members` on z: (E, N, latent) -> (E, N, A) in [-1, 1] (truncated noise if std>0)."""
-        inplace = not torch.is_grad_enabled()
-        x = F.elu(self.pi1(z, members), inplace=inplace)
-        x = F.elu(self.pi2(x, members), inplace=inplace)
+        x = elu(self.pi1(z, members))
+        x = elu(self.pi2(x, members))
         mu = torch.tanh(self.pi3(x, members))
         return truncated_noise_action(mu, std, self.cfg.noise_clip, generator)
 
@@ -134,17 +135,25 @@ class WorldModel(nn.Module):
         e_count, j_count, n, _ = a.shape
         out = torch.empty(e_count, j_count, n, dtype=self.q3.weight.dtype, device=z.device)
         block = max(1, chunk_rows // max(n, 1))  # actions per block
+        # Each layer runs in its weights' dtype: a bf16 planning copy keeps the first layer,
+        # its LayerNorm and tanh in float32 (small matmuls; float32 tanh is ~4x faster than
+        # bf16's on CPU and keeps the values more exact) and only the 512x512 layer in bf16.
+        w_dtype = self.q1.weight.dtype
+        z = z.to(w_dtype)
         for e, m in enumerate(range(heads.start, heads.stop)):
             w1 = self.q1.weight[m]
             zw = torch.addmm(self.q1.bias[m, 0], z, w1[:latent])  # (N, H)
             for j0 in range(0, j_count, block):
-                aj = a[e, j0 : j0 + block]  # (jb, N, A)
+                aj = a[e, j0 : j0 + block].to(w_dtype)  # (jb, N, A)
                 h = torch.matmul(aj, w1[latent:]).add_(zw)  # (jb, N, H)
                 h = F.layer_norm(
                     h, (h.shape[-1],), self.q1_norm.weight[m, 0], self.q1_norm.bias[m, 0]
                 ).tanh_()
-                h = F.elu_(torch.addmm(self.q2.bias[m, 0], h.reshape(-1, h.shape[-1]), self.q2.weight[m]))
-                q = torch.addmm(self.q3.bias[m, 0], h.to(self.q3.weight.dtype), self.q3.weight[m])
+                h = h.reshape(-1, h.shape[-1]).to(self.q2.weight.dtype)
+                h = torch.addmm(self.q2.bias[m, 0], h, self.q2.weight[m])
+                # ELU after the cast: the float32 ELU is faster than bf16's and exact
+                h = elu(h.to(self.q3.weight.dtype))
+                q = torch.addmm(self.q3.bias[m, 0], h, self.q3.weight[m])
                 out[e, j0 : j0 + block] = q.reshape(aj.shape[0], n)
         return out
 
@@ -152,15 +161,17 @@ class WorldModel(nn.Module):
         w, b = self.q1.weight[heads], self.q1.bias[heads]
         if detach:
             w, b = w.detach(), b.detach()
-        return torch.baddbmm(b, torch.cat([z, a], dim=-1), w)
+        return torch.baddbmm(b, torch.cat([z, a], dim=-1).to(w.dtype), w)
 
     def _q_from_hidden(self, x: Tensor, heads: slice, detach: bool) -> Tensor:
         def p(t: Tensor) -> Tensor:
             return t.detach() if detach else t
 
         x = F.layer_norm(x, (x.shape[-1],)) * p(self.q1_norm.weight[heads]) + p(self.q1_norm.bias[heads])
-        x = torch.tanh(x)
+        # (.to: a planning copy runs these layers in different dtypes; no-ops otherwise)
+        x = torch.tanh(x).to(self.q2.weight.dtype)
         x = F.elu(torch.baddbmm(p(self.q2.bias[heads]), x, p(self.q2.weight[heads])))
+        x = x.to(self.q3.weight.dtype)
         return torch.baddbmm(p(self.q3.bias[heads]), x, p(self.q3.weight[heads])).squeeze(-1)
 
     @property
