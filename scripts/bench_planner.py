@@ -4,7 +4,9 @@ Prints ms per action at the paper's configuration (510 samples, H=5, 5 learned p
 pair, 2 RGB-D cameras x 2 frames at 224 px) and at the CPU real-time preset, in float32 and
 bfloat16; the analytical FLOPs per action and the achieved fraction of this machine's measured
 matmul throughput; the bfloat16-vs-float32 error of trajectory values and its effect on the elite
-set; LeRobot's TD-MPC at its default planning config; and the ratios. Times are the best of
+set, with and without the float32 re-score of the elite boundary (`planner_rescore`; bf16 times
+are with it, the default, and `planner_ms_paper_bf16_no_rescore` without); LeRobot's TD-MPC at its
+default planning config; and the ratios. Times are the best of
 `--repeats` calls (the least disturbed on a shared machine), for ours and TD-MPC alike. Ends with
 key=value lines.
 
@@ -65,11 +67,13 @@ def time_select_action(policy: ModemV2Policy, dtype: str, repeats: int) -> float
     return median_ms(lambda: policy.select_action(obs), repeats, warmup=3, best=True)
 
 
-def bf16_agreement(policy: ModemV2Policy, seeds: int) -> dict[str, float]:
-    """bf16 vs fp32 on the same samples: max relative error of the trajectory values, mean
+def bf16_agreement(policy: ModemV2Policy, seeds: int, rescore: int) -> dict[str, float]:
+    """bf16 vs fp32 on the same samples, with `rescore` boundary trajectories re-evaluated in
+    float32 (the planner_rescore setting): max relative error of the trajectory values, mean
     elite-set overlap, the share of the fp32 elites' softmax weight that bf16 keeps, the
     fraction of seeds with an identical elite set, and the largest change of the action."""
     cfg, bf16 = policy.config, planning_copy(policy.model, torch.bfloat16)
+    default, cfg.planner_rescore = cfg.planner_rescore, rescore
     settings = PlanSettings(alpha=1.0, horizon=cfg.horizon, deterministic=True)
     errors, overlaps, weight_kept, action_err, unchanged = [], [], [], [], 0
     for seed in range(seeds):
@@ -80,7 +84,14 @@ def bf16_agreement(policy: ModemV2Policy, seeds: int) -> dict[str, float]:
         a32, _, i32 = plan(
             policy.model, images, state, settings, generator=torch.Generator().manual_seed(seed)
         )
-        a16, _, i16 = plan(bf16, images, state, settings, generator=torch.Generator().manual_seed(seed))
+        a16, _, i16 = plan(
+            bf16,
+            images,
+            state,
+            settings,
+            generator=torch.Generator().manual_seed(seed),
+            reference=policy.model,
+        )
         action_err.append((a32 - a16).abs().max().item())
         v32, v16 = i32.values["model"][0], i16.values["model"][0]
         errors.append(((v16 - v32).abs().max() / v32.abs().max().clamp_min(1e-8)).item())
@@ -91,6 +102,7 @@ def bf16_agreement(policy: ModemV2Policy, seeds: int) -> dict[str, float]:
         weight_kept.append(sum(w.item() for w, i in zip(w32, e32, strict=True) if i in e16))
         unchanged += set(e32) == e16
     n = len(errors)
+    cfg.planner_rescore = default
     return {
         "bf16_value_max_rel_err": max(errors),
         "bf16_elite_overlap": sum(overlaps) / n,
@@ -158,7 +170,13 @@ def main() -> None:
             results[f"planner_ms_{name}_{short}"] = ms
             results[f"matmul_efficiency_{name}_{short}"] = achieved / peak[dtype]
             rows.append((name, short, ms, flops / 1e9, achieved, achieved / peak[dtype]))
-    agreement = bf16_agreement(paper, 3 if args.smoke else args.seeds)
+    rescore = paper.config.planner_rescore
+    paper.config.planner_rescore = 0
+    no_rescore_ms = time_select_action(paper, "bfloat16", reps)
+    paper.config.planner_rescore = rescore
+    seeds = 3 if args.smoke else args.seeds
+    agreement = bf16_agreement(paper, seeds, rescore)
+    plain = bf16_agreement(paper, seeds, 0)
     tdmpc = tdmpc_ms(reps if args.smoke else max(5, reps // 2), 64 if args.smoke else 84, args.smoke)
 
     print(
@@ -174,11 +192,13 @@ def main() -> None:
         f"{tdmpc / results['planner_ms_cpu_preset_fp32']:.1f}x"
     )
     print(
-        f"bf16 vs fp32 (same samples, {3 if args.smoke else args.seeds} seeds): value error "
-        f"{agreement['bf16_value_max_rel_err']:.2e} (max, relative); elites shared {agreement['bf16_elite_overlap']:.1%}, "
-        f"carrying {agreement['bf16_elite_weight_kept']:.2%} of the softmax weight; identical elite set in "
-        f"{agreement['bf16_elite_set_unchanged_frac']:.0%} of cases (swaps are at the 64th-rank boundary); "
-        f"action change <= {agreement['bf16_action_max_abs_err']:.1e}"
+        f"bf16 vs fp32 (same samples, {seeds} seeds): value error {agreement['bf16_value_max_rel_err']:.2e} "
+        f"(max, relative); with the float32 re-score of the {rescore} trajectories at the elite boundary "
+        f"(planner_rescore, the default): identical elite set in {agreement['bf16_elite_set_unchanged_frac']:.0%} "
+        f"of cases, elites shared {agreement['bf16_elite_overlap']:.1%}, action change <= "
+        f"{agreement['bf16_action_max_abs_err']:.1e}; without it ({no_rescore_ms:.1f} ms/action): identical in "
+        f"{plain['bf16_elite_set_unchanged_frac']:.0%}, shared {plain['bf16_elite_overlap']:.1%} "
+        f"(swaps at the {paper.config.num_elites}th-rank boundary)"
     )
     print(
         f"control period 80 ms: paper bf16 {'meets' if results['planner_ms_paper_bf16'] < 80 else 'MISSES'} it; "
@@ -199,6 +219,8 @@ def main() -> None:
             "matmul_efficiency_fp32": results["matmul_efficiency_paper_fp32"],
             "matmul_efficiency_bf16": results["matmul_efficiency_paper_bf16"],
             **agreement,
+            "planner_ms_paper_bf16_no_rescore": no_rescore_ms,
+            "bf16_elite_set_unchanged_frac_no_rescore": plain["bf16_elite_set_unchanged_frac"],
         }
     )
 

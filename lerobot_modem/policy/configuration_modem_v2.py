@@ -175,6 +175,10 @@ class ModemV2Config(PreTrainedConfig):
     planner_dtype: str = "float32"
     """Dtype of the planner's network evaluations: 'float32' or 'bfloat16' (a bf16 copy of the
     weights, refreshed when they change; values are accumulated in float32)."""
+    planner_rescore: int = 8
+    """With planner_dtype='bfloat16': trajectories ranked around the elite boundary (centred on
+    rank num_elites) that are evaluated again in float32 with the same noise, so bf16 rounding
+    does not decide the elite set (policy-centred sampling; 0 = off)."""
     planner_chunk_rows: int = 1024
     """Rows per block of the terminal critic scoring (keeps activations in the CPU cache)."""
 
@@ -246,6 +250,7 @@ class ModemV2Config(PreTrainedConfig):
         )
         need(self.iterations >= 1, "iterations", "an int >= 1")
         need(self.planner_chunk_rows >= 1, "planner_chunk_rows", "an int >= 1")
+        need(self.planner_rescore >= 0, "planner_rescore", "an int >= 0")
         need(self.depth_unit in DEPTH_UNITS, "depth_unit", f"one of {DEPTH_UNITS}")
         need(self.depth_range_m > 0, "depth_range_m", "a float > 0")
         need(0.0 <= self.momentum < 1.0, "momentum", "a float in [0, 1)")

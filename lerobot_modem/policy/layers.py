@@ -30,6 +30,9 @@ def mlp(in_dim: int, hidden: int, out_dim: int, zero_last: bool = False) -> nn.S
     return net
 
 
+_FAST_ELU_MIN_NUMEL = 1 << 15
+
+
 def elu(x: Tensor) -> Tensor:
     """ELU; without autograd, in place and, for float32 on CPU, as max(x, exp(min(x, 0)) - 1).
 
@@ -39,8 +42,8 @@ def elu(x: Tensor) -> Tensor:
     rounded to 8 bits before the - 1, which would lose the small negative values."""
     if torch.is_grad_enabled():
         return F.elu(x)
-    if x.dtype != torch.float32 or x.device.type != "cpu":
-        return F.elu_(x)
+    if x.dtype != torch.float32 or x.device.type != "cpu" or x.numel() < _FAST_ELU_MIN_NUMEL:
+        return F.elu_(x)  # (small tensors: one kernel beats four launches)
     neg = torch.clamp(x, max=0.0).exp_().sub_(1.0)
     return torch.maximum(x, neg, out=x)
 
@@ -215,14 +218,22 @@ def _shift_rows(images: Tensor, pad: int, dy: Tensor, dx: Tensor) -> Tensor:
 
 
 def truncated_noise_action(
-    mu: Tensor, std: float, clip: float, generator: torch.Generator | None = None
+    mu: Tensor,
+    std: float,
+    clip: float,
+    generator: torch.Generator | None = None,
+    noise: Tensor | None = None,
 ) -> Tensor:
     """Actor sample: mu + clip(std * eps, +-clip), clamped to the action box with a
-    straight-through gradient (so the actor loss still reaches mu at the box edge)."""
+    straight-through gradient (so the actor loss still reaches mu at the box edge).
+
+    eps ~ N(0, 1) is drawn from `generator` with mu's shape, or given as `noise` (the same
+    draw replayed: the planner's float32 re-score of bf16 trajectories)."""
     if std <= 0:
         return mu
     # Drawn in float32 whatever the planner dtype, so a bf16 plan sees the same samples as fp32.
-    eps = torch.randn(mu.shape, device=mu.device, generator=generator).to(mu.dtype)
+    eps = noise if noise is not None else torch.randn(mu.shape, device=mu.device, generator=generator)
+    eps = eps.to(mu.dtype)
     a = mu + (std * eps).clamp(-clip, clip)
     bound = 1.0 - 1e-6
     return a + (a.clamp(-bound, bound) - a).detach()

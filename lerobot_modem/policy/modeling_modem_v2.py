@@ -109,7 +109,13 @@ class ModemV2Policy(PreTrainedPolicy):
         settings = self.plan_settings(explore)
         generator = self._plan_generator(state.device, deterministic=settings.deterministic)
         action, self._planner_state, info = plan(
-            self._planning_model(), images, state, settings, self._planner_state, generator
+            self._planning_model(),
+            images,
+            state,
+            settings,
+            self._planner_state,
+            generator,
+            reference=self.model,
         )
         self.last_plan_info = info
         if info.nan_fallbacks:

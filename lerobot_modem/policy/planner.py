@@ -69,26 +69,29 @@ class PlanInfo:
     initial_mean: Tensor | None = None
     """(b, h, A) mean the gaussian sampler started from (the shifted warm start)."""
     values: dict[str, Tensor] = field(default_factory=dict)
+    rescored: int = 0
+    """Trajectories re-evaluated in float32 at the elite boundary (bf16 planning, see `plan`)."""
 
 
 def planning_copy(model: WorldModel, dtype: torch.dtype) -> WorldModel:
     """The model to plan with in `dtype`: the model itself for float32, else a frozen copy whose
-    weights are cast once (cheaper than autocast, which casts every weight at every call)."""
+    weights are cast once (cheaper than autocast, which casts every weight at every call).
+
+    Some layers keep the original float32 weights (copied, not round-tripped through `dtype`):
+    * the scalar outputs (critics' and reward's last layers): rounding a value to bf16 (8 bits)
+      would reorder near-tied trajectories; a negligible share of the FLOPs;
+    * the critics' first layer (latent + action inputs, ~2% of the FLOPs) and its LayerNorm, see
+      `WorldModel.q_terminal`;
+    * the encoders (one observation per call, ~5% of the FLOPs): a bf16 latent carries bf16's
+      error into every trajectory at once; the float32 latent is also what the float32 re-score
+      of the elite boundary starts from (see `plan`)."""
     if dtype == model.dtype:
         return model
     low = copy.deepcopy(model).to(dtype).requires_grad_(False)
-    # The scalar output layers stay float32: rounding a value to bf16 (8 bits) would reorder
-    # near-tied trajectories, and these layers are a negligible share of the FLOPs.
-    low.q3.float()
-    low.reward[-1].float()
-    # The critics' first layer (latent + 6 action inputs, ~2% of the FLOPs) and its LayerNorm:
-    # see WorldModel.q_terminal.
-    low.q1.float()
-    low.q1_norm.float()
-    # So do the encoders (one observation per call, ~5% of the FLOPs): a bf16 latent carries
-    # bf16's relative error into every trajectory at once, which was half of the value error.
-    low.encoder.float()
-    low.encoder_bc.float()
+    low.cfg = model.cfg  # one config: a planner setting changed later applies to both
+    for name in ("q3", "reward.2", "q1", "q1_norm", "encoder", "encoder_bc"):
+        part = low.get_submodule(name).float()
+        part.load_state_dict(model.get_submodule(name).state_dict())
     return low
 
 
@@ -104,8 +107,15 @@ def plan(
     settings: PlanSettings,
     planner_state: PlannerState | None = None,
     generator: torch.Generator | None = None,
+    reference: WorldModel | None = None,
 ) -> tuple[Tensor, PlannerState, PlanInfo]:
-    """One control step of Algorithm 1 for a batch of B observations -> actions (B, A) in [-1, 1]."""
+    """One control step of Algorithm 1 for a batch of B observations -> actions (B, A) in [-1, 1].
+
+    `reference`: the float32 model a lower-precision `model` was copied from (`planning_copy`).
+    With it, the `cfg.planner_rescore` policy-centred trajectories ranked nearest the elite
+    boundary are evaluated again in float32 with the same noise, so bf16's rounding (about 0.5%
+    of a value, as large as the gap between neighbouring ranks there) does not decide which
+    trajectories are elites."""
     cfg = model.cfg
     planner_state = planner_state or PlannerState()
     images = {k: v.float() for k, v in images.items()}
@@ -134,9 +144,13 @@ def plan(
             action[rows] = _bc_branch(model, z_bc, settings, generator, info)
     if use_model.any():
         rows = use_model
-        z = model.encode(*_rows(images, state, rows), which="learned")
+        z_full = model.encode(*_rows(images, state, rows), which="learned", dtype=torch.float32)
+        z = z_full.to(model.dtype)
         if cfg.sampling == "policy":
-            action[rows] = _policy_branch(model, z, settings, generator, info)
+            rescore = None
+            if reference is not None and reference is not model and cfg.planner_rescore > 0:
+                rescore = (reference, z_full)
+            action[rows] = _policy_branch(model, z, settings, generator, info, rescore)
         else:
             warm = planner_state.mean is not None and planner_state.mean.shape[0] == batch
             prev = planner_state.mean[rows] if warm else None
@@ -211,16 +225,17 @@ def _bc_branch(model: WorldModel, z_bc: Tensor, settings: PlanSettings, generato
 
 
 def _terminal_estimates(
-    model: WorldModel, z_h: Tensor, returns: Tensor, discount_h: float, generator
+    model: WorldModel, z_h: Tensor, returns: Tensor, discount_h: float, generator, noise: Tensor | None = None
 ) -> Tensor:
     """The 2(K-1) value estimates G + gamma^H q_{i,k} of each trajectory.
 
     z_h: (M, latent); returns: (M,). Every learned actor j proposes a_j = pi_j(z_H); head k of
     learned critic i scores max_{j != i} Q_i^k(z_H, a_j) — critic i never scores the actions of
-    the actor it was used to optimise (with one learned pair the exclusion is disabled)."""
+    the actor it was used to optimise (with one learned pair the exclusion is disabled).
+    `noise` (Kl, M, A): the actors' exploration noise, instead of drawing it from `generator`."""
     cfg = model.cfg
     kl = cfg.num_learned
-    a = model.pi(z_h[None].expand(kl, -1, -1), slice(1, None), cfg.actor_std, generator)  # (Kl, M, A)
+    a = model.pi(z_h[None].expand(kl, -1, -1), slice(1, None), cfg.actor_std, generator, noise)  # (Kl, M, A)
     if kl == 1:
         others = torch.zeros(1, 1, dtype=torch.long, device=z_h.device)
     else:
@@ -244,28 +259,83 @@ def _rank(model: WorldModel, estimates: Tensor) -> Tensor:
     )
 
 
-def _policy_branch(model: WorldModel, z: Tensor, settings: PlanSettings, generator, info: PlanInfo) -> Tensor:
-    """Policy-centred rollouts: N/(K-1) trajectories per learned actor, a_t ~ pi_i(z_t)."""
+def _policy_branch(
+    model: WorldModel,
+    z: Tensor,
+    settings: PlanSettings,
+    generator,
+    info: PlanInfo,
+    rescore: tuple[WorldModel, Tensor] | None = None,
+) -> Tensor:
+    """Policy-centred rollouts: N/(K-1) trajectories per learned actor, a_t ~ pi_i(z_t).
+
+    `rescore`: (float32 reference model, float32 latent) to re-evaluate the trajectories at the
+    elite boundary with (see `plan`)."""
     cfg = model.cfg
     b, kl, latent, a_dim = z.shape[0], cfg.num_learned, z.shape[-1], model.action_dim
     n = cfg.num_samples // kl
     z_t = z[None, :, None].expand(kl, b, n, latent).reshape(kl, b * n, latent)
     returns = torch.zeros(kl * b * n, device=z.device)
-    discount, first = 1.0, None
+    discount, first, noise = 1.0, None, []
     for t in range(settings.horizon):
-        a = model.pi(z_t, slice(1, None), cfg.actor_std, generator)  # (Kl, b*n, A)
+        # The noise is drawn here (as pi would draw it) and kept, so a re-score can replay it.
+        noise.append(_actor_noise((kl, b * n, a_dim), z.device, generator, cfg.actor_std))
+        a = model.pi(z_t, slice(1, None), cfg.actor_std, noise=noise[-1])  # (Kl, b*n, A)
         if t == 0:
             first = a
         z_next, r = model.next(z_t.reshape(-1, latent), a.reshape(-1, a_dim))
         returns += discount * r.float()
         discount *= cfg.discount
         z_t = z_next.reshape(kl, b * n, latent)
-    estimates = _terminal_estimates(model, z_t.reshape(-1, latent), returns, discount, generator)
+    noise.append(_actor_noise((kl, kl * b * n, a_dim), z.device, generator, cfg.actor_std))
+    estimates = _terminal_estimates(model, z_t.reshape(-1, latent), returns, discount, None, noise[-1])
     # Samples are actor-major (Kl, b, n); the selection wants (b, Kl * n).
     values = _rank(model, estimates).reshape(kl, b, n).permute(1, 0, 2).reshape(b, kl * n)
+    if rescore is not None:
+        values = _rescore_boundary(*rescore, values, noise, settings.horizon, info)
     first = first.reshape(kl, b, n, a_dim).permute(1, 0, 2, 3).reshape(b, kl * n, a_dim)
     info.candidates, info.values["model"] = first.float(), values
     return _select(values, first, settings, model, generator)
+
+
+def _actor_noise(shape: tuple[int, ...], device: torch.device, generator, std: float) -> Tensor | None:
+    """The standard normal draw `truncated_noise_action` makes (None when the actors are noiseless)."""
+    return torch.randn(shape, device=device, generator=generator) if std > 0 else None
+
+
+def _rescore_boundary(
+    reference: WorldModel, z: Tensor, values: Tensor, noise: list[Tensor | None], horizon: int, info: PlanInfo
+) -> Tensor:
+    """Re-evaluate in float32 the `planner_rescore` trajectories ranked around the elite
+    boundary: same start latent z (b, latent), same actors' noise (`noise`: one (Kl, b*n, A)
+    per step, then the terminal proposals' (Kl, Kl*b*n, A)), so each gets the value the float32
+    planner would give it. values: (b, Kl*n) in the selection layout -> values with those replaced."""
+    cfg = reference.cfg
+    b, total = values.shape
+    kl, n = cfg.num_learned, total // cfg.num_learned
+    w = min(cfg.planner_rescore, total)
+    k = min(cfg.num_elites, total)
+    lo = max(0, min(k - w // 2, total - w))
+    idx = values.argsort(dim=1, descending=True)[:, lo : lo + w]  # (b, w) sample indices
+    actor, row = (idx // n).reshape(-1), (torch.arange(b, device=z.device)[:, None] * n + idx % n).reshape(-1)
+    m = len(actor)
+    pick = torch.arange(m, device=z.device)
+    z_t = z.float()[row // n]
+    returns = torch.zeros(m, device=z.device)
+    discount = 1.0
+    for t in range(horizon):
+        # every learned actor on every row, then each row's own actor (5x a small actor pass
+        # instead of one weight gather per row)
+        mu = reference.pi(z_t[None].expand(kl, -1, -1), slice(1, None))[actor, pick]
+        eps = None if noise[t] is None else noise[t][actor, row]
+        a = truncated_noise_action(mu, cfg.actor_std, cfg.noise_clip, noise=eps)
+        z_t, r = reference.next(z_t, a)
+        returns += discount * r
+        discount *= cfg.discount
+    term = None if noise[-1] is None else noise[-1][:, actor * (b * n) + row]
+    new = _rank(reference, _terminal_estimates(reference, z_t, returns, discount, None, term))
+    info.rescored = m
+    return values.scatter(1, idx, new.reshape(b, w).to(values.dtype))
 
 
 def _rollout_given(model: WorldModel, z: Tensor, actions: Tensor, generator) -> Tensor:

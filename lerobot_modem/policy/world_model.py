@@ -31,6 +31,9 @@ from lerobot_modem.policy.layers import (
     truncated_noise_action,
 )
 
+# Rows per head up to which `q_terminal` evaluates all heads in one batched pass.
+_SMALL_Q_ROWS = 256
+
 
 class Encoder(nn.Module):
     """h(o, s): per-camera conv stacks over frame-stacked RGB(-D) + proprioception, fused by sum."""
@@ -85,10 +88,13 @@ class WorldModel(nn.Module):
         self.q3 = EnsembleLinear(2 * k, hidden, 1, zero=True)
 
     # --- h -------------------------------------------------------------------------------------
-    def encode(self, images: dict[str, Tensor], state: Tensor, which: str) -> Tensor:
-        """z in the dtype of the latent networks (a planning copy keeps its encoders float32)."""
+    def encode(
+        self, images: dict[str, Tensor], state: Tensor, which: str, dtype: torch.dtype | None = None
+    ) -> Tensor:
+        """z in `dtype`, by default that of the latent networks (a planning copy keeps its
+        encoders float32)."""
         encoder = self.encoder_bc if which == "bc" else self.encoder
-        return encoder(images, state).to(self.dtype)
+        return encoder(images, state).to(self.dtype if dtype is None else dtype)
 
     # --- d, R ----------------------------------------------------------------------------------
     def next(self, z: Tensor, a: Tensor) -> tuple[Tensor, Tensor]:
@@ -102,12 +108,14 @@ class WorldModel(nn.Module):
         members: slice = slice(None),
         std: float = 0.0,
         generator: torch.Generator | None = None,
+        noise: Tensor | None = None,
     ) -> Tensor:
-        """Actors `members` on z: (E, N, latent) -> (E, N, A) in [-1, 1] (truncated noise if std>0)."""
+        """Actors `members` on z: (E, N, latent) -> (E, N, A) in [-1, 1] (truncated noise if std>0,
+        drawn from `generator` or given as `noise` (E, N, A))."""
         x = elu(self.pi1(z, members))
         x = elu(self.pi2(x, members))
         mu = torch.tanh(self.pi3(x, members))
-        return truncated_noise_action(mu, std, self.cfg.noise_clip, generator)
+        return truncated_noise_action(mu, std, self.cfg.noise_clip, generator, noise)
 
     # --- Q -------------------------------------------------------------------------------------
     def q_heads(self, critics: slice) -> slice:
@@ -133,6 +141,8 @@ class WorldModel(nn.Module):
         the first layer's latent part z @ W_z is computed once per head, not once per action."""
         latent = z.shape[-1]
         e_count, j_count, n, _ = a.shape
+        if j_count * n <= _SMALL_Q_ROWS:
+            return self._q_terminal_batched(z, a, heads)
         out = torch.empty(e_count, j_count, n, dtype=self.q3.weight.dtype, device=z.device)
         block = max(1, chunk_rows // max(n, 1))  # actions per block
         # Each layer runs in its weights' dtype: a bf16 planning copy keeps the first layer,
@@ -156,6 +166,24 @@ class WorldModel(nn.Module):
                 q = torch.addmm(self.q3.bias[m, 0], h, self.q3.weight[m])
                 out[e, j0 : j0 + block] = q.reshape(aj.shape[0], n)
         return out
+
+    def _q_terminal_batched(self, z: Tensor, a: Tensor, heads: slice) -> Tensor:
+        """`q_terminal` for few rows per head (the float32 re-score): all heads in one batched
+        pass, as op launches, not FLOPs, dominate there; same FLOPs (z @ W_z once per head)."""
+        latent = z.shape[-1]
+        e_count, j_count, n, a_dim = a.shape
+        w1 = self.q1.weight[heads]
+        zw = torch.baddbmm(self.q1.bias[heads], z.to(w1.dtype)[None].expand(e_count, -1, -1), w1[:, :latent])
+        h = torch.bmm(a.reshape(e_count, j_count * n, a_dim).to(w1.dtype), w1[:, latent:])
+        h = h.view(e_count, j_count, n, -1).add_(zw[:, None])
+        h = (
+            F.layer_norm(h, (h.shape[-1],))
+            .mul_(self.q1_norm.weight[heads, None])
+            .add_(self.q1_norm.bias[heads, None])
+        )
+        h = h.tanh_().view(e_count, j_count * n, -1).to(self.q2.weight.dtype)
+        h = elu(torch.baddbmm(self.q2.bias[heads], h, self.q2.weight[heads]).to(self.q3.weight.dtype))
+        return torch.baddbmm(self.q3.bias[heads], h, self.q3.weight[heads]).view(e_count, j_count, n)
 
     def _q1_input(self, z: Tensor, a: Tensor, heads: slice, detach: bool) -> Tensor:
         w, b = self.q1.weight[heads], self.q1.bias[heads]

@@ -79,6 +79,7 @@ def test_paper_defaults():
         (dict(num_samples=511), "num_samples"),
         (dict(num_elites=0), "num_elites"),
         (dict(planner_dtype="float16"), "planner_dtype"),
+        (dict(planner_rescore=-1), "planner_rescore"),
         (dict(training_objective="rl"), "training_objective"),
         (dict(ensemble_size=1), "ensemble_size"),
         (dict(eval_agency_alpha=1.5), "eval_agency_alpha"),

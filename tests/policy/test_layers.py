@@ -6,10 +6,12 @@ from lerobot_modem.policy import ModemV2Policy, layers
 from lerobot_modem.policy.layers import (
     conv_forward,
     conv_stack,
+    elu,
     random_shift,
     random_shift_steps,
 )
 from lerobot_modem.policy.objectives import augment, augment_steps
+from lerobot_modem.policy.planner import planning_copy
 from tests.policy.conftest import tiny_config, training_batch
 
 
@@ -147,3 +149,48 @@ def test_conv_forward_equals_the_sequential_stack_in_chunks_and_with_autograd(mo
     expected_grads = torch.autograd.grad(expected.square().sum(), list(net.parameters()))
     for g, e in zip(grads, expected_grads, strict=True):
         assert torch.allclose(g, e, atol=1e-5)
+
+
+def test_fast_elu_matches_elu_in_every_dtype_and_mode():
+    x = torch.linspace(-20, 5, 100_001)  # above the fast path's size threshold
+    for dtype, tol in ((torch.float32, 1e-7), (torch.bfloat16, 0.0)):
+        xd = x.to(dtype)
+        expected = F.elu(xd.float()).to(dtype) if dtype == torch.bfloat16 else F.elu(xd)
+        with torch.no_grad():
+            got = elu(xd.clone())
+        assert got.dtype == dtype and (got.float() - expected.float()).abs().max() <= tol
+    small = torch.randn(8, requires_grad=True)
+    elu(small).sum().backward()  # with autograd: the plain, differentiable ELU
+    assert torch.allclose(small.grad, torch.where(small > 0, 1.0, small.exp()).detach())
+
+
+@pytest.mark.parametrize("rows", [30, 510])  # batched over heads / head by head in row blocks
+def test_terminal_critic_forms_equal_the_training_critic(rows, monkeypatch):
+    torch.manual_seed(0)
+    model = ModemV2Policy(tiny_config()).model
+    with torch.no_grad():
+        model.q3.weight.normal_()
+    g = torch.Generator().manual_seed(0)
+    z, a = torch.randn(rows, 8, generator=g), torch.rand(10, 4, rows, 4, generator=g) * 2 - 1
+    heads = model.q_heads(slice(1, None))
+    with torch.no_grad():
+        got = model.q_terminal(z, a, heads, chunk_rows=700)
+        zs = z[None].expand(10, -1, -1)
+        expected = torch.stack([model.q(zs, a[:, j], heads) for j in range(4)], 1)
+    assert torch.allclose(got, expected, atol=1e-5, rtol=1e-5)
+
+
+def test_bf16_planning_copy_keeps_the_exact_float32_weights_where_it_stays_float32():
+    model = ModemV2Policy(tiny_config()).model
+    with torch.no_grad():
+        for p in model.parameters():
+            p.normal_()  # values that bf16 cannot hold exactly
+    low = planning_copy(model, torch.bfloat16)
+    kept = ("q3", "reward.2", "q1", "q1_norm", "encoder", "encoder_bc")
+    for name, p in low.named_parameters():
+        original = model.get_parameter(name)
+        if name.startswith(tuple(f"{k}." for k in kept)):
+            assert p.dtype == torch.float32 and torch.equal(p, original), name
+        else:
+            assert p.dtype == torch.bfloat16 and torch.equal(p, original.to(torch.bfloat16)), name
+    assert low.cfg is model.cfg

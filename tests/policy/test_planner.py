@@ -242,3 +242,65 @@ def test_policy_refreshes_its_bf16_copy_when_weights_change(policy):
     with torch.no_grad():
         policy.model.reward[0].weight.add_(1.0)
     assert policy._planning_model() is not first
+
+
+def valued(policy, seed=0):
+    """Random reward and critic outputs (they are zero-initialised), so trajectories differ in value."""
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for w in (policy.model.reward[-1].weight, policy.model.q3.weight):
+            w.copy_(torch.randn(w.shape, generator=g))
+    return policy
+
+
+def plan_pair(policy, rescore, seed=0):
+    """fp32 and bf16 plans of one observation on the same samples (bf16 with `rescore`)."""
+    policy.config.planner_rescore = rescore
+    images, state = inputs(policy, seed=seed)
+    settings = PlanSettings(alpha=1.0, horizon=3, deterministic=True)
+    bf16 = planning_copy(policy.model, torch.bfloat16)
+    a32, _, i32 = plan(policy.model, images, state, settings, generator=torch.Generator().manual_seed(seed))
+    a16, _, i16 = plan(
+        bf16, images, state, settings, generator=torch.Generator().manual_seed(seed), reference=policy.model
+    )
+    return (a32, i32), (a16, i16)
+
+
+def test_bf16_rescore_of_every_trajectory_gives_the_float32_plan():
+    policy = valued(make(num_samples=40, num_elites=8))
+    (a32, i32), (a16, i16) = plan_pair(policy, rescore=40)
+    v32, v16 = i32.values["model"], i16.values["model"]
+    assert i16.rescored == 40
+    assert torch.allclose(v16, v32, rtol=1e-5, atol=1e-5)
+    assert set(v16[0].topk(8).indices.tolist()) == set(v32[0].topk(8).indices.tolist())
+    # the elites' first actions are still the bf16 rollout's (within bf16 rounding)
+    assert (a16 - a32).abs().max() < 2e-2
+
+
+def test_bf16_rescore_replaces_the_values_around_the_elite_boundary_only():
+    policy = valued(make(num_samples=40, num_elites=8))
+    _, (_, plain) = plan_pair(policy, rescore=0)
+    (_, i32), (_, fixed) = plan_pair(policy, rescore=6)
+    assert plain.rescored == 0 and fixed.rescored == 6
+    v0, v1, v32 = plain.values["model"][0], fixed.values["model"][0], i32.values["model"][0]
+    changed = (v0 != v1).nonzero().flatten()
+    boundary = v0.argsort(descending=True)[5:11]  # ranks num_elites - 3 .. num_elites + 2
+    assert set(changed.tolist()) <= set(boundary.tolist()) and len(changed) > 0
+    assert torch.allclose(v1[boundary], v32[boundary], rtol=1e-5, atol=1e-5)
+    assert (v0[boundary] - v32[boundary]).abs().max() > 1e-5  # bf16 alone is not exact
+
+
+def test_float32_planning_never_rescores():
+    policy = valued(make())
+    images, state = inputs(policy)
+    _, _, info = plan(policy.model, images, state, PlanSettings(alpha=1.0, horizon=2), reference=policy.model)
+    assert info.rescored == 0
+
+
+def test_policy_rescores_when_planning_in_bf16(policy):
+    valued(policy).eval()
+    policy.config.planner_dtype = "bfloat16"
+    policy.set_env_step(10**7)  # past seeding and the agency ramp: the model branch
+    policy.select_action(observation(policy.config))
+    assert policy.last_plan_info.used_model.all()
+    assert policy.last_plan_info.rescored == policy.config.planner_rescore > 0
