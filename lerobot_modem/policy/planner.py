@@ -73,6 +73,11 @@ class PlanInfo:
     """Trajectories re-evaluated in float32 at the elite boundary (bf16 planning, see `plan`)."""
 
 
+def float32_parts(model: WorldModel) -> tuple[str, ...]:
+    """Submodules a lower-precision planning copy keeps in float32 (see `planning_copy`)."""
+    return ("q3", f"reward.{len(model.reward) - 1}", "q1", "q1_norm", "encoder", "encoder_bc")
+
+
 def planning_copy(model: WorldModel, dtype: torch.dtype) -> WorldModel:
     """The model to plan with in `dtype`: the model itself for float32, else a frozen copy whose
     weights are cast once (cheaper than autocast, which casts every weight at every call).
@@ -89,7 +94,7 @@ def planning_copy(model: WorldModel, dtype: torch.dtype) -> WorldModel:
         return model
     low = copy.deepcopy(model).to(dtype).requires_grad_(False)
     low.cfg = model.cfg  # one config: a planner setting changed later applies to both
-    for name in ("q3", "reward.2", "q1", "q1_norm", "encoder", "encoder_bc"):
+    for name in float32_parts(model):
         part = low.get_submodule(name).float()
         part.load_state_dict(model.get_submodule(name).state_dict())
     return low

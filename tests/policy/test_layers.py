@@ -11,7 +11,7 @@ from lerobot_modem.policy.layers import (
     random_shift_steps,
 )
 from lerobot_modem.policy.objectives import augment, augment_steps
-from lerobot_modem.policy.planner import planning_copy
+from lerobot_modem.policy.planner import float32_parts, planning_copy
 from tests.policy.conftest import tiny_config, training_batch
 
 
@@ -186,7 +186,8 @@ def test_bf16_planning_copy_keeps_the_exact_float32_weights_where_it_stays_float
         for p in model.parameters():
             p.normal_()  # values that bf16 cannot hold exactly
     low = planning_copy(model, torch.bfloat16)
-    kept = ("q3", "reward.2", "q1", "q1_norm", "encoder", "encoder_bc")
+    kept = float32_parts(model)
+    assert "reward.4" in kept and "reward.2" not in kept  # the scalar output, not a hidden layer
     for name, p in low.named_parameters():
         original = model.get_parameter(name)
         if name.startswith(tuple(f"{k}." for k in kept)):
