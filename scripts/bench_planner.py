@@ -6,9 +6,10 @@ bfloat16; the analytical FLOPs per action and the achieved fraction of this mach
 matmul throughput; the bfloat16-vs-float32 error of trajectory values and its effect on the elite
 set, with and without the float32 re-score of the elite boundary (`planner_rescore`; bf16 times
 are with it, the default, and `planner_ms_paper_bf16_no_rescore` without); LeRobot's TD-MPC at its
-default planning config; and the ratios. Times are the best of
-`--repeats` calls (the least disturbed on a shared machine), for ours and TD-MPC alike. Ends with
-key=value lines.
+default planning config in float32 (its default) and under bf16 autocast; and the ratios, at
+TD-MPC's default and dtype for dtype. Times are the best over `--repeats` rounds in each of which
+every configuration, ours and TD-MPC, is timed in turn (the least disturbed run on a shared
+machine, and no side of a ratio gets a quieter phase of it). Ends with key=value lines.
 
     python scripts/bench_planner.py            # full run (~1-2 min on 2 cores)
     python scripts/bench_planner.py --smoke    # tiny sizes: checks the script, not the numbers
@@ -30,7 +31,7 @@ from lerobot_modem.policy import ModemV2Config, ModemV2Policy  # noqa: E402
 from lerobot_modem.policy.flops import planner_flops  # noqa: E402
 from lerobot_modem.policy.planner import PlanSettings, plan, planning_copy  # noqa: E402
 from lerobot_modem.policy.presets import CPU_REALTIME, visual_features  # noqa: E402
-from lerobot_modem.utils.bench import matmul_gflops, median_ms, print_keys  # noqa: E402
+from lerobot_modem.utils.bench import interleaved_best_ms, matmul_gflops, print_keys  # noqa: E402
 
 
 def trained_like(policy: ModemV2Policy) -> ModemV2Policy:
@@ -60,11 +61,22 @@ def make_policy(image_size: int, cameras, depth: bool, action_dim: int, **overri
     return trained_like(ModemV2Policy(cfg))
 
 
-def time_select_action(policy: ModemV2Policy, dtype: str, repeats: int) -> float:
-    policy.config.planner_dtype = dtype
-    obs = {k: torch.rand(1, *f.shape) for k, f in policy.config.input_features.items()}
+def select_action_call(policy: ModemV2Policy, rescore: int | None = None):
+    """One `select_action` on a fixed observation (with `planner_rescore` set to `rescore` for
+    the call when given: the same bf16 copy timed with and without the re-score)."""
+    cfg = policy.config
+    obs = {k: torch.rand(1, *f.shape) for k, f in cfg.input_features.items()}
     policy.reset()
-    return median_ms(lambda: policy.select_action(obs), repeats, warmup=3, best=True)
+
+    def call():
+        saved = cfg.planner_rescore
+        cfg.planner_rescore = saved if rescore is None else rescore
+        try:
+            policy.select_action(obs)
+        finally:
+            cfg.planner_rescore = saved
+
+    return call
 
 
 def bf16_agreement(policy: ModemV2Policy, seeds: int, rescore: int) -> dict[str, float]:
@@ -112,8 +124,10 @@ def bf16_agreement(policy: ModemV2Policy, seeds: int, rescore: int) -> dict[str,
     }
 
 
-def tdmpc_ms(repeats: int, image_size: int, smoke: bool) -> float:
-    """LeRobot 0.6.1's TD-MPC (FOWM) select_action at its default planning config."""
+def tdmpc_call(image_size: int, smoke: bool, bf16: bool):
+    """LeRobot 0.6.1's TD-MPC (FOWM) select_action at its default planning config, a fresh plan
+    each call (no queued actions); `bf16`: under CPU autocast (LeRobot's TD-MPC has no dtype
+    option: its planner makes float32 tensors, which autocast runs in bf16 where it can)."""
     cfg = TDMPCConfig(
         input_features={
             "observation.image": PolicyFeature(FeatureType.VISUAL, (3, image_size, image_size)),
@@ -125,24 +139,26 @@ def tdmpc_ms(repeats: int, image_size: int, smoke: bool) -> float:
     )
     if smoke:
         cfg.n_gaussian_samples, cfg.n_pi_samples, cfg.cem_iterations, cfg.n_elites = 16, 4, 1, 4
+    torch.manual_seed(0)
     policy = TDMPCPolicy(cfg).eval()
     obs = {
         "observation.image": torch.rand(1, 3, image_size, image_size),
         "observation.state": torch.rand(1, 23),
     }
 
-    def one():
-        policy.reset()  # a fresh plan each call (no queued actions)
-        policy.select_action(dict(obs))
+    def call():
+        policy.reset()
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            policy.select_action(dict(obs))
 
-    return median_ms(one, repeats, warmup=2, best=True)
+    return call
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--repeats", type=int, default=15)
+    parser.add_argument("--repeats", type=int, default=8, help="timing rounds (every config each round)")
     parser.add_argument("--seeds", type=int, default=20, help="seeded cases for the bf16 agreement")
     parser.add_argument("--smoke", action="store_true", help="tiny sizes, to test the script itself")
     args = parser.parse_args()
@@ -154,30 +170,50 @@ def main() -> None:
         for dt in ("float32", "bfloat16")
     }
     if args.smoke:
-        paper = make_policy(32, ("left",), False, 6, num_samples=20, num_elites=4, mlp_dim=32, horizon=5)
-        cpu = make_policy(32, ("right",), False, 5, num_samples=12, num_elites=4, mlp_dim=32, ensemble_size=4)
+        sizes = {
+            "paper": lambda: make_policy(
+                32, ("left",), False, 6, num_samples=20, num_elites=4, mlp_dim=32, horizon=5
+            ),
+            "cpu_preset": lambda: make_policy(
+                32, ("right",), False, 5, num_samples=12, num_elites=4, mlp_dim=32, ensemble_size=4
+            ),
+        }
     else:
-        paper = make_policy(224, ("left", "right"), True, 6)
-        cpu = make_policy(64, ("right",), False, 5, **CPU_REALTIME)
+        sizes = {
+            "paper": lambda: make_policy(224, ("left", "right"), True, 6),
+            "cpu_preset": lambda: make_policy(64, ("right",), False, 5, **CPU_REALTIME),
+        }
+    # One policy per (config, dtype), identical weights: switching the dtype of one policy
+    # would rebuild its bf16 copy at every call.
+    policies = {}
+    for name, make in sizes.items():
+        for dtype, short in (("float32", "fp32"), ("bfloat16", "bf16")):
+            policies[name, short] = make()
+            policies[name, short].config.planner_dtype = dtype
+    paper = policies["paper", "bf16"]
+    rescore = paper.config.planner_rescore
+    td_size = 64 if args.smoke else 84
+    calls = {f"{name}_{short}": (select_action_call(policy), 2) for (name, short), policy in policies.items()}
+    calls["paper_bf16_no_rescore"] = (select_action_call(paper, rescore=0), 2)
+    calls["tdmpc_fp32"] = (tdmpc_call(td_size, args.smoke, bf16=False), 1)
+    calls["tdmpc_bf16"] = (tdmpc_call(td_size, args.smoke, bf16=True), 1)
+    times = interleaved_best_ms(calls, rounds=reps)
 
     results: dict[str, float] = {}
     rows = []
-    for name, policy in (("paper", paper), ("cpu_preset", cpu)):
+    for (name, short), policy in policies.items():
         flops = planner_flops(policy.config)
-        for dtype, short in (("float32", "fp32"), ("bfloat16", "bf16")):
-            ms = time_select_action(policy, dtype, reps)
-            achieved = flops / (ms * 1e-3) / 1e9
-            results[f"planner_ms_{name}_{short}"] = ms
-            results[f"matmul_efficiency_{name}_{short}"] = achieved / peak[dtype]
-            rows.append((name, short, ms, flops / 1e9, achieved, achieved / peak[dtype]))
-    rescore = paper.config.planner_rescore
-    paper.config.planner_rescore = 0
-    no_rescore_ms = time_select_action(paper, "bfloat16", reps)
-    paper.config.planner_rescore = rescore
+        ms = times[f"{name}_{short}"]
+        achieved = flops / (ms * 1e-3) / 1e9
+        dtype = policy.config.planner_dtype
+        results[f"planner_ms_{name}_{short}"] = ms
+        results[f"matmul_efficiency_{name}_{short}"] = achieved / peak[dtype]
+        rows.append((name, short, ms, flops / 1e9, achieved, achieved / peak[dtype]))
+    no_rescore_ms = times["paper_bf16_no_rescore"]
+    tdmpc, tdmpc_bf16 = times["tdmpc_fp32"], times["tdmpc_bf16"]
     seeds = 3 if args.smoke else args.seeds
     agreement = bf16_agreement(paper, seeds, rescore)
     plain = bf16_agreement(paper, seeds, 0)
-    tdmpc = tdmpc_ms(reps if args.smoke else max(5, reps // 2), 64 if args.smoke else 84, args.smoke)
 
     print(
         f"\nmeasured matmul throughput: fp32 {peak['float32']:.0f} GFLOP/s, bf16 {peak['bfloat16']:.0f} GFLOP/s"
@@ -185,11 +221,16 @@ def main() -> None:
     print(f"{'config':<11} {'dtype':<5} {'ms/action':>10} {'GFLOP':>7} {'GFLOP/s':>8} {'of peak':>8}")
     for name, short, ms, gflop, achieved, eff in rows:
         print(f"{name:<11} {short:<5} {ms:>10.1f} {gflop:>7.2f} {achieved:>8.0f} {eff:>8.0%}")
-    print(f"LeRobot TD-MPC select_action (default planning config, one camera): {tdmpc:.1f} ms")
+    print(
+        f"LeRobot TD-MPC select_action (default planning config, one {td_size} px camera): "
+        f"{tdmpc:.1f} ms float32 (its default), {tdmpc_bf16:.1f} ms under bf16 autocast"
+    )
     best_paper = min(results["planner_ms_paper_fp32"], results["planner_ms_paper_bf16"])
     print(
-        f"speedup vs TD-MPC: paper config {tdmpc / best_paper:.1f}x, CPU preset fp32 "
-        f"{tdmpc / results['planner_ms_cpu_preset_fp32']:.1f}x"
+        f"speedup vs TD-MPC at its default (float32): paper config {tdmpc / best_paper:.1f}x (our best "
+        f"dtype), CPU preset fp32 {tdmpc / results['planner_ms_cpu_preset_fp32']:.1f}x; same dtype on both "
+        f"sides: fp32 {tdmpc / results['planner_ms_paper_fp32']:.1f}x, bf16 "
+        f"{tdmpc_bf16 / results['planner_ms_paper_bf16']:.1f}x (all timed interleaved, best of {reps} rounds)"
     )
     print(
         f"bf16 vs fp32 (same samples, {seeds} seeds): value error {agreement['bf16_value_max_rel_err']:.2e} "
@@ -211,7 +252,10 @@ def main() -> None:
             "planner_ms_cpu_preset_fp32": results["planner_ms_cpu_preset_fp32"],
             "planner_ms_cpu_preset_bf16": results["planner_ms_cpu_preset_bf16"],
             "lerobot_tdmpc_ms": tdmpc,
+            "lerobot_tdmpc_ms_bf16_autocast": tdmpc_bf16,
             "speedup_vs_lerobot_tdmpc": tdmpc / best_paper,
+            "speedup_vs_lerobot_tdmpc_fp32": tdmpc / results["planner_ms_paper_fp32"],
+            "speedup_vs_lerobot_tdmpc_bf16": tdmpc_bf16 / results["planner_ms_paper_bf16"],
             "speedup_cpu_preset_vs_lerobot_tdmpc": tdmpc / results["planner_ms_cpu_preset_fp32"],
             "planner_gflop_paper": planner_flops(paper.config) / 1e9,
             "matmul_gflops_fp32": peak["float32"],

@@ -27,6 +27,25 @@ def median_ms(fn: Callable[[], object], repeats: int, warmup: int = 2, best: boo
     return (min(times) if best else statistics.median(times)) * 1e3
 
 
+def interleaved_best_ms(
+    fns: dict[str, tuple[Callable[[], object], int]], rounds: int, warmup: int = 2
+) -> dict[str, float]:
+    """Best wall time in ms of each named `fn`, measured in `rounds` rounds that each call every
+    fn its given number of times: the two sides of a ratio see the same machine state, so a
+    slow phase of a shared machine (or a turbo one) cannot favour whichever was timed first."""
+    for fn, _ in fns.values():
+        for _ in range(warmup):
+            fn()
+    best = {name: float("inf") for name in fns}
+    for _ in range(rounds):
+        for name, (fn, calls) in fns.items():
+            for _ in range(calls):
+                start = time.perf_counter()
+                fn()
+                best[name] = min(best[name], time.perf_counter() - start)
+    return {name: t * 1e3 for name, t in best.items()}
+
+
 def matmul_gflops(
     dtype: torch.dtype, repeats: int = 10, shapes=((4096, 1024, 1024), (2048, 512, 512))
 ) -> float:
