@@ -26,7 +26,12 @@ from lerobot.policies.tdmpc.modeling_tdmpc import TDMPCPolicy  # noqa: E402
 
 from lerobot_modem.policy.modeling_modem_v2 import BC_LATENTS  # noqa: E402
 from lerobot_modem.policy.presets import visual_features  # noqa: E402
-from lerobot_modem.utils.bench import median_ms, print_keys, update_step, world_model_policy  # noqa: E402
+from lerobot_modem.utils.bench import (  # noqa: E402
+    interleaved_best_ms,
+    print_keys,
+    update_step,
+    world_model_policy,
+)
 
 STATE, ACTION_DIM, HORIZON = 23, 6, 5
 
@@ -94,10 +99,7 @@ def main() -> None:
         runs = {m: ours(m, size, batch, args.smoke) for m in ("modem_v2", "modem_v1")}
         runs["tdmpc"] = lerobot_tdmpc(max(size, 64) if args.smoke else size, batch)
         steps = {name: update_step(policy, data) for name, (policy, data) in runs.items()}
-        times = {name: float("inf") for name in steps}
-        for _ in range(reps):
-            for name, step in steps.items():
-                times[name] = min(times[name], median_ms(step, 1, warmup=0))
+        times = interleaved_best_ms({name: (step, 1) for name, step in steps.items()}, rounds=reps, warmup=0)
         del runs, steps
         speedup = times["tdmpc"] / times["modem_v1"]
         extra = times["modem_v2"] / times["modem_v1"]
