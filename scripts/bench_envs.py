@@ -6,7 +6,8 @@ substeps incl. the safety monitor), render (all cameras), IK, and the rest (acti
 observation assembly, Python), all wall-clock ms per step; "cpu ms" is the process CPU time per step
 (all threads), which other jobs on the machine disturb less. One process; llvmpipe uses every core
 unless LP_NUM_THREADS is set.
-Ends with `steps_per_s_<task>_<px>=...` lines. Target: >= 150 steps/s at 96 px with one camera.
+Ends with `steps_per_s_<task>_<px>=...` lines. Target: >= 150 steps/s at 96 px with one camera; the
+two-camera tasks are also timed with their first camera alone (`steps_per_s_<task>_96_1cam`).
 
     python scripts/bench_envs.py                 # 300 steps per (task, size)
     python scripts/bench_envs.py --steps 20      # quick look
@@ -30,8 +31,9 @@ from lerobot_modem.envs.registration import gym_id, register_envs  # noqa: E402
 SIZES = (64, 96, 224)
 
 
-def bench(task: str, size: int, steps: int) -> dict[str, float]:
-    env = gym.make(gym_id(task), image_size=size, disable_env_checker=True)
+def bench(task: str, size: int, steps: int, cameras: tuple[str, ...] | None = None) -> dict[str, float]:
+    kwargs = {} if cameras is None else {"cameras": cameras}
+    env = gym.make(gym_id(task), image_size=size, disable_env_checker=True, **kwargs)
     base = env.unwrapped
     expert = make_expert(task)
     expert.reset(0)
@@ -63,16 +65,36 @@ def bench(task: str, size: int, steps: int) -> dict[str, float]:
     }
 
 
+def default_cameras(task: str) -> tuple[str, ...]:
+    env = gym.make(gym_id(task), image_size=16, disable_env_checker=True)
+    cams = tuple(env.unwrapped.cameras)
+    env.close()
+    return cams
+
+
 def main(argv: list[str] | None = None) -> dict[tuple[str, int], dict]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=300, help="timed env steps per (task, size)")
     parser.add_argument("--tasks", nargs="+", default=list(EXPERTS), choices=list(EXPERTS))
     parser.add_argument("--sizes", nargs="+", type=int, default=list(SIZES))
+    parser.add_argument(
+        "--one-camera-px",
+        type=int,
+        default=96,
+        help="size of the one-camera runs of two-camera tasks (0: none)",
+    )
     args = parser.parse_args(argv)
     if args.steps < 1:
         parser.error("--steps must be >= 1")
     register_envs()
     results = {(task, px): bench(task, px, args.steps) for task in args.tasks for px in args.sizes}
+    # The target is for one camera: the two-camera tasks also run with their first camera alone.
+    for task in args.tasks:
+        cams = default_cameras(task)
+        if len(cams) > 1 and args.one_camera_px:
+            results[task, f"{args.one_camera_px}_1cam"] = bench(
+                task, args.one_camera_px, args.steps, cams[:1]
+            )
     print(f"\nEnv steps/s with rendering ({args.steps} steps each); ms per step split by cost")
     print(
         f"{'task':<18} {'px':>4} {'cams':>4} {'steps/s':>8} {'physics':>8} {'render':>8} {'ik':>6} {'other':>6}"
@@ -80,7 +102,7 @@ def main(argv: list[str] | None = None) -> dict[tuple[str, int], dict]:
     )
     for (task, px), r in results.items():
         print(
-            f"{task:<18} {px:>4} {r['cameras']:>4} {r['steps_per_s']:>8.0f} {r['physics']:>8.2f}"
+            f"{task:<18} {str(px).removesuffix('_1cam'):>4} {r['cameras']:>4} {r['steps_per_s']:>8.0f} {r['physics']:>8.2f}"
             f" {r['render']:>8.2f} {r['ik']:>6.2f} {r['other']:>6.2f} {r['cpu_ms']:>7.2f}"
         )
     print()

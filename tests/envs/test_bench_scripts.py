@@ -26,9 +26,12 @@ def test_bench_experts_prints_success_lines(capsys):
 
 
 def test_bench_envs_prints_steps_per_second_lines(capsys):
-    load("bench_envs").main(["--steps", "2", "--tasks", "bin_pick", "--sizes", "32", "64"])
+    results = load("bench_envs").main(
+        ["--steps", "2", "--tasks", "bin_pick", "--sizes", "32", "64", "--one-camera-px", "32"]
+    )
     out = capsys.readouterr().out
-    for px in (32, 64):
+    for px in ("32", "64", "32_1cam"):  # bin pick has two cameras: also timed with one
         match = re.search(rf"^steps_per_s_bin_pick_{px}=([0-9.]+)$", out, re.M)
         assert match and float(match.group(1)) > 0.0
+    assert results["bin_pick", 32]["cameras"] == 2 and results["bin_pick", "32_1cam"]["cameras"] == 1
     assert "physics" in out and "render" in out and "ik" in out
