@@ -253,10 +253,10 @@ def valued(policy, seed=0):
     return policy
 
 
-def plan_pair(policy, rescore, seed=0):
-    """fp32 and bf16 plans of one observation on the same samples (bf16 with `rescore`)."""
+def plan_pair(policy, rescore, seed=0, batch=1):
+    """fp32 and bf16 plans of `batch` observations on the same samples (bf16 with `rescore`)."""
     policy.config.planner_rescore = rescore
-    images, state = inputs(policy, seed=seed)
+    images, state = inputs(policy, batch=batch, seed=seed)
     settings = PlanSettings(alpha=1.0, horizon=3, deterministic=True)
     bf16 = planning_copy(policy.model, torch.bfloat16)
     a32, _, i32 = plan(policy.model, images, state, settings, generator=torch.Generator().manual_seed(seed))
@@ -266,13 +266,15 @@ def plan_pair(policy, rescore, seed=0):
     return (a32, i32), (a16, i16)
 
 
-def test_bf16_rescore_of_every_trajectory_gives_the_float32_plan():
+@pytest.mark.parametrize("batch", [1, 3])
+def test_bf16_rescore_of_every_trajectory_gives_the_float32_plan(batch):
     policy = valued(make(num_samples=40, num_elites=8))
-    (a32, i32), (a16, i16) = plan_pair(policy, rescore=40)
+    (a32, i32), (a16, i16) = plan_pair(policy, rescore=40, batch=batch)
     v32, v16 = i32.values["model"], i16.values["model"]
-    assert i16.rescored == 40
+    assert i16.rescored == 40 * batch
     assert torch.allclose(v16, v32, rtol=1e-5, atol=1e-5)
-    assert set(v16[0].topk(8).indices.tolist()) == set(v32[0].topk(8).indices.tolist())
+    for row in range(batch):
+        assert set(v16[row].topk(8).indices.tolist()) == set(v32[row].topk(8).indices.tolist())
     # the elites' first actions are still the bf16 rollout's (within bf16 rounding)
     assert (a16 - a32).abs().max() < 2e-2
 
