@@ -16,7 +16,7 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.envs.configs import EnvConfig
 from lerobot.robots.config import RobotConfig
 
-REWARD_SOURCES = ("robot", "colour", "none")
+REWARD_SOURCES = ("robot", "colour", "drop_check", "none")
 
 
 @dataclass
@@ -84,16 +84,31 @@ class RobotRewardConfig:
 
     source: str = "robot"
     """"robot": the robot's own `task_reward()` (modem_sim: the simulator's reward); "colour": the
-    push tasks' LUV detector on `camera` over `mask`; "none": zero reward online (episodes are
-    labelled afterwards with lerobot_modem.rewards.labelling; nothing to learn from meanwhile)."""
+    push tasks' LUV detector on `camera` over `mask`; "drop_check" (bin pick): after every episode
+    the paper's drop test (image the bin, release over `drop_position`, image again; see
+    lerobot_modem.robots.procedures) decides success, and the episode's rewards are back-filled
+    from the TCP heights before it is stored; "none": zero reward online (episodes are labelled
+    afterwards with lerobot_modem.rewards.labelling; nothing to learn from meanwhile)."""
     camera: str | None = None
-    """Camera whose frame the colour detector reads (a key of the robot's cameras)."""
+    """Camera whose frame the colour detector or the drop test reads (a key of the robot's cameras)."""
     mask: list[int] = field(default_factory=list)
     """[top, bottom, left, right] pixel window of the goal in that camera."""
     target_uv: list[float] = field(default_factory=list)
     """LUV chroma direction (u, v) of the object colour."""
     max_angle: float = 0.35
     """Largest hue angle (rad) still counted as the object's colour."""
+    window: list[int] = field(default_factory=list)
+    """drop_check: [row, col, half_size] pixel window around the drop point in `camera`."""
+    drop_position: list[float] = field(default_factory=list)
+    """drop_check: TCP position (world, m) over the bin where the gripper opens."""
+    away_position: list[float] = field(default_factory=list)
+    """drop_check: TCP position (world, m) with the arm out of the camera's view of the window."""
+    drop_threshold: float = 0.15
+    """drop_check: smallest mean absolute image change (images in [0, 1]) that counts as a drop."""
+    table_z: float = 0.824
+    """drop_check: table-top height in the world frame (m)."""
+    low_height: float = 0.10
+    """drop_check: the gripper is "down in the bin" below this height above the table (m)."""
 
 
 @dataclass
@@ -184,6 +199,19 @@ class OnlineConfig:
                 "reward: the colour detector needs reward.camera, reward.mask=[top,bottom,left,right] and "
                 f"reward.target_uv=[u,v]; got {self.reward.camera!r}, {self.reward.mask}, {self.reward.target_uv}"
             )
+
+        if self.reward.source == "drop_check":
+            r = self.reward
+            if self.robot.task != "bin_pick":
+                raise ValueError(
+                    f"reward.source=drop_check: the drop test is bin pick's, got --robot.task={self.robot.task}"
+                )
+            if not r.camera or len(r.window) != 3 or len(r.drop_position) != 3 or len(r.away_position) != 3:
+                raise ValueError(
+                    "reward: the drop test needs reward.camera, reward.window=[row,col,half_size], "
+                    "reward.drop_position=[x,y,z] and reward.away_position=[x,y,z]; got "
+                    f"{r.camera!r}, {r.window}, {r.drop_position}, {r.away_position}"
+                )
 
     @classmethod
     def __get_path_fields__(cls) -> list[str]:

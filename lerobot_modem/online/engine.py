@@ -27,7 +27,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from lerobot.envs.utils import preprocess_observation
-from lerobot.utils.constants import ACTION, OBS_STATE, REWARD
+from lerobot.utils.constants import ACTION, OBS_STATE, REWARD, SUCCESS
 from tqdm import tqdm
 
 from lerobot_modem.online.config import OnlineConfig
@@ -137,6 +137,20 @@ def act(policy: ModemV2Policy, obs: dict, preprocessor, postprocessor, explore: 
 # ---------------------------------------------------------------------------------------------
 
 
+def apply_episode_rewards(rewards: np.ndarray, rows: dict[str, list], frames: list[dict]) -> float:
+    """Store a post-episode check's per-step rewards (robot bin pick: the drop test) in place of
+    the zeros the steps returned: in the replay rows and the dataset frames (reward and success
+    flag of every step). Returns the episode's return."""
+    rewards = np.asarray(rewards, dtype=np.float32)
+    if rewards.shape != (len(frames),):
+        raise ValueError(f"episode_rewards: expected one per step ({len(frames)}), got shape {rewards.shape}")
+    rows["reward"] = [float(r) for r in rewards]
+    for frame, r in zip(frames, rewards, strict=True):
+        frame[REWARD] = np.array([r], dtype=np.float32)
+        frame[SUCCESS] = np.array([bool(r > 0)])
+    return float(rewards.sum())
+
+
 def evaluate(env: gym.Env, policy: ModemV2Policy, pre, post, episodes: int, seed: int) -> dict:
     """Deterministic-mode evaluation. Success criterion (one, documented): the task is solved at
     the episode's last step. Safety: violations per episode from the env's monitor."""
@@ -151,6 +165,8 @@ def evaluate(env: gym.Env, policy: ModemV2Policy, pre, post, episodes: int, seed
             obs, reward, terminated, truncated, info = env.step(act(policy, obs, pre, post, explore=False))
             ret += reward
             done = terminated or truncated
+        if "episode_rewards" in info:  # a post-episode check decided the rewards (and success)
+            ret = float(np.sum(info["episode_rewards"]))
         successes.append(bool(info["is_success"]))
         violations.append(int(info["safety_episode_violations"]))
         returns.append(ret)
@@ -557,6 +573,8 @@ def _run(cfg: OnlineConfig, source, rng: np.random.Generator) -> dict:
             ret += reward
             done = terminated or truncated
             obs = next_obs
+        if "episode_rewards" in info:
+            ret = apply_episode_rewards(info["episode_rewards"], rows, frames)
         length = len(rows["action"])
         if length > horizon:
             first_row = len(online)

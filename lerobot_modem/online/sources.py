@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 from lerobot.configs import PolicyFeature
 from lerobot.envs.utils import env_to_policy_features
 from lerobot.robots.robot import Robot
@@ -23,8 +24,15 @@ from lerobot.utils.feature_utils import dataset_to_policy_features, hw_to_datase
 
 from lerobot_modem.envs.registration import ENV_ENTRY_POINTS
 from lerobot_modem.online.config import OnlineConfig
-from lerobot_modem.rewards import LuvColourDetector, rectangle_mask
-from lerobot_modem.robots.gym_env import RobotTaskEnv
+from lerobot_modem.rewards import (
+    ImageDifferenceDetector,
+    LuvColourDetector,
+    backfill_pick_rewards,
+    heights_above_table,
+    rectangle_mask,
+    window_mask,
+)
+from lerobot_modem.robots.gym_env import EpisodeCheck, RobotTaskEnv
 
 log = logging.getLogger(__name__)
 
@@ -44,6 +52,7 @@ class EpisodeSource:
     eval_env: gym.Env | None = None
     robot: Robot | None = None
     reward_fn: Callable[[dict[str, Any]], tuple[float, bool]] | None = None
+    episode_check: EpisodeCheck | None = None
     deadline_tolerance_s: float = 0.01
 
     @property
@@ -63,6 +72,7 @@ class EpisodeSource:
             control_period_s=1.0 / self.fps,
             deadline_tolerance_s=self.deadline_tolerance_s,
             task_description=description,
+            episode_check=self.episode_check,
         )
         self.eval_env = self.env  # one robot: evaluation episodes run on it between training episodes
 
@@ -105,6 +115,7 @@ def open_source(cfg: OnlineConfig) -> EpisodeSource:
         robot_type=cfg.robot.type,
         robot=robot,
         reward_fn=robot_reward(cfg, robot),
+        episode_check=robot_episode_check(cfg, robot),
         deadline_tolerance_s=cfg.control.deadline_tolerance_s,
     )
 
@@ -114,6 +125,8 @@ def robot_reward(cfg: OnlineConfig, robot: Robot) -> Callable[[dict[str, Any]], 
     if source == "none":
         log.warning("reward.source=none: online episodes get zero reward until they are labelled")
         return None
+    if source == "drop_check":
+        return None  # known only after the episode: robot_episode_check
     if source == "robot":
         task_reward = getattr(robot, "task_reward", None)
         if not callable(task_reward):
@@ -122,16 +135,43 @@ def robot_reward(cfg: OnlineConfig, robot: Robot) -> Callable[[dict[str, Any]], 
                 "reward.source=colour (push tasks) or none"
             )
         return task_reward
+    mask = rectangle_mask(_camera_shape(cfg, robot), *cfg.reward.mask)
+    detector = LuvColourDetector(target_uv=tuple(cfg.reward.target_uv), max_angle=cfg.reward.max_angle)
+
+    def colour_reward(observation: dict[str, Any]) -> tuple[float, bool]:
+        solved = bool(detector(observation[cfg.reward.camera], mask))
+        return float(solved), solved
+
+    return colour_reward
+
+
+def _camera_shape(cfg: OnlineConfig, robot: Robot) -> tuple[int, int]:
     camera = cfg.reward.camera
     shape = robot.observation_features.get(camera)
     if not isinstance(shape, tuple):
         cameras = [k for k, v in robot.observation_features.items() if isinstance(v, tuple)]
         raise ValueError(f"reward.camera: expected one of the robot's cameras {cameras}, got {camera!r}")
-    mask = rectangle_mask(shape[:2], *cfg.reward.mask)
-    detector = LuvColourDetector(target_uv=tuple(cfg.reward.target_uv), max_angle=cfg.reward.max_angle)
+    return shape[:2]
 
-    def colour_reward(observation: dict[str, Any]) -> tuple[float, bool]:
-        solved = bool(detector(observation[camera], mask))
-        return float(solved), solved
 
-    return colour_reward
+def robot_episode_check(cfg: OnlineConfig, robot: Robot) -> EpisodeCheck | None:
+    """reward.source=drop_check: the post-episode drop test, then the bin-pick back-fill of the
+    episode's rewards from its TCP heights (lerobot_modem.rewards.backfill)."""
+    if cfg.reward.source != "drop_check":
+        return None
+    from lerobot_modem.robots.procedures import bin_pick_drop_check
+
+    r = cfg.reward
+    mask = window_mask(_camera_shape(cfg, robot), *r.window)
+    if "tcp.z" not in robot.observation_features:
+        raise ValueError(f"reward.source=drop_check: {cfg.robot.type} reports no 'tcp.z' to back-fill from")
+    detector = ImageDifferenceDetector(threshold=r.drop_threshold)
+    drop, away = np.asarray(r.drop_position, dtype=np.float64), np.asarray(r.away_position, dtype=np.float64)
+
+    def drop_check(states: list[dict[str, float]]) -> tuple[np.ndarray, bool]:
+        held = bin_pick_drop_check(robot, r.camera, mask, drop, away, detector)
+        heights = heights_above_table(np.array([s["tcp.z"] for s in states]), r.table_z)
+        log.info("drop test: the block was %s", "held (success)" if held else "not held")
+        return backfill_pick_rewards(heights, held, r.low_height), held
+
+    return drop_check

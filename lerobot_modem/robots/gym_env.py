@@ -24,6 +24,9 @@ CONTROL_PERIOD_S = 0.08  # 12.5 Hz, as the simulated tasks and the official real
 
 # reward_fn(observation) -> (reward, solved); e.g. the LUV detector on a camera frame (push tasks)
 RewardFn = Callable[[dict[str, Any]], tuple[float, bool]]
+# episode_check(states) -> (rewards (T,), solved): the post-episode test of the tasks whose reward
+# is only known afterwards (bin pick's drop test); states: the T per-step proprioception dicts
+EpisodeCheck = Callable[[list[dict[str, float]]], tuple[np.ndarray, bool]]
 
 
 class RobotTaskEnv(gym.Env):
@@ -32,6 +35,9 @@ class RobotTaskEnv(gym.Env):
     episode_length: control steps per episode (truncation).
     reward_fn: per-step sparse reward and success from the observation; None gives 0 / False
         (tasks whose reward is back-filled after the episode, see lerobot_modem.rewards).
+    episode_check: run after the last step of an episode (the robot may move): its per-step
+        rewards go into that step's `info["episode_rewards"]` (the online engine stores them in
+        place of the zeros returned meanwhile) and its verdict into `info["is_success"]`.
     control_period_s: pacing of `step` (deadline per step).
     deadline_tolerance_s: lateness beyond the period that still counts as on time.
     task_description: the task's text (LeRobot's `task`).
@@ -47,6 +53,7 @@ class RobotTaskEnv(gym.Env):
         control_period_s: float = CONTROL_PERIOD_S,
         deadline_tolerance_s: float = 0.01,
         task_description: str = "",
+        episode_check: EpisodeCheck | None = None,
     ) -> None:
         if not robot.is_connected:
             raise ValueError("robot must be connected before it is wrapped as an env")
@@ -56,6 +63,8 @@ class RobotTaskEnv(gym.Env):
                 f"{episode_length}, {control_period_s}, {deadline_tolerance_s}"
             )
         self.robot, self.episode_length, self.reward_fn = robot, episode_length, reward_fn
+        self.episode_check = episode_check
+        self._states: list[dict[str, float]] = []
         self.control_period_s, self.deadline_tolerance_s = control_period_s, deadline_tolerance_s
         self.task_description = self.task = task_description
         features = robot.observation_features
@@ -81,7 +90,7 @@ class RobotTaskEnv(gym.Env):
         home = getattr(self.robot, "home", None)
         if callable(home):
             home()  # the scripted part of a reset; object resets are the task's (HARDWARE.md)
-        self._elapsed, self._deadline_misses = 0, 0
+        self._elapsed, self._deadline_misses, self._states = 0, 0, []
         self._episode_start_violations = self.robot.safety_violations
         raw = self.robot.get_observation()
         self._deadline = time.perf_counter() + self.control_period_s
@@ -108,7 +117,19 @@ class RobotTaskEnv(gym.Env):
         self._elapsed += 1
         reward, solved = self.reward_fn(raw) if self.reward_fn is not None else (0.0, False)
         info = self._info(raw, self.robot.safety_violations - before, missed, finished - start, solved)
-        return self._format(raw), float(reward), False, self._elapsed >= self.episode_length, info
+        truncated = self._elapsed >= self.episode_length
+        if self.episode_check is not None:
+            self._states.append({k: float(raw[k]) for k in self._state_keys})
+            if truncated:
+                rewards, solved = self.episode_check(self._states)
+                rewards = np.asarray(rewards, dtype=np.float32)
+                if rewards.shape != (len(self._states),):
+                    raise ValueError(
+                        f"episode_check must return one reward per step ({len(self._states)}), got {rewards.shape}"
+                    )
+                info.update(episode_rewards=rewards, is_success=bool(solved))
+                reward = float(rewards[-1])
+        return self._format(raw), float(reward), False, truncated, info
 
     def close(self) -> None:
         if self.robot.is_connected:

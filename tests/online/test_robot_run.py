@@ -148,6 +148,48 @@ def test_bad_configurations_fail_before_the_robot_connects(tmp_path, demos, monk
         cfg = robot_run(tmp_path / "d", demos)
         cfg.reward.source = "colour"
         train(cfg)
+    with pytest.raises(ValueError, match="reward.source=drop_check: the drop test is bin pick's"):
+        cfg = robot_run(tmp_path / "f", demos)
+        cfg.reward.source = "drop_check"
+        train(cfg)
+    with pytest.raises(
+        ValueError, match=r"the drop test needs reward.camera, reward.window=\[row,col,half_size\]"
+    ):
+        cfg = robot_run(tmp_path / "g", demos, robot=bin_pick)
+        cfg.reward.source, cfg.reward.camera = "drop_check", "left"
+        train(cfg)
     with pytest.raises(ValueError, match="control: expected fps > 0"):
         train(robot_run(tmp_path / "e", demos, control=ControlConfig(fps=0)))
     assert spy.connects == 0
+
+
+def test_a_post_episode_check_back_fills_the_stored_rewards(tmp_path, demos, monkeypatch):
+    """The engine stores what a post-episode check (robot bin pick: the drop test) decided, in the
+    replay, the online dataset (reward and success of every step) and the logged return."""
+    seen: list[int] = []
+
+    def check(states):  # the last 5 steps "after the lift", every other episode a success
+        seen.append(len(states))
+        held = len(seen) % 2 == 0
+        rewards = np.zeros(len(states), np.float32)
+        rewards[-5:] = float(held)
+        return rewards, held
+
+    monkeypatch.setattr("lerobot_modem.online.sources.robot_episode_check", lambda cfg, robot: check)
+    out = tmp_path / "run"
+    result = train(robot_run(out, demos, total=100))
+    assert seen == [50, 50, 50, 50]  # eval, 2 training episodes, eval: every episode is checked
+    with (out / "train_log.csv").open() as f:
+        returns = [float(r["return"]) for r in csv.DictReader(f)]
+    assert returns == [5.0, 0.0]  # training episodes 2 and 3 of the run (check calls 2 and 3)
+    evals = json.loads((out / "eval_log.json").read_text())
+    assert [e["success_rate"] for e in evals] == [0.0, 1.0] and evals[-1]["return_mean"] == 5.0
+    ds = LeRobotDataset(
+        "local/modem_sim_planar_push_online", root=out / "online_dataset", video_backend="pyav"
+    )
+    first = ds.hf_dataset.filter(lambda row: row["episode_index"] == 0)
+    assert [float(r) for r in first["next.reward"]] == [0.0] * 45 + [1.0] * 5
+    assert [bool(x) for x in first["next.success"]] == [False] * 45 + [True] * 5
+    assert result["state"].episodes == 2
+    replay = np.fromfile(out / "replay" / "reward.bin", dtype=np.float32)[:100]  # the online rows
+    assert replay.tolist() == [0.0] * 45 + [1.0] * 5 + [0.0] * 50

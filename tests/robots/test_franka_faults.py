@@ -273,3 +273,62 @@ def test_bin_pick_drop_check(franka_sim_host, tmp_path, held):
         assert len(faults) <= JITTER_FAULTS and all(f.recovered for f in faults)
     finally:
         robot.disconnect()
+
+
+@pytest.mark.parametrize("held", [True, False])
+def test_drop_check_back_fills_the_episode_rewards(franka_sim_host, tmp_path, held):
+    """reward.source=drop_check on the robot env: after the last step the drop test runs and the
+    episode's rewards are back-filled from the TCP heights (1 after the last low step if held)."""
+    from lerobot_modem.online.config import OnlineConfig, RobotRewardConfig
+    from lerobot_modem.online.sources import robot_episode_check
+    from lerobot_modem.robots.gym_env import RobotTaskEnv
+    from tests.robots.config_fake_camera import FakeCameraConfig
+
+    drop, away = [0.575, 0.0, 1.1], [0.45, 0.15, 1.1]
+    robot_cfg = sim_franka_config(
+        franka_sim_host, tmp_path, cameras={"top": FakeCameraConfig(width=32, height=24, fps=30)}
+    )
+    robot = ModemFranka(robot_cfg)
+    robot.connect()
+    released = {"over_drop": False}
+
+    def top_view() -> np.ndarray:
+        frame = np.full((24, 32, 3), 60, dtype=np.uint8)
+        command = robot.last_command
+        if held and command is not None and command.gripper == 0.0:
+            released["over_drop"] |= bool(np.linalg.norm(command.position - np.asarray(drop)) < 0.01)
+        if released["over_drop"]:
+            frame[8:16, 12:20] = 230  # the released block in the drop window
+        return frame
+
+    robot.cameras["top"].frame_fn = top_view
+    home, _ = tcp(robot.get_observation())
+    table_z = 0.824
+    reward_cfg = RobotRewardConfig(
+        source="drop_check", camera="top", window=[12, 16, 6], drop_position=drop, away_position=away,
+        table_z=table_z, low_height=float(home[2] - table_z) + 0.02,  # home counts as "down in the bin"
+    )  # fmt: skip
+    check = robot_episode_check(OnlineConfig(robot=robot_cfg, reward=reward_cfg, output_dir=tmp_path), robot)
+    env = RobotTaskEnv(robot, episode_length=16, episode_check=check)
+    try:
+        env.reset(seed=0)
+        infos = []
+        for t in range(16):  # 6 steps at home, then lift 8 cm and hold
+            target = home + np.array([0.0, 0.0, 0.0 if t < 6 else 0.08])
+            _, reward, _, truncated, info = env.step(
+                np.array(list(normalised(target, math.pi / 4, 1.0).values()))
+            )
+            infos.append(info)
+        assert truncated and all("episode_rewards" not in i for i in infos[:-1])
+        rewards = infos[-1]["episode_rewards"]
+        assert infos[-1]["is_success"] is held and reward == rewards[-1]
+        if held:
+            lifted = np.flatnonzero(rewards)
+            assert (
+                rewards[:6].sum() == 0 and len(lifted) >= 5 and lifted.tolist() == list(range(lifted[0], 16))
+            )
+        else:
+            assert not rewards.any()
+    finally:
+        env.close()
+    assert not robot.is_connected
