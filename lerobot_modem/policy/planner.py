@@ -18,6 +18,10 @@ Both planning branches keep the top elites, weight them by softmax(temperature *
 while exploring they sample one elite and add noise with the elites' std (>= exploration_std);
 in deterministic mode they return the weighted elite mean. Non-finite values never win and a
 non-finite action is replaced by the BC actor's action (counted in `info.nan_fallbacks`).
+
+Precision: `planning_copy` makes a bf16 model to plan with; given the float32 model as `reference`,
+the trajectories ranked around the elite boundary are re-evaluated in float32 with the same noise
+(`cfg.planner_rescore`, policy-centred sampling), so the elite set is the float32 planner's.
 """
 
 from __future__ import annotations
