@@ -16,7 +16,7 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.envs.configs import EnvConfig
 from lerobot.robots.config import RobotConfig
 
-REWARD_SOURCES = ("robot", "colour", "drop_check", "none")
+REWARD_SOURCES = ("robot", "colour", "drop_check", "upright_check", "none")
 
 
 @dataclass
@@ -87,12 +87,15 @@ class RobotRewardConfig:
     push tasks' LUV detector on `camera` over `mask`; "drop_check" (bin pick): after every episode
     the paper's drop test (image the bin, release over `drop_position`, image again; see
     lerobot_modem.robots.procedures) decides success, and the episode's rewards are back-filled
-    from the TCP heights before it is stored; "none": zero reward online (episodes are labelled
-    afterwards with lerobot_modem.rewards.labelling; nothing to learn from meanwhile)."""
+    from the TCP heights before it is stored; "upright_check" (in-hand): after every episode the
+    hand opens and moves to `away_position`, the depth of `camera` over `mask` decides whether the
+    bottle stands, and the rewards are back-filled from the TCP heights and MCP joints; "none": zero
+    reward online (episodes are labelled afterwards with lerobot_modem.rewards.labelling; nothing
+    to learn from meanwhile)."""
     camera: str | None = None
     """Camera whose frame the colour detector or the drop test reads (a key of the robot's cameras)."""
     mask: list[int] = field(default_factory=list)
-    """[top, bottom, left, right] pixel window of the goal in that camera."""
+    """[top, bottom, left, right] pixel window: of the goal (colour), of the bin (upright_check)."""
     target_uv: list[float] = field(default_factory=list)
     """LUV chroma direction (u, v) of the object colour."""
     max_angle: float = 0.35
@@ -102,13 +105,19 @@ class RobotRewardConfig:
     drop_position: list[float] = field(default_factory=list)
     """drop_check: TCP position (world, m) over the bin where the gripper opens."""
     away_position: list[float] = field(default_factory=list)
-    """drop_check: TCP position (world, m) with the arm out of the camera's view of the window."""
+    """drop_check, upright_check: TCP position (world, m) with the arm out of the camera's view."""
+    upright_max_depth: float = 0.0
+    """upright_check: depth (m) from the camera below which a pixel belongs to a standing bottle."""
+    upright_min_pixels: int = 250
+    """upright_check: how many such pixels in `mask` make the bottle upright (scale with the image)."""
+    mcp_open_below: float = 0.6
+    """upright_check: MCP flexion (rad) under which a finger counts as open."""
     drop_threshold: float = 0.15
     """drop_check: smallest mean absolute image change (images in [0, 1]) that counts as a drop."""
     table_z: float = 0.824
-    """drop_check: table-top height in the world frame (m)."""
+    """drop_check, upright_check: table-top height in the world frame (m)."""
     low_height: float = 0.10
-    """drop_check: the gripper is "down in the bin" below this height above the table (m)."""
+    """drop_check, upright_check: the gripper or hand is "down" below this height above the table (m)."""
 
 
 @dataclass
@@ -211,6 +220,20 @@ class OnlineConfig:
                     "reward: the drop test needs reward.camera, reward.window=[row,col,half_size], "
                     "reward.drop_position=[x,y,z] and reward.away_position=[x,y,z]; got "
                     f"{r.camera!r}, {r.window}, {r.drop_position}, {r.away_position}"
+                )
+
+        if self.reward.source == "upright_check":
+            r = self.reward
+            if self.robot.task != "in_hand_reorient":
+                raise ValueError(
+                    "reward.source=upright_check: the upright test is in-hand reorientation's, got "
+                    f"--robot.task={self.robot.task}"
+                )
+            if not r.camera or len(r.mask) != 4 or len(r.away_position) != 3 or r.upright_max_depth <= 0:
+                raise ValueError(
+                    "reward: the upright test needs reward.camera (with depth), reward.mask=[top,bottom,left,right], "
+                    "reward.away_position=[x,y,z] and reward.upright_max_depth > 0 (m); got "
+                    f"{r.camera!r}, {r.mask}, {r.away_position}, {r.upright_max_depth}"
                 )
 
     @classmethod

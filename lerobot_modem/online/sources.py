@@ -27,11 +27,15 @@ from lerobot_modem.online.config import OnlineConfig
 from lerobot_modem.rewards import (
     ImageDifferenceDetector,
     LuvColourDetector,
+    UprightDepthDetector,
+    backfill_in_hand_rewards,
     backfill_pick_rewards,
     heights_above_table,
+    mcp_joints_open,
     rectangle_mask,
     window_mask,
 )
+from lerobot_modem.rewards.labelling import MCP_NAMES
 from lerobot_modem.robots.gym_env import EpisodeCheck, RobotTaskEnv
 
 log = logging.getLogger(__name__)
@@ -125,7 +129,7 @@ def robot_reward(cfg: OnlineConfig, robot: Robot) -> Callable[[dict[str, Any]], 
     if source == "none":
         log.warning("reward.source=none: online episodes get zero reward until they are labelled")
         return None
-    if source == "drop_check":
+    if source in ("drop_check", "upright_check"):
         return None  # known only after the episode: robot_episode_check
     if source == "robot":
         task_reward = getattr(robot, "task_reward", None)
@@ -155,16 +159,21 @@ def _camera_shape(cfg: OnlineConfig, robot: Robot) -> tuple[int, int]:
 
 
 def robot_episode_check(cfg: OnlineConfig, robot: Robot) -> EpisodeCheck | None:
-    """reward.source=drop_check: the post-episode drop test, then the bin-pick back-fill of the
-    episode's rewards from its TCP heights (lerobot_modem.rewards.backfill)."""
-    if cfg.reward.source != "drop_check":
+    """reward.source=drop_check / upright_check: the task's post-episode test on the robot, then
+    the back-fill of the episode's rewards from its TCP heights (and, in-hand, MCP joints; see
+    lerobot_modem.rewards.backfill)."""
+    r = cfg.reward
+    if r.source not in ("drop_check", "upright_check"):
         return None
+    needed = ["tcp.z"] + (list(MCP_NAMES) if r.source == "upright_check" else [])
+    missing = [k for k in needed if k not in robot.observation_features]
+    if missing:
+        raise ValueError(f"reward.source={r.source}: {cfg.robot.type} reports no {missing} to back-fill from")
+    if r.source == "upright_check":
+        return _upright_check(cfg, robot)
     from lerobot_modem.robots.procedures import bin_pick_drop_check
 
-    r = cfg.reward
     mask = window_mask(_camera_shape(cfg, robot), *r.window)
-    if "tcp.z" not in robot.observation_features:
-        raise ValueError(f"reward.source=drop_check: {cfg.robot.type} reports no 'tcp.z' to back-fill from")
     detector = ImageDifferenceDetector(threshold=r.drop_threshold)
     drop, away = np.asarray(r.drop_position, dtype=np.float64), np.asarray(r.away_position, dtype=np.float64)
 
@@ -175,3 +184,21 @@ def robot_episode_check(cfg: OnlineConfig, robot: Robot) -> EpisodeCheck | None:
         return backfill_pick_rewards(heights, held, r.low_height), held
 
     return drop_check
+
+
+def _upright_check(cfg: OnlineConfig, robot: Robot) -> EpisodeCheck:
+    from lerobot_modem.robots.procedures import in_hand_upright_check
+
+    r = cfg.reward
+    mask = rectangle_mask(_camera_shape(cfg, robot), *r.mask)
+    detector = UprightDepthDetector(max_depth_m=r.upright_max_depth, min_pixels=r.upright_min_pixels)
+    away = np.asarray(r.away_position, dtype=np.float64)
+
+    def upright_check(states: list[dict[str, float]]) -> tuple[np.ndarray, bool]:
+        upright = in_hand_upright_check(robot, r.camera, mask, away, detector)
+        heights = heights_above_table(np.array([s["tcp.z"] for s in states]), r.table_z)
+        mcp_open = mcp_joints_open(np.array([[s[k] for k in MCP_NAMES] for s in states]), r.mcp_open_below)
+        log.info("upright test: the bottle %s", "stands (success)" if upright else "does not stand")
+        return backfill_in_hand_rewards(heights, mcp_open, upright, r.low_height), upright
+
+    return upright_check

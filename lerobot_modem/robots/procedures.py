@@ -5,7 +5,9 @@ through the robot's safety layer (workspace clip, step limit, EMA, fault countin
 rate. `bin_pick_drop_check` is the paper's post-episode success test for bin pick: with the block
 (perhaps) in the closed gripper above the bin, image the drop zone with the arm out of view, open
 the gripper over the drop point, move away again, image again; a block that was really held
-changes the drop window (ImageDifferenceDetector).
+changes the drop window (ImageDifferenceDetector). `in_hand_upright_check` is in-hand's: open the
+hand and move it away, then count the near pixels of the top camera's depth over the bin
+(UprightDepthDetector).
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ import time
 import numpy as np
 
 from lerobot_modem.control import EECommand, normalise_command
-from lerobot_modem.rewards import ImageDifferenceDetector
+from lerobot_modem.control.depth import uint8_to_depth
+from lerobot_modem.rewards import ImageDifferenceDetector, UprightDepthDetector
 from lerobot_modem.robots.franka.geometry import yaw_of_quat_wxyz
 from lerobot_modem.robots.gym_env import CONTROL_PERIOD_S
 
@@ -87,3 +90,18 @@ def bin_pick_drop_check(
     time.sleep(0.5)  # let the block land
     after = move_to(robot, away_position, gripper=0.0)[camera]
     return detector(before, after, mask)
+
+
+def in_hand_upright_check(
+    robot, camera: str, mask: np.ndarray, away_position, detector: UprightDepthDetector
+) -> bool:
+    """The in-hand success test (see the module docstring): `move_to` opens the hand (every hand
+    joint to 0 rad) and takes it to `away_position`; then `<camera>_depth` decides."""
+    key = f"{camera}_depth"
+    if key not in robot.observation_features:
+        raise ValueError(
+            f"camera {camera!r} must deliver depth (use_depth=true) for the upright test; the robot has "
+            f"{sorted(k for k, v in robot.observation_features.items() if isinstance(v, tuple))}"
+        )
+    observation = move_to(robot, away_position)
+    return detector(uint8_to_depth(observation[key]), mask)

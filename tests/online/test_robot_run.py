@@ -158,6 +158,15 @@ def test_bad_configurations_fail_before_the_robot_connects(tmp_path, demos, monk
         cfg = robot_run(tmp_path / "g", demos, robot=bin_pick)
         cfg.reward.source, cfg.reward.camera = "drop_check", "left"
         train(cfg)
+    with pytest.raises(ValueError, match="reward.source=upright_check: the upright test is in-hand"):
+        cfg = robot_run(tmp_path / "h", demos)
+        cfg.reward.source = "upright_check"
+        train(cfg)
+    with pytest.raises(ValueError, match=r"the upright test needs reward.camera \(with depth\)"):
+        in_hand = ModemSimConfig(task="in_hand_reorient", image_size=32)
+        cfg = robot_run(tmp_path / "i", demos, robot=in_hand)
+        cfg.reward.source, cfg.reward.camera, cfg.reward.mask = "upright_check", "left", [0, 8, 0, 8]
+        train(cfg)
     with pytest.raises(ValueError, match="control: expected fps > 0"):
         train(robot_run(tmp_path / "e", demos, control=ControlConfig(fps=0)))
     assert spy.connects == 0

@@ -69,3 +69,63 @@ def test_arm_and_hand_as_one_robot(franka_sim_host, tmp_path):
         device.close()
     assert not robot.is_connected
     assert not device.refused_goals  # every hand target was inside the motors' limits
+
+
+@pytest.mark.filterwarnings("ignore:This process .* is multi-threaded:DeprecationWarning")
+@pytest.mark.parametrize("upright", [True, False])
+def test_upright_check_back_fills_the_in_hand_rewards(franka_sim_host, tmp_path, upright):
+    """reward.source=upright_check on the arm + hand: after the last step the hand opens and moves
+    away, the top camera's depth over the bin decides, and the rewards are back-filled (1 after the
+    last low step where the MCPs are open, if the bottle stands)."""
+    from lerobot_modem.online.config import OnlineConfig, RobotRewardConfig
+    from lerobot_modem.online.sources import robot_episode_check
+    from lerobot_modem.robots.gym_env import RobotTaskEnv
+    from tests.robots.config_fake_camera import FakeCameraConfig
+
+    device = FakeDynamixelProcess(dict.fromkeys(DMANUS_MOTOR_IDS.values(), XM430_W350))
+    write_calibration_file(tmp_path, "rig", wide_calibration())
+    # a standing bottle is 0.6 m from the top camera, one lying down as far as the bin floor (1 m)
+    top = FakeCameraConfig(width=32, height=24, fps=30, use_depth=True, depth_mm=600 if upright else 1000)
+    config = ModemFrankaDManusConfig(
+        id="rig", calibration_dir=tmp_path, robot_ip=franka_sim_host, realtime="ignore",
+        ee_to_tcp_translation=[0.0, 0.0, 0.2104], ee_to_tcp_yaw=-math.pi / 4, base_position=[0.2, 0.0, 0.55],
+        home_on_connect=True, hand_port=device.port, cameras={"top": top},
+    )  # fmt: skip
+    robot = ModemFrankaDManus(config)
+    robot.connect(calibrate=False)
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))  # see test_arm_and_hand_as_one_robot
+    try:
+        home, _ = tcp(robot.get_observation())
+        table_z = 0.824
+        reward_cfg = RobotRewardConfig(
+            source="upright_check", camera="top", mask=[4, 20, 4, 28], away_position=(home + [0.0, 0.1, 0.08]).tolist(),
+            upright_max_depth=0.8, upright_min_pixels=100, table_z=table_z,
+            low_height=float(home[2] - table_z) + 0.02,  # home counts as "down in the bin"
+        )  # fmt: skip
+        cfg = OnlineConfig(robot=config, reward=reward_cfg, output_dir=tmp_path / "run")
+        env = RobotTaskEnv(robot, episode_length=12, episode_check=robot_episode_check(cfg, robot))
+        low, high = np.asarray(SPEC.position_low), np.asarray(SPEC.position_high)
+        hand_low, hand_high = np.asarray(SPEC.hand_joint_low), np.asarray(SPEC.hand_joint_high)
+        open_hand = 2.0 * (0.0 - hand_low) / (hand_high - hand_low) - 1.0  # every joint at 0 rad
+        env.reset(seed=0)
+        infos = []
+        for t in range(12):  # 4 steps at home, then lift 8 cm with the hand open
+            target = home + np.array([0.0, 0.0, 0.0 if t < 4 else 0.08])
+            xyz = 2.0 * (target - low) / (high - low) - 1.0
+            action = np.concatenate([xyz, [math.cos(0.8), math.sin(0.8)], open_hand])
+            _, reward, _, truncated, info = env.step(action)
+            infos.append(info)
+        rewards = infos[-1]["episode_rewards"]
+        assert truncated and infos[-1]["is_success"] is upright and reward == rewards[-1]
+        if upright:
+            lifted = np.flatnonzero(rewards)
+            assert (
+                rewards[:4].sum() == 0 and len(lifted) >= 4 and lifted.tolist() == list(range(lifted[0], 12))
+            )
+        else:
+            assert not rewards.any()
+        final, _ = tcp(robot.get_observation())
+        assert np.linalg.norm(final - np.asarray(reward_cfg.away_position)) < 0.01  # moved away to look
+    finally:
+        robot.disconnect()
+        device.close()

@@ -86,6 +86,15 @@ class ModemFrankaDManus(Robot):
     def last_observation(self) -> dict[str, Any] | None:
         return self._last_observation
 
+    @property
+    def last_command(self):
+        """The arm's last commanded target (position, yaw, hand joints), as modem_franka's."""
+        return self.arm.last_command
+
+    def wait_until_still(self, timeout_s: float = 5.0) -> bool:
+        """Block until the arm reaches its last target (the scripted moves of lerobot_modem.robots.procedures)."""
+        return self.arm.wait_until_still(timeout_s)
+
     def calibrate(self) -> None:
         self.hand.calibrate()
 
