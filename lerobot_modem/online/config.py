@@ -17,6 +17,8 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.robots.config import RobotConfig
 
 REWARD_SOURCES = ("robot", "colour", "drop_check", "upright_check", "none")
+# reward sources that are a post-episode test on the robot, and the task each belongs to
+POST_EPISODE_CHECK_TASKS = {"drop_check": "bin_pick", "upright_check": "in_hand_reorient"}
 
 
 @dataclass
@@ -209,32 +211,28 @@ class OnlineConfig:
                 f"reward.target_uv=[u,v]; got {self.reward.camera!r}, {self.reward.mask}, {self.reward.target_uv}"
             )
 
-        if self.reward.source == "drop_check":
-            r = self.reward
-            if self.robot.task != "bin_pick":
-                raise ValueError(
-                    f"reward.source=drop_check: the drop test is bin pick's, got --robot.task={self.robot.task}"
-                )
-            if not r.camera or len(r.window) != 3 or len(r.drop_position) != 3 or len(r.away_position) != 3:
-                raise ValueError(
-                    "reward: the drop test needs reward.camera, reward.window=[row,col,half_size], "
-                    "reward.drop_position=[x,y,z] and reward.away_position=[x,y,z]; got "
-                    f"{r.camera!r}, {r.window}, {r.drop_position}, {r.away_position}"
-                )
-
-        if self.reward.source == "upright_check":
-            r = self.reward
-            if self.robot.task != "in_hand_reorient":
-                raise ValueError(
-                    "reward.source=upright_check: the upright test is in-hand reorientation's, got "
-                    f"--robot.task={self.robot.task}"
-                )
-            if not r.camera or len(r.mask) != 4 or len(r.away_position) != 3 or r.upright_max_depth <= 0:
-                raise ValueError(
-                    "reward: the upright test needs reward.camera (with depth), reward.mask=[top,bottom,left,right], "
-                    "reward.away_position=[x,y,z] and reward.upright_max_depth > 0 (m); got "
-                    f"{r.camera!r}, {r.mask}, {r.away_position}, {r.upright_max_depth}"
-                )
+        r = self.reward
+        task = POST_EPISODE_CHECK_TASKS.get(r.source)
+        if task is not None and self.robot.task != task:
+            raise ValueError(
+                f"reward.source={r.source}: the post-episode test of {task}, got --robot.task={self.robot.task}"
+            )
+        if r.source == "drop_check" and (
+            not r.camera or len(r.window) != 3 or len(r.drop_position) != 3 or len(r.away_position) != 3
+        ):
+            raise ValueError(
+                "reward: the drop test needs reward.camera, reward.window=[row,col,half_size], "
+                "reward.drop_position=[x,y,z] and reward.away_position=[x,y,z]; got "
+                f"{r.camera!r}, {r.window}, {r.drop_position}, {r.away_position}"
+            )
+        if r.source == "upright_check" and (
+            not r.camera or len(r.mask) != 4 or len(r.away_position) != 3 or r.upright_max_depth <= 0
+        ):
+            raise ValueError(
+                "reward: the upright test needs reward.camera (with depth), reward.mask=[top,bottom,left,right], "
+                "reward.away_position=[x,y,z] and reward.upright_max_depth > 0 (m); got "
+                f"{r.camera!r}, {r.mask}, {r.away_position}, {r.upright_max_depth}"
+            )
 
     @classmethod
     def __get_path_fields__(cls) -> list[str]:

@@ -23,7 +23,7 @@ from lerobot.robots.robot import Robot
 from lerobot.utils.feature_utils import dataset_to_policy_features, hw_to_dataset_features
 
 from lerobot_modem.envs.registration import ENV_ENTRY_POINTS
-from lerobot_modem.online.config import OnlineConfig
+from lerobot_modem.online.config import POST_EPISODE_CHECK_TASKS, OnlineConfig
 from lerobot_modem.rewards import (
     ImageDifferenceDetector,
     LuvColourDetector,
@@ -129,7 +129,7 @@ def robot_reward(cfg: OnlineConfig, robot: Robot) -> Callable[[dict[str, Any]], 
     if source == "none":
         log.warning("reward.source=none: online episodes get zero reward until they are labelled")
         return None
-    if source in ("drop_check", "upright_check"):
+    if source in POST_EPISODE_CHECK_TASKS:
         return None  # known only after the episode: robot_episode_check
     if source == "robot":
         task_reward = getattr(robot, "task_reward", None)
@@ -163,7 +163,7 @@ def robot_episode_check(cfg: OnlineConfig, robot: Robot) -> EpisodeCheck | None:
     the back-fill of the episode's rewards from its TCP heights (and, in-hand, MCP joints; see
     lerobot_modem.rewards.backfill)."""
     r = cfg.reward
-    if r.source not in ("drop_check", "upright_check"):
+    if r.source not in POST_EPISODE_CHECK_TASKS:
         return None
     needed = ["tcp.z"] + (list(MCP_NAMES) if r.source == "upright_check" else [])
     missing = [k for k in needed if k not in robot.observation_features]

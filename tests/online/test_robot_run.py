@@ -148,7 +148,10 @@ def test_bad_configurations_fail_before_the_robot_connects(tmp_path, demos, monk
         cfg = robot_run(tmp_path / "d", demos)
         cfg.reward.source = "colour"
         train(cfg)
-    with pytest.raises(ValueError, match="reward.source=drop_check: the drop test is bin pick's"):
+    with pytest.raises(
+        ValueError,
+        match="reward.source=drop_check: the post-episode test of bin_pick, got --robot.task=planar_push",
+    ):
         cfg = robot_run(tmp_path / "f", demos)
         cfg.reward.source = "drop_check"
         train(cfg)
@@ -158,7 +161,9 @@ def test_bad_configurations_fail_before_the_robot_connects(tmp_path, demos, monk
         cfg = robot_run(tmp_path / "g", demos, robot=bin_pick)
         cfg.reward.source, cfg.reward.camera = "drop_check", "left"
         train(cfg)
-    with pytest.raises(ValueError, match="reward.source=upright_check: the upright test is in-hand"):
+    with pytest.raises(
+        ValueError, match="reward.source=upright_check: the post-episode test of in_hand_reorient, got"
+    ):
         cfg = robot_run(tmp_path / "h", demos)
         cfg.reward.source = "upright_check"
         train(cfg)

@@ -49,3 +49,19 @@ def run_at_12hz(robot: ModemFranka, actions) -> list[dict]:
         next_tick += PERIOD
         time.sleep(max(0.0, next_tick - time.perf_counter()))
     return observations
+
+
+def assert_back_filled(
+    infos: list[dict], reward: float, solved: bool, still_low: int, min_rewarded: int
+) -> None:
+    """A post-episode check's result on the last step: its verdict, and rewards that are 0 while
+    the arm was still low (the first `still_low` steps) and 1 on every step from the lift on."""
+    assert all("episode_rewards" not in i for i in infos[:-1])
+    rewards = infos[-1]["episode_rewards"]
+    assert infos[-1]["is_success"] is solved and reward == rewards[-1]
+    if solved:
+        lifted = np.flatnonzero(rewards)
+        assert rewards[:still_low].sum() == 0 and len(lifted) >= min_rewarded
+        assert lifted.tolist() == list(range(lifted[0], len(rewards)))
+    else:
+        assert not rewards.any()

@@ -12,7 +12,7 @@ import pytest
 from lerobot_modem.control import action_space_for
 from lerobot_modem.robots import DMANUS_MOTOR_IDS, ModemFrankaDManus, ModemFrankaDManusConfig
 from tests.robots.fake_dynamixel import FakeDynamixelProcess
-from tests.robots.helpers import JITTER_FAULTS, PERIOD, tcp
+from tests.robots.helpers import JITTER_FAULTS, PERIOD, assert_back_filled, tcp
 from tests.robots.test_dmanus import XM430_W350, wide_calibration, write_calibration_file
 
 SPEC = action_space_for("in_hand_reorient")
@@ -115,15 +115,8 @@ def test_upright_check_back_fills_the_in_hand_rewards(franka_sim_host, tmp_path,
             action = np.concatenate([xyz, [math.cos(0.8), math.sin(0.8)], open_hand])
             _, reward, _, truncated, info = env.step(action)
             infos.append(info)
-        rewards = infos[-1]["episode_rewards"]
-        assert truncated and infos[-1]["is_success"] is upright and reward == rewards[-1]
-        if upright:
-            lifted = np.flatnonzero(rewards)
-            assert (
-                rewards[:4].sum() == 0 and len(lifted) >= 4 and lifted.tolist() == list(range(lifted[0], 12))
-            )
-        else:
-            assert not rewards.any()
+        assert truncated
+        assert_back_filled(infos, reward, upright, still_low=4, min_rewarded=4)
         final, _ = tcp(robot.get_observation())
         assert np.linalg.norm(final - np.asarray(reward_cfg.away_position)) < 0.01  # moved away to look
     finally:

@@ -17,7 +17,7 @@ import pytest
 from lerobot_modem.control import action_space_for
 from lerobot_modem.robots import ModemFranka, SafetyStopError
 from tests.robots.conftest import sim_franka_config
-from tests.robots.helpers import JITTER_FAULTS, PERIOD, normalised, run_at_12hz, tcp
+from tests.robots.helpers import JITTER_FAULTS, PERIOD, assert_back_filled, normalised, run_at_12hz, tcp
 
 
 def test_provoked_reflex_is_counted_and_recovered(franka_sim_host, tmp_path):
@@ -319,16 +319,8 @@ def test_drop_check_back_fills_the_episode_rewards(franka_sim_host, tmp_path, he
                 np.array(list(normalised(target, math.pi / 4, 1.0).values()))
             )
             infos.append(info)
-        assert truncated and all("episode_rewards" not in i for i in infos[:-1])
-        rewards = infos[-1]["episode_rewards"]
-        assert infos[-1]["is_success"] is held and reward == rewards[-1]
-        if held:
-            lifted = np.flatnonzero(rewards)
-            assert (
-                rewards[:6].sum() == 0 and len(lifted) >= 5 and lifted.tolist() == list(range(lifted[0], 16))
-            )
-        else:
-            assert not rewards.any()
+        assert truncated
+        assert_back_filled(infos, reward, held, still_low=6, min_rewarded=5)
     finally:
         env.close()
     assert not robot.is_connected
