@@ -58,10 +58,10 @@ def assert_back_filled(
     the arm was still low (the first `still_low` steps) and 1 on every step from the lift on."""
     assert all("episode_rewards" not in i for i in infos[:-1])
     rewards = infos[-1]["episode_rewards"]
-    assert infos[-1]["is_success"] is solved and reward == rewards[-1]
+    assert infos[-1]["is_success"] is solved and reward == rewards[-1], (infos[-1]["is_success"], rewards)
     if solved:
         lifted = np.flatnonzero(rewards)
-        assert rewards[:still_low].sum() == 0 and len(lifted) >= min_rewarded
-        assert lifted.tolist() == list(range(lifted[0], len(rewards)))
+        assert rewards[:still_low].sum() == 0 and len(lifted) >= min_rewarded, rewards.tolist()
+        assert lifted.tolist() == list(range(lifted[0], len(rewards))), rewards.tolist()
     else:
-        assert not rewards.any()
+        assert not rewards.any(), rewards.tolist()

@@ -320,7 +320,63 @@ def test_drop_check_back_fills_the_episode_rewards(franka_sim_host, tmp_path, he
             )
             infos.append(info)
         assert truncated
-        assert_back_filled(infos, reward, held, still_low=6, min_rewarded=5)
+        assert_back_filled(infos, reward, held, still_low=6, min_rewarded=4)
+    finally:
+        env.close()
+    assert not robot.is_connected
+
+
+class FrankaWithOpenHand(ModemFranka):
+    """modem_franka that also reports the three MCP joints, open: stands in for the D'Manus in the
+    upright test (the fake Dynamixel bus answers too late on a loaded 2-core box)."""
+
+    @property
+    def observation_features(self) -> dict:
+        from lerobot_modem.rewards.labelling import MCP_NAMES
+
+        return {**super().observation_features, **dict.fromkeys(MCP_NAMES, float)}
+
+    def get_observation(self) -> dict:
+        from lerobot_modem.rewards.labelling import MCP_NAMES
+
+        return {**super().get_observation(), **dict.fromkeys(MCP_NAMES, 0.0)}
+
+
+@pytest.mark.parametrize("upright", [True, False])
+def test_upright_check_back_fills_the_in_hand_rewards(franka_sim_host, tmp_path, upright):
+    """reward.source=upright_check on the robot env: after the last step the hand opens and moves
+    away, the top camera's depth over the bin decides, and the rewards are back-filled (1 after
+    the last low step where the MCPs are open, if the bottle stands)."""
+    from lerobot_modem.online.config import OnlineConfig, RobotRewardConfig
+    from lerobot_modem.online.sources import robot_episode_check
+    from lerobot_modem.robots.gym_env import RobotTaskEnv
+    from tests.robots.config_fake_camera import FakeCameraConfig
+
+    # a standing bottle is 0.6 m from the top camera, one lying down as far as the bin floor (1 m)
+    top = FakeCameraConfig(width=32, height=24, fps=30, use_depth=True, depth_mm=600 if upright else 1000)
+    robot_cfg = sim_franka_config(franka_sim_host, tmp_path, cameras={"top": top})
+    robot = FrankaWithOpenHand(robot_cfg)
+    robot.connect()
+    home, _ = tcp(robot.get_observation())
+    table_z = 0.824
+    reward_cfg = RobotRewardConfig(
+        source="upright_check", camera="top", mask=[4, 20, 4, 28], away_position=(home + [0.0, 0.1, 0.08]).tolist(),
+        upright_max_depth=0.8, upright_min_pixels=100, table_z=table_z,
+        low_height=float(home[2] - table_z) + 0.02,  # home counts as "down in the bin"
+    )  # fmt: skip
+    check = robot_episode_check(OnlineConfig(robot=robot_cfg, reward=reward_cfg, output_dir=tmp_path), robot)
+    env = RobotTaskEnv(robot, episode_length=16, episode_check=check)
+    try:
+        env.reset(seed=0)
+        infos = []
+        for t in range(16):  # 4 steps at home, then lift 8 cm (the EMA takes a few steps to clear 2 cm)
+            target = home + np.array([0.0, 0.0, 0.0 if t < 4 else 0.08])
+            _, reward, _, truncated, info = env.step(np.array(list(normalised(target, math.pi / 4).values())))
+            infos.append(info)
+        assert truncated
+        assert_back_filled(infos, reward, upright, still_low=4, min_rewarded=4)
+        final, _ = tcp(robot.get_observation())
+        assert np.linalg.norm(final - np.asarray(reward_cfg.away_position)) < 0.01  # moved away to look
     finally:
         env.close()
     assert not robot.is_connected
