@@ -175,15 +175,8 @@ class WorldModel(nn.Module):
         w1 = self.q1.weight[heads]
         zw = torch.baddbmm(self.q1.bias[heads], z.to(w1.dtype)[None].expand(e_count, -1, -1), w1[:, :latent])
         h = torch.bmm(a.reshape(e_count, j_count * n, a_dim).to(w1.dtype), w1[:, latent:])
-        h = h.view(e_count, j_count, n, -1).add_(zw[:, None])
-        h = (
-            F.layer_norm(h, (h.shape[-1],))
-            .mul_(self.q1_norm.weight[heads, None])
-            .add_(self.q1_norm.bias[heads, None])
-        )
-        h = h.tanh_().view(e_count, j_count * n, -1).to(self.q2.weight.dtype)
-        h = elu(torch.baddbmm(self.q2.bias[heads], h, self.q2.weight[heads]).to(self.q3.weight.dtype))
-        return torch.baddbmm(self.q3.bias[heads], h, self.q3.weight[heads]).view(e_count, j_count, n)
+        h = h.view(e_count, j_count, n, -1).add_(zw[:, None]).view(e_count, j_count * n, -1)
+        return self._q_from_hidden(h, heads, detach=False).view(e_count, j_count, n)
 
     def _q1_input(self, z: Tensor, a: Tensor, heads: slice, detach: bool) -> Tensor:
         w, b = self.q1.weight[heads], self.q1.bias[heads]
@@ -196,10 +189,11 @@ class WorldModel(nn.Module):
             return t.detach() if detach else t
 
         x = F.layer_norm(x, (x.shape[-1],)) * p(self.q1_norm.weight[heads]) + p(self.q1_norm.bias[heads])
-        # (.to: a planning copy runs these layers in different dtypes; no-ops otherwise)
+        # (.to: a planning copy runs these layers in different dtypes, the ELU after the float32
+        # cast as in q_terminal; no-ops otherwise)
         x = torch.tanh(x).to(self.q2.weight.dtype)
-        x = F.elu(torch.baddbmm(p(self.q2.bias[heads]), x, p(self.q2.weight[heads])))
-        x = x.to(self.q3.weight.dtype)
+        x = torch.baddbmm(p(self.q2.bias[heads]), x, p(self.q2.weight[heads])).to(self.q3.weight.dtype)
+        x = elu(x)
         return torch.baddbmm(p(self.q3.bias[heads]), x, p(self.q3.weight[heads])).squeeze(-1)
 
     @property
