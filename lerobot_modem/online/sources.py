@@ -169,19 +169,25 @@ def robot_episode_check(cfg: OnlineConfig, robot: Robot) -> EpisodeCheck | None:
     missing = [k for k in needed if k not in robot.observation_features]
     if missing:
         raise ValueError(f"reward.source={r.source}: {cfg.robot.type} reports no {missing} to back-fill from")
-    if r.source == "upright_check":
-        return _upright_check(cfg, robot)
+    return _upright_check(cfg, robot) if r.source == "upright_check" else _drop_check(cfg, robot)
+
+
+def _tcp_heights(states: list[dict[str, float]], table_z: float) -> np.ndarray:
+    return heights_above_table(np.array([s["tcp.z"] for s in states]), table_z)
+
+
+def _drop_check(cfg: OnlineConfig, robot: Robot) -> EpisodeCheck:
     from lerobot_modem.robots.procedures import bin_pick_drop_check
 
+    r = cfg.reward
     mask = window_mask(_camera_shape(cfg, robot), *r.window)
     detector = ImageDifferenceDetector(threshold=r.drop_threshold)
     drop, away = np.asarray(r.drop_position, dtype=np.float64), np.asarray(r.away_position, dtype=np.float64)
 
     def drop_check(states: list[dict[str, float]]) -> tuple[np.ndarray, bool]:
         held = bin_pick_drop_check(robot, r.camera, mask, drop, away, detector)
-        heights = heights_above_table(np.array([s["tcp.z"] for s in states]), r.table_z)
         log.info("drop test: the block was %s", "held (success)" if held else "not held")
-        return backfill_pick_rewards(heights, held, r.low_height), held
+        return backfill_pick_rewards(_tcp_heights(states, r.table_z), held, r.low_height), held
 
     return drop_check
 
@@ -196,9 +202,10 @@ def _upright_check(cfg: OnlineConfig, robot: Robot) -> EpisodeCheck:
 
     def upright_check(states: list[dict[str, float]]) -> tuple[np.ndarray, bool]:
         upright = in_hand_upright_check(robot, r.camera, mask, away, detector)
-        heights = heights_above_table(np.array([s["tcp.z"] for s in states]), r.table_z)
         mcp_open = mcp_joints_open(np.array([[s[k] for k in MCP_NAMES] for s in states]), r.mcp_open_below)
         log.info("upright test: the bottle %s", "stands (success)" if upright else "does not stand")
-        return backfill_in_hand_rewards(heights, mcp_open, upright, r.low_height), upright
+        return backfill_in_hand_rewards(
+            _tcp_heights(states, r.table_z), mcp_open, upright, r.low_height
+        ), upright
 
     return upright_check

@@ -275,13 +275,41 @@ def test_bin_pick_drop_check(franka_sim_host, tmp_path, held):
         robot.disconnect()
 
 
+TABLE_Z = 0.824
+
+
+def checked_episode(robot, robot_cfg, tmp_path, at_home: int, gripper: float, **reward):
+    """One 16-step RobotTaskEnv episode with the post-episode check of `reward` (the home height
+    counts as "down": low_height is 2 cm above it): `at_home` steps at home, then lift 8 cm.
+    Returns the step infos, the last step's reward and the TCP position after the check; the
+    robot is disconnected after."""
+    from lerobot_modem.online.config import OnlineConfig, RobotRewardConfig
+    from lerobot_modem.online.sources import robot_episode_check
+    from lerobot_modem.robots.gym_env import RobotTaskEnv
+
+    home, _ = tcp(robot.get_observation())
+    reward_cfg = RobotRewardConfig(table_z=TABLE_Z, low_height=float(home[2] - TABLE_Z) + 0.02, **reward)
+    check = robot_episode_check(OnlineConfig(robot=robot_cfg, reward=reward_cfg, output_dir=tmp_path), robot)
+    env = RobotTaskEnv(robot, episode_length=16, episode_check=check)
+    try:
+        env.reset(seed=0)
+        infos = []
+        for t in range(16):  # the EMA takes a few steps to clear the 2 cm
+            target = home + np.array([0.0, 0.0, 0.0 if t < at_home else 0.08])
+            _, last, _, truncated, info = env.step(
+                np.array(list(normalised(target, math.pi / 4, gripper).values()))
+            )
+            infos.append(info)
+        assert truncated
+        return infos, last, tcp(robot.get_observation())[0]
+    finally:
+        env.close()
+
+
 @pytest.mark.parametrize("held", [True, False])
 def test_drop_check_back_fills_the_episode_rewards(franka_sim_host, tmp_path, held):
     """reward.source=drop_check on the robot env: after the last step the drop test runs and the
     episode's rewards are back-filled from the TCP heights (1 after the last low step if held)."""
-    from lerobot_modem.online.config import OnlineConfig, RobotRewardConfig
-    from lerobot_modem.online.sources import robot_episode_check
-    from lerobot_modem.robots.gym_env import RobotTaskEnv
     from tests.robots.config_fake_camera import FakeCameraConfig
 
     drop, away = [0.575, 0.0, 1.1], [0.45, 0.15, 1.1]
@@ -302,27 +330,11 @@ def test_drop_check_back_fills_the_episode_rewards(franka_sim_host, tmp_path, he
         return frame
 
     robot.cameras["top"].frame_fn = top_view
-    home, _ = tcp(robot.get_observation())
-    table_z = 0.824
-    reward_cfg = RobotRewardConfig(
+    infos, reward, _ = checked_episode(
+        robot, robot_cfg, tmp_path, at_home=6, gripper=1.0,  # closed: the episode ends holding
         source="drop_check", camera="top", window=[12, 16, 6], drop_position=drop, away_position=away,
-        table_z=table_z, low_height=float(home[2] - table_z) + 0.02,  # home counts as "down in the bin"
     )  # fmt: skip
-    check = robot_episode_check(OnlineConfig(robot=robot_cfg, reward=reward_cfg, output_dir=tmp_path), robot)
-    env = RobotTaskEnv(robot, episode_length=16, episode_check=check)
-    try:
-        env.reset(seed=0)
-        infos = []
-        for t in range(16):  # 6 steps at home, then lift 8 cm and hold
-            target = home + np.array([0.0, 0.0, 0.0 if t < 6 else 0.08])
-            _, reward, _, truncated, info = env.step(
-                np.array(list(normalised(target, math.pi / 4, 1.0).values()))
-            )
-            infos.append(info)
-        assert truncated
-        assert_back_filled(infos, reward, held, still_low=6, min_rewarded=4)
-    finally:
-        env.close()
+    assert_back_filled(infos, reward, held, still_low=6, min_rewarded=4)
     assert not robot.is_connected
 
 
@@ -347,9 +359,6 @@ def test_upright_check_back_fills_the_in_hand_rewards(franka_sim_host, tmp_path,
     """reward.source=upright_check on the robot env: after the last step the hand opens and moves
     away, the top camera's depth over the bin decides, and the rewards are back-filled (1 after
     the last low step where the MCPs are open, if the bottle stands)."""
-    from lerobot_modem.online.config import OnlineConfig, RobotRewardConfig
-    from lerobot_modem.online.sources import robot_episode_check
-    from lerobot_modem.robots.gym_env import RobotTaskEnv
     from tests.robots.config_fake_camera import FakeCameraConfig
 
     # a standing bottle is 0.6 m from the top camera, one lying down as far as the bin floor (1 m)
@@ -358,25 +367,12 @@ def test_upright_check_back_fills_the_in_hand_rewards(franka_sim_host, tmp_path,
     robot = FrankaWithOpenHand(robot_cfg)
     robot.connect()
     home, _ = tcp(robot.get_observation())
-    table_z = 0.824
-    reward_cfg = RobotRewardConfig(
-        source="upright_check", camera="top", mask=[4, 20, 4, 28], away_position=(home + [0.0, 0.1, 0.08]).tolist(),
-        upright_max_depth=0.8, upright_min_pixels=100, table_z=table_z,
-        low_height=float(home[2] - table_z) + 0.02,  # home counts as "down in the bin"
+    away = (home + [0.0, 0.1, 0.08]).tolist()
+    infos, reward, final = checked_episode(
+        robot, robot_cfg, tmp_path, at_home=4, gripper=-1.0,
+        source="upright_check", camera="top", mask=[4, 20, 4, 28], away_position=away,
+        upright_max_depth=0.8, upright_min_pixels=100,
     )  # fmt: skip
-    check = robot_episode_check(OnlineConfig(robot=robot_cfg, reward=reward_cfg, output_dir=tmp_path), robot)
-    env = RobotTaskEnv(robot, episode_length=16, episode_check=check)
-    try:
-        env.reset(seed=0)
-        infos = []
-        for t in range(16):  # 4 steps at home, then lift 8 cm (the EMA takes a few steps to clear 2 cm)
-            target = home + np.array([0.0, 0.0, 0.0 if t < 4 else 0.08])
-            _, reward, _, truncated, info = env.step(np.array(list(normalised(target, math.pi / 4).values())))
-            infos.append(info)
-        assert truncated
-        assert_back_filled(infos, reward, upright, still_low=4, min_rewarded=4)
-        final, _ = tcp(robot.get_observation())
-        assert np.linalg.norm(final - np.asarray(reward_cfg.away_position)) < 0.01  # moved away to look
-    finally:
-        env.close()
+    assert_back_filled(infos, reward, upright, still_low=4, min_rewarded=4)
+    assert np.linalg.norm(final - np.asarray(away)) < 0.01  # moved away to look
     assert not robot.is_connected
