@@ -138,7 +138,7 @@ def act(policy: ModemV2Policy, obs: dict, preprocessor, postprocessor, explore: 
 
 
 def apply_episode_rewards(rewards: np.ndarray, rows: dict[str, list], frames: list[dict]) -> float:
-    """Store a post-episode check's per-step rewards (robot bin pick: the drop test) in place of
+    """Store a post-episode check's per-step rewards (robot drop or upright test) in place of
     the zeros the steps returned: in the replay rows and the dataset frames (reward and success
     flag of every step). Returns the episode's return."""
     rewards = np.asarray(rewards, dtype=np.float32)

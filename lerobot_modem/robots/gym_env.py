@@ -25,7 +25,8 @@ CONTROL_PERIOD_S = 0.08  # 12.5 Hz, as the simulated tasks and the official real
 # reward_fn(observation) -> (reward, solved); e.g. the LUV detector on a camera frame (push tasks)
 RewardFn = Callable[[dict[str, Any]], tuple[float, bool]]
 # episode_check(states) -> (rewards (T,), solved): the post-episode test of the tasks whose reward
-# is only known afterwards (bin pick's drop test); states: the T per-step proprioception dicts
+# is only known afterwards (the bin-pick drop test, the in-hand upright test); states: the T
+# per-step proprioception dicts
 EpisodeCheck = Callable[[list[dict[str, float]]], tuple[np.ndarray, bool]]
 
 
