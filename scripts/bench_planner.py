@@ -5,8 +5,10 @@ pair, 2 RGB-D cameras x 2 frames at 224 px) and at the CPU real-time preset, in 
 bfloat16; the analytical FLOPs per action and the achieved fraction of this machine's measured
 matmul throughput; the bfloat16-vs-float32 error of trajectory values and its effect on the elite
 set, with and without the float32 re-score of the elite boundary (`planner_rescore`; bf16 times
-are with it, the default, and `planner_ms_paper_bf16_no_rescore` without); LeRobot's TD-MPC at its
-default planning config in float32 (its default) and under bf16 autocast; and the ratios, at
+are with it, the default, and `planner_ms_paper_bf16_no_rescore` without); times use the fused
+CPU kernels when they are built (`planner_ms_paper_bf16_pytorch_ops`: plain PyTorch ops instead);
+LeRobot's TD-MPC at its default planning config in float32 (its default) and under bf16
+autocast; and the ratios, at
 TD-MPC's default and dtype for dtype. Times are the best over `--repeats` rounds in each of which
 every configuration, ours and TD-MPC, is timed in turn (the least disturbed run on a shared
 machine, and no side of a ratio gets a quieter phase of it). Ends with key=value lines.
@@ -18,6 +20,7 @@ machine, and no side of a ratio gets a quieter phase of it). Ends with key=value
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
@@ -27,7 +30,7 @@ from lerobot.configs.types import FeatureType, PolicyFeature  # noqa: E402
 from lerobot.policies.tdmpc.configuration_tdmpc import TDMPCConfig  # noqa: E402
 from lerobot.policies.tdmpc.modeling_tdmpc import TDMPCPolicy  # noqa: E402
 
-from lerobot_modem.policy import ModemV2Config, ModemV2Policy  # noqa: E402
+from lerobot_modem.policy import ModemV2Config, ModemV2Policy, kernels  # noqa: E402
 from lerobot_modem.policy.flops import planner_flops  # noqa: E402
 from lerobot_modem.policy.planner import PlanSettings, plan, planning_copy  # noqa: E402
 from lerobot_modem.policy.presets import CPU_REALTIME, visual_features  # noqa: E402
@@ -61,9 +64,10 @@ def make_policy(image_size: int, cameras, depth: bool, action_dim: int, **overri
     return trained_like(ModemV2Policy(cfg))
 
 
-def select_action_call(policy: ModemV2Policy, rescore: int | None = None):
+def select_action_call(policy: ModemV2Policy, rescore: int | None = None, fused: bool = True):
     """One `select_action` on a fixed observation (with `planner_rescore` set to `rescore` for
-    the call when given: the same bf16 copy timed with and without the re-score)."""
+    the call when given: the same bf16 copy timed with and without the re-score; without the
+    fused CPU kernels when not `fused`: the same policy on plain PyTorch ops)."""
     cfg = policy.config
     obs = {k: torch.rand(1, *f.shape) for k, f in cfg.input_features.items()}
     policy.reset()
@@ -72,7 +76,8 @@ def select_action_call(policy: ModemV2Policy, rescore: int | None = None):
         saved = cfg.planner_rescore
         cfg.planner_rescore = saved if rescore is None else rescore
         try:
-            policy.select_action(obs)
+            with contextlib.nullcontext() if fused else kernels.disabled():
+                policy.select_action(obs)
         finally:
             cfg.planner_rescore = saved
 
@@ -195,6 +200,7 @@ def main() -> None:
     td_size = 64 if args.smoke else 84
     calls = {f"{name}_{short}": (select_action_call(policy), 2) for (name, short), policy in policies.items()}
     calls["paper_bf16_no_rescore"] = (select_action_call(paper, rescore=0), 2)
+    calls["paper_bf16_pytorch_ops"] = (select_action_call(paper, fused=False), 2)
     calls["tdmpc_fp32"] = (tdmpc_call(td_size, args.smoke, bf16=False), 1)
     calls["tdmpc_bf16"] = (tdmpc_call(td_size, args.smoke, bf16=True), 1)
     times = interleaved_best_ms(calls, rounds=reps)
@@ -209,7 +215,7 @@ def main() -> None:
         results[f"planner_ms_{name}_{short}"] = ms
         results[f"matmul_efficiency_{name}_{short}"] = achieved / peak[dtype]
         rows.append((name, short, ms, flops / 1e9, achieved, achieved / peak[dtype]))
-    no_rescore_ms = times["paper_bf16_no_rescore"]
+    no_rescore_ms, pytorch_ops_ms = times["paper_bf16_no_rescore"], times["paper_bf16_pytorch_ops"]
     tdmpc, tdmpc_bf16 = times["tdmpc_fp32"], times["tdmpc_bf16"]
     seeds = 3 if args.smoke else args.seeds
     agreement = bf16_agreement(paper, seeds, rescore)
@@ -224,6 +230,10 @@ def main() -> None:
     print(
         f"LeRobot TD-MPC select_action (default planning config, one {td_size} px camera): "
         f"{tdmpc:.1f} ms float32 (its default), {tdmpc_bf16:.1f} ms under bf16 autocast"
+    )
+    print(
+        f"fused CPU kernels (lerobot_modem.policy.kernels): {'used' if kernels.available() else 'NOT available'}; "
+        f"paper bf16 on plain PyTorch ops instead: {pytorch_ops_ms:.1f} ms/action"
     )
     best_paper = min(results["planner_ms_paper_fp32"], results["planner_ms_paper_bf16"])
     print(
@@ -265,6 +275,8 @@ def main() -> None:
             **agreement,
             "planner_ms_paper_bf16_no_rescore": no_rescore_ms,
             "bf16_elite_set_unchanged_frac_no_rescore": plain["bf16_elite_set_unchanged_frac"],
+            "fused_kernels": int(kernels.available()),
+            "planner_ms_paper_bf16_pytorch_ops": pytorch_ops_ms,
         }
     )
 

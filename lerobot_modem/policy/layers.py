@@ -8,6 +8,8 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 from torch import Tensor, nn
 
+from lerobot_modem.policy import kernels
+
 
 def orthogonal_init(module: nn.Module) -> None:
     """Orthogonal weights and zero biases (official init); convs use the ReLU gain."""
@@ -42,21 +44,46 @@ def elu(x: Tensor) -> Tensor:
     rounded to 8 bits before the - 1, which would lose the small negative values."""
     if torch.is_grad_enabled():
         return F.elu(x)
+    if _fused(x):
+        return kernels.bias_elu_(x)  # one pass, float32 arithmetic (see lerobot_modem.policy.kernels)
     if x.dtype != torch.float32 or x.device.type != "cpu" or x.numel() < _FAST_ELU_MIN_NUMEL:
         return F.elu_(x)  # (small tensors: one kernel beats four launches)
     neg = torch.clamp(x, max=0.0).exp_().sub_(1.0)
     return torch.maximum(x, neg, out=x)
 
 
+def _fused(x: Tensor) -> bool:
+    """The fused CPU kernels apply to x (no graph recorded, CPU, float32/bf16, contiguous)."""
+    return x.dtype in (torch.float32, torch.bfloat16) and x.is_contiguous() and kernels.usable(x)
+
+
+def linear_elu(x: Tensor, weight: Tensor, bias: Tensor, ensemble: bool = False) -> Tensor:
+    """ELU(x W^T + b) (nn.Linear weight) or, with `ensemble`, ELU(x @ W + b) for
+    EnsembleLinear's (E, in, out) weight and (E, 1, out) bias. Without autograd on CPU the
+    matmul runs without bias and one fused pass adds the bias and applies ELU (PyTorch's
+    addmm would first copy the broadcast bias into its output: one more pass)."""
+    y = torch.bmm(x, weight) if ensemble else F.linear(x, weight)
+    if _fused(y):
+        return kernels.bias_elu_(y, bias)
+    return elu(y + bias)
+
+
 def mlp_forward(net: nn.Sequential, x: Tensor) -> Tensor:
     """Run an `mlp` with in-place activations when no graph is recorded (planning): the
     planner is bound by memory traffic of its activations on CPU, not by its matmuls."""
     layers = [m for m in net if isinstance(m, nn.Linear)]
-    for i, layer in enumerate(layers):
-        x = F.linear(x.to(layer.weight.dtype), layer.weight, layer.bias)
-        if i < len(layers) - 1:
-            x = elu(x)
-    return x
+    for layer in layers[:-2]:
+        x = linear_elu(x.to(layer.weight.dtype), layer.weight, layer.bias)
+    hidden, last = layers[-2], layers[-1]
+    x = x.to(hidden.weight.dtype)
+    if last.out_features == 1 and last.weight.dtype == torch.float32 and _fused(x):
+        # a scalar head (reward) kept float32 by a planning copy: the last hidden layer's bias,
+        # ELU and the output layer in one float32 pass, no cast of the hidden activations
+        y = F.linear(x, hidden.weight)
+        out = kernels.elu_dot(y.reshape(-1, y.shape[-1]), hidden.bias, last.weight[0], last.bias.item())
+        return out.view(*y.shape[:-1], 1)
+    x = linear_elu(x, hidden.weight, hidden.bias)
+    return F.linear(x.to(last.weight.dtype), last.weight, last.bias)
 
 
 class EnsembleLinear(nn.Module):
@@ -79,6 +106,10 @@ class EnsembleLinear(nn.Module):
 
     def forward(self, x: Tensor, members: slice = slice(None)) -> Tensor:
         return torch.baddbmm(self.bias[members], x, self.weight[members])
+
+    def forward_elu(self, x: Tensor, members: slice = slice(None)) -> Tensor:
+        """ELU(forward(x)), fused without autograd on CPU (see `linear_elu`)."""
+        return linear_elu(x, self.weight[members], self.bias[members], ensemble=True)
 
 
 class EnsembleLayerNorm(nn.Module):

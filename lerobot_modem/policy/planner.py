@@ -105,6 +105,8 @@ def planning_copy(model: WorldModel, dtype: torch.dtype) -> WorldModel:
 
 
 def _rows(images: dict[str, Tensor], state: Tensor, rows: Tensor) -> tuple[dict[str, Tensor], Tensor]:
+    if rows.all():  # (the usual case: no copy of the image stacks)
+        return images, state
     return {k: v[rows] for k, v in images.items()}, state[rows]
 
 

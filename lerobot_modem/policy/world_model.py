@@ -18,6 +18,7 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 from torch import Tensor, nn
 
+from lerobot_modem.policy import kernels
 from lerobot_modem.policy.configuration_modem_v2 import ModemV2Config
 from lerobot_modem.policy.layers import (
     EnsembleLayerNorm,
@@ -112,8 +113,7 @@ class WorldModel(nn.Module):
     ) -> Tensor:
         """Actors `members` on z: (E, N, latent) -> (E, N, A) in [-1, 1] (truncated noise if std>0,
         drawn from `generator` or given as `noise` (E, N, A))."""
-        x = elu(self.pi1(z, members))
-        x = elu(self.pi2(x, members))
+        x = self.pi2.forward_elu(self.pi1.forward_elu(z, members), members)
         mu = torch.tanh(self.pi3(x, members))
         return truncated_noise_action(mu, std, self.cfg.noise_clip, generator, noise)
 
@@ -150,6 +150,8 @@ class WorldModel(nn.Module):
         # bf16's on CPU and keeps the values more exact) and only the 512x512 layer in bf16.
         w_dtype = self.q1.weight.dtype
         z = z.to(w_dtype)
+        if self._fused_q_terminal(z):
+            return self._q_terminal_fused(z, a, heads, block)
         for e, m in enumerate(range(heads.start, heads.stop)):
             w1 = self.q1.weight[m]
             zw = torch.addmm(self.q1.bias[m, 0], z, w1[:latent])  # (N, H)
@@ -165,6 +167,40 @@ class WorldModel(nn.Module):
                 h = elu(h.to(self.q3.weight.dtype))
                 q = torch.addmm(self.q3.bias[m, 0], h, self.q3.weight[m])
                 out[e, j0 : j0 + block] = q.reshape(aj.shape[0], n)
+        return out
+
+    def _fused_q_terminal(self, z: Tensor) -> bool:
+        """The fused CPU kernels apply: float32 first layer, LayerNorm and output layer (always
+        so in float32 and in a bf16 planning copy, see planner.float32_parts)."""
+        f32 = torch.float32
+        return (
+            self.q1.weight.dtype == f32
+            and self.q1_norm.weight.dtype == f32
+            and self.q3.weight.dtype == f32
+            and kernels.usable(z)
+        )
+
+    def _q_terminal_fused(self, z: Tensor, a: Tensor, heads: slice, block: int) -> Tensor:
+        """`q_terminal` with the fused kernels: per block, one pass for a @ W_a + zw, LayerNorm,
+        tanh and the cast to the 512x512 layer's dtype, that layer's matmul, and one pass for
+        its bias, ELU and the scalar output layer (float32 arithmetic in both passes)."""
+        latent = z.shape[-1]
+        e_count, j_count, n, a_dim = a.shape
+        out = torch.empty(e_count, j_count, n, dtype=torch.float32, device=z.device)
+        hidden = self.q1.weight.shape[-1]
+        buf = torch.empty(min(block, j_count) * n, hidden, dtype=self.q2.weight.dtype, device=z.device)
+        eps = 1e-5  # F.layer_norm's default, as EnsembleLayerNorm and _q_from_hidden use
+        zw = torch.matmul(z, self.q1.weight[heads, :latent])  # (E, N, H): z @ W_z of every head
+        b3 = self.q3.bias[heads, 0, 0].tolist()
+        for e, m in enumerate(range(heads.start, heads.stop)):
+            w_a, b1 = self.q1.weight[m, latent:], self.q1.bias[m, 0]
+            ln_w, ln_b = self.q1_norm.weight[m, 0], self.q1_norm.bias[m, 0]
+            w3 = self.q3.weight[m, :, 0].contiguous()
+            for j0 in range(0, j_count, block):
+                aj = a[e, j0 : j0 + block].reshape(-1, a_dim).float().contiguous()  # (jb*N, A)
+                h = kernels.critic_hidden(aj, zw[e], b1, w_a, ln_w, ln_b, eps, buf[: len(aj)])
+                h = torch.mm(h, self.q2.weight[m])  # its bias is added in elu_dot
+                out[e, j0 : j0 + block] = kernels.elu_dot(h, self.q2.bias[m, 0], w3, b3[e]).view(-1, n)
         return out
 
     def _q_terminal_batched(self, z: Tensor, a: Tensor, heads: slice) -> Tensor:

@@ -2,7 +2,7 @@ import pytest
 import torch  # noqa: F401
 from torch.utils.flop_counter import FlopCounterMode
 
-from lerobot_modem.policy import ModemV2Policy
+from lerobot_modem.policy import ModemV2Policy, kernels
 from lerobot_modem.policy.flops import planner_flops
 from lerobot_modem.policy.planner import PlanSettings, plan
 from tests.policy.conftest import observation, tiny_config
@@ -16,7 +16,8 @@ def test_analytical_flops_match_the_planner(method, alpha, branch):
     policy = ModemV2Policy(cfg)
     obs = observation(cfg)
     images, state = policy._stack_online(obs), policy._state(obs, None)
-    with FlopCounterMode(display=False) as counter:
+    # (the PyTorch path: the counter sees aten matmuls, not the fused kernels' dot products)
+    with kernels.disabled(), FlopCounterMode(display=False) as counter:
         plan(policy.model, images, state, PlanSettings(alpha=alpha, horizon=3))
     assert counter.get_total_flops() == planner_flops(cfg, horizon=3, branch=branch)
 

@@ -1,8 +1,10 @@
+import contextlib
+
 import pytest
 import torch
 import torch.nn.functional as F  # noqa: N812
 
-from lerobot_modem.policy import ModemV2Policy, layers
+from lerobot_modem.policy import ModemV2Policy, kernels, layers
 from lerobot_modem.policy.layers import (
     conv_forward,
     conv_stack,
@@ -151,21 +153,32 @@ def test_conv_forward_equals_the_sequential_stack_in_chunks_and_with_autograd(mo
         assert torch.allclose(g, e, atol=1e-5)
 
 
-def test_fast_elu_matches_elu_in_every_dtype_and_mode():
+@pytest.mark.parametrize("fused", [True, False])  # the fused kernel, the PyTorch fast path
+def test_fast_elu_matches_elu_in_every_dtype_and_mode(fused):
     x = torch.linspace(-20, 5, 100_001)  # above the fast path's size threshold
-    for dtype, tol in ((torch.float32, 1e-7), (torch.bfloat16, 0.0)):
-        xd = x.to(dtype)
-        expected = F.elu(xd.float()).to(dtype) if dtype == torch.bfloat16 else F.elu(xd)
-        with torch.no_grad():
-            got = elu(xd.clone())
-        assert got.dtype == dtype and (got.float() - expected.float()).abs().max() <= tol
+    x = torch.cat([x, -torch.logspace(-12, 0, 1001)])  # tiny negatives: expm1, not exp - 1
+    with contextlib.ExitStack() as stack:
+        if not fused:
+            stack.enter_context(kernels.disabled())
+        # (float32: within 2 ulp of 1 on the fused path, where ELU is near -1)
+        for dtype, tol in ((torch.float32, 2.4e-7 if fused else 1e-7), (torch.bfloat16, 0.0)):
+            xd = x.to(dtype)
+            expected = F.elu(xd.float()).to(dtype) if dtype == torch.bfloat16 else F.elu(xd)
+            with torch.no_grad():
+                got = elu(xd.clone())
+            err = (got.float() - expected.float()).abs()
+            assert got.dtype == dtype and err.max() <= tol
+            if fused and dtype == torch.float32:  # relative accuracy near 0 too (a few ulp)
+                assert (err / expected.abs().clamp_min(1e-30)).max() < 5e-7
     small = torch.randn(8, requires_grad=True)
     elu(small).sum().backward()  # with autograd: the plain, differentiable ELU
     assert torch.allclose(small.grad, torch.where(small > 0, 1.0, small.exp()).detach())
 
 
-@pytest.mark.parametrize("rows", [30, 510])  # batched over heads / head by head in row blocks
-def test_terminal_critic_forms_equal_the_training_critic(rows, monkeypatch):
+@pytest.mark.parametrize(
+    "rows, fused", [(30, True), (510, True), (510, False)]
+)  # batched over heads / head by head in row blocks, with the fused kernels or PyTorch ops
+def test_terminal_critic_forms_equal_the_training_critic(rows, fused):
     torch.manual_seed(0)
     model = ModemV2Policy(tiny_config()).model
     with torch.no_grad():
@@ -173,7 +186,9 @@ def test_terminal_critic_forms_equal_the_training_critic(rows, monkeypatch):
     g = torch.Generator().manual_seed(0)
     z, a = torch.randn(rows, 8, generator=g), torch.rand(10, 4, rows, 4, generator=g) * 2 - 1
     heads = model.q_heads(slice(1, None))
-    with torch.no_grad():
+    with torch.no_grad(), contextlib.ExitStack() as stack:
+        if not fused:
+            stack.enter_context(kernels.disabled())
         got = model.q_terminal(z, a, heads, chunk_rows=700)
         zs = z[None].expand(10, -1, -1)
         expected = torch.stack([model.q(zs, a[:, j], heads) for j in range(4)], 1)

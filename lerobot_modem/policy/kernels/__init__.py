@@ -1,0 +1,152 @@
+"""Fused CPU kernels for the planner (planner_ops.cpp), compiled on first use for this CPU.
+
+The planner's bf16 matmuls run on AMX/AVX512 at a few TFLOP/s, so on CPU the planner is bound by
+the elementwise passes around them (eager PyTorch reads and writes every intermediate once per
+op). Three kernels each do one pass, in float32 arithmetic whatever the storage dtype:
+
+* `critic_hidden`: the critic's first layer from a precomputed latent part (a @ W_a + zw + b),
+  LayerNorm, affine and tanh, stored in the next layer's dtype;
+* `elu_dot`: bias and ELU of the last hidden layer and the scalar output layer (a dot product);
+* `bias_elu_`: bias and ELU in place after a matmul without bias (float32 or bfloat16 storage):
+  PyTorch's addmm first copies the broadcast bias into its output, one more pass.
+
+They serve inference only (no autograd). `available()` is False, and every caller takes the
+PyTorch path, when the tensors are not on CPU, when `LEROBOT_MODEM_KERNELS=0`, or when the
+compiler is missing or the build fails (a warning says why, once). The build (g++ and ninja, as
+`torch.utils.cpp_extension` needs) takes ~20 s once per machine and is cached under the torch
+extensions directory, keyed by this CPU's instruction-set flags (the code is built with
+-march=native, so a cache shared with another CPU model is never reused).
+`python -m lerobot_modem.policy.kernels` builds it ahead of time (`make install` does).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import logging
+import os
+import platform
+import warnings
+from pathlib import Path
+
+import torch
+from torch import Tensor
+
+_SOURCE = Path(__file__).with_name("planner_ops.cpp")
+_FLAGS = [
+    "-O3",
+    "-march=native",
+    "-mprefer-vector-width=512",
+    "-fno-math-errno",
+    "-fno-trapping-math",
+    "-fopenmp",
+]
+_state: dict[str, bool] = {}  # "ok": built and loaded; "off": disabled() is active
+
+
+def _cpu_signature() -> str:
+    """Instruction-set flags of this CPU (what -march=native compiles for)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                return line
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _name() -> str:
+    digest = hashlib.sha1((_cpu_signature() + " ".join(_FLAGS)).encode()).hexdigest()[:10]
+    return f"modem_planner_ops_{digest}"
+
+
+def _build() -> bool:
+    if os.environ.get("LEROBOT_MODEM_KERNELS", "1") == "0":
+        return False
+    if platform.system() != "Linux":
+        return False  # built and tested with g++ on Linux only
+    try:
+        # (its import logs a warning about CUDA_HOME on CPU-only machines: not ours to show)
+        quiet = logging.getLogger("torch.utils.cpp_extension")
+        level = quiet.level
+        quiet.setLevel(logging.ERROR)
+        try:
+            from torch.utils import cpp_extension
+        finally:
+            quiet.setLevel(level)
+
+        # The ops link libgomp.so.1, which resolves to the copy torch has already loaded (same
+        # soname), so they share torch's OpenMP threads and torch.set_num_threads applies.
+        cpp_extension.load(
+            name=_name(),
+            sources=[str(_SOURCE)],
+            extra_cflags=_FLAGS,
+            extra_ldflags=["-fopenmp"],
+            is_python_module=False,
+            verbose=False,
+        )
+        return hasattr(torch.ops.modem_planner, "critic_hidden")
+    except Exception as err:  # noqa: BLE001 - any build failure means: use the PyTorch path
+        warnings.warn(
+            f"lerobot_modem: the fused planner kernels could not be built ({type(err).__name__}: "
+            f"{str(err).strip().splitlines()[-1] if str(err).strip() else err!r}); planning uses "
+            "plain PyTorch ops (same results, slower on CPU). Set LEROBOT_MODEM_KERNELS=0 to "
+            "skip the build.",
+            stacklevel=3,
+        )
+        return False
+
+
+@contextlib.contextmanager
+def disabled():
+    """Run a block on the PyTorch path (tests and A/B benchmarks of the kernels)."""
+    saved = _state.get("off", False)
+    _state["off"] = True
+    try:
+        yield
+    finally:
+        _state["off"] = saved
+
+
+def available() -> bool:
+    """Whether the fused kernels are loaded (building them on the first call)."""
+    if _state.get("off"):
+        return False
+    if "ok" not in _state:
+        _state["ok"] = _build()
+    return _state["ok"]
+
+
+def usable(*tensors: Tensor) -> bool:
+    """Kernels apply: loaded, no autograd graph to record, every tensor on CPU."""
+    return not torch.is_grad_enabled() and all(t.device.type == "cpu" for t in tensors) and available()
+
+
+def _ops():
+    if not available():
+        raise RuntimeError(
+            "lerobot_modem: the fused planner kernels are not available here; check "
+            "kernels.usable(...) before calling them"
+        )
+    return torch.ops.modem_planner
+
+
+def critic_hidden(
+    a: Tensor, zw: Tensor, bias: Tensor, w_a: Tensor, ln_w: Tensor, ln_b: Tensor, eps: float, out: Tensor
+) -> Tensor:
+    """out[r] = tanh(LayerNorm(a[r] @ w_a + zw[r % N] + bias) * ln_w + ln_b); a (R, A), zw (N, H),
+    w_a (A, H), bias/ln_w/ln_b (H,) float32; out (R, H) float32 or bfloat16. Returns out."""
+    _ops().critic_hidden(a, zw, bias, w_a, ln_w, ln_b, eps, out)
+    return out
+
+
+def elu_dot(x: Tensor, bias: Tensor, w: Tensor, b: float) -> Tensor:
+    """ELU(x + bias) @ w + b in float32: x (R, H) float32 or bfloat16, bias and w (H,) -> (R,)."""
+    return _ops().elu_dot(x, bias.float(), w, b)
+
+
+def bias_elu_(x: Tensor, bias: Tensor | None = None) -> Tensor:
+    """x = ELU(x + bias) in place on a contiguous float32 or bfloat16 tensor (..., H); bias None,
+    (H,) or, for x (E, N, H), one row per member (E, 1, H). Returns x."""
+    _ops().bias_elu_(x, None if bias is None else bias.float().reshape(-1, x.shape[-1]))
+    return x

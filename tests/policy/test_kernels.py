@@ -1,0 +1,159 @@
+"""The fused CPU planner kernels against the PyTorch ops they replace (lerobot_modem.policy.kernels)."""
+
+import contextlib
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+import torch.nn.functional as F  # noqa: N812
+
+from lerobot_modem.policy import ModemV2Policy, kernels
+from lerobot_modem.policy.planner import PlanSettings, plan, planning_copy
+from tests.policy.conftest import observation, tiny_config
+
+pytestmark = pytest.mark.skipif(not kernels.available(), reason="fused kernels not built here")
+
+H, N, A = 64, 37, 5
+
+
+def _critic_inputs(rows_per_n: int = 3, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    a = torch.rand(rows_per_n * N, A, generator=g) * 2 - 1
+    zw, bias = torch.randn(N, H, generator=g), torch.randn(H, generator=g) * 0.1
+    w_a = torch.randn(A, H, generator=g) * 0.5
+    ln_w, ln_b = torch.rand(H, generator=g) + 0.5, torch.randn(H, generator=g) * 0.1
+    return a, zw, bias, w_a, ln_w, ln_b
+
+
+def _critic_reference(a, zw, bias, w_a, ln_w, ln_b):
+    x = (a @ w_a).view(-1, N, H) + zw + bias
+    return torch.tanh(F.layer_norm(x, (H,), ln_w, ln_b)).view(-1, H)
+
+
+def test_critic_hidden_is_first_layer_layernorm_tanh_in_both_output_dtypes():
+    args = _critic_inputs()
+    expected = _critic_reference(*args)
+    with torch.no_grad():
+        out32 = kernels.critic_hidden(*args, 1e-5, torch.empty(len(args[0]), H))
+        out16 = kernels.critic_hidden(*args, 1e-5, torch.empty(len(args[0]), H, dtype=torch.bfloat16))
+    assert (out32 - expected).abs().max() < 1e-6
+    # bf16: the float32 value rounded once (at most half a bf16 step apart from PyTorch's cast,
+    # where the two float32 values straddle a rounding boundary)
+    assert out16.dtype == torch.bfloat16
+    assert (out16.float() - expected).abs().max() <= 2**-9
+    assert (out16 == expected.bfloat16()).float().mean() > 0.99
+
+
+def test_elu_dot_is_bias_elu_and_the_scalar_output_layer():
+    g = torch.Generator().manual_seed(1)
+    x, bias, w = torch.randn(50, H, generator=g), torch.randn(H, generator=g), torch.randn(H, generator=g)
+    with torch.no_grad():
+        for dtype in (torch.float32, torch.bfloat16):
+            xd = x.to(dtype)
+            expected = F.elu(xd.float() + bias) @ w + 0.25
+            got = kernels.elu_dot(xd, bias, w, 0.25)
+            assert got.dtype == torch.float32 and got.shape == (50,)
+            assert torch.allclose(got, expected, atol=1e-5, rtol=1e-5)
+
+
+def test_bias_elu_applies_each_members_bias_in_place():
+    g = torch.Generator().manual_seed(2)
+    x, bias = torch.randn(3, 11, H, generator=g), torch.randn(3, 1, H, generator=g)
+    with torch.no_grad():
+        for dtype in (torch.float32, torch.bfloat16):
+            xd = x.to(dtype)
+            expected = F.elu(xd.float() + bias).to(dtype)
+            got = kernels.bias_elu_(xd, bias.to(dtype))
+            assert got is xd  # in place
+            tol = 2.4e-7 if dtype == torch.float32 else 2**-7  # bf16: one rounding of the sum
+            assert (got.float() - expected.float()).abs().max() <= tol * expected.abs().max().clamp_min(1)
+        shared = torch.randn(H, generator=g)
+        assert torch.allclose(kernels.bias_elu_(x.clone(), shared), F.elu(x + shared), atol=3e-7)
+
+
+def test_non_finite_values_stay_visible():
+    """The planner replaces non-finite plans by the BC action: the kernels must not hide them."""
+    nan, inf = float("nan"), float("inf")
+    x = torch.tensor([[nan, inf, -inf, 0.0] * (H // 4)])
+    with torch.no_grad():
+        elu = kernels.bias_elu_(x.clone())
+        assert elu[0, 0].isnan() and elu[0, 1] == inf and elu[0, 2] == -1.0 and elu[0, 3] == 0.0
+        assert kernels.elu_dot(x, torch.zeros(H), torch.ones(H), 0.0).isnan().all()
+        a, zw, bias, w_a, ln_w, ln_b = _critic_inputs()
+        a[4, 0] = nan
+        out = kernels.critic_hidden(
+            a, zw, bias, w_a, ln_w, ln_b, 1e-5, torch.empty(len(a), H, dtype=torch.bfloat16)
+        )
+        assert out[4].isnan().all() and torch.isfinite(out[torch.arange(len(a)) != 4]).all()
+
+
+def test_bad_inputs_name_the_argument():
+    a, zw, bias, w_a, ln_w, ln_b = _critic_inputs()
+    out = torch.empty(len(a), H)
+    with pytest.raises(RuntimeError, match="w_a must be float32"):
+        kernels.critic_hidden(a, zw, bias, w_a.double(), ln_w, ln_b, 1e-5, out)
+    with pytest.raises(RuntimeError, match="multiple of rows of zw"):
+        kernels.critic_hidden(a[:-1], zw, bias, w_a, ln_w, ln_b, 1e-5, out[:-1])
+    with pytest.raises(RuntimeError, match="out must be"):
+        kernels.critic_hidden(a, zw, bias, w_a, ln_w, ln_b, 1e-5, torch.empty(len(a), H, dtype=torch.float16))
+    with pytest.raises(RuntimeError, match="x must be contiguous"):
+        kernels.bias_elu_(torch.randn(H, 4).t())
+    with pytest.raises(RuntimeError, match=r"x must be \(R, H\)"):
+        kernels.elu_dot(torch.randn(3, H), torch.zeros(H), torch.ones(H + 1), 0.0)
+
+
+@pytest.mark.parametrize("method", ["modem_v2", "modem_v1"])
+def test_planning_with_the_kernels_equals_planning_without(method):
+    """float32: the same values, elites and action up to float32 rounding; bf16: the same plan up
+    to bf16 rounding, and the same elite set once the boundary is re-scored in float32."""
+    torch.manual_seed(0)
+    cfg = tiny_config(method, num_samples=600, num_elites=40, mlp_dim=64)  # > 256 rows per head
+    policy = ModemV2Policy(cfg).eval()
+    with torch.no_grad():
+        policy.model.q3.weight.normal_(std=0.1)
+        policy.model.reward[-1].weight.normal_(std=0.1)
+    policy.initialize_learned_from_bc()
+    obs = observation(cfg)
+    images, state = policy._stack_online(obs), policy._state(obs, None)
+    settings = PlanSettings(alpha=1.0, horizon=cfg.horizon, deterministic=True)
+    low = planning_copy(policy.model, torch.bfloat16)
+
+    def run(model, fused):
+        with torch.no_grad(), contextlib.ExitStack() as stack:
+            if not fused:
+                stack.enter_context(kernels.disabled())
+            g = torch.Generator().manual_seed(3)
+            return plan(model, images, state, settings, generator=g, reference=policy.model)
+
+    (a_f, _, i_f), (a_p, _, i_p) = run(policy.model, True), run(policy.model, False)
+    v_f, v_p = i_f.values["model"], i_p.values["model"]
+    assert torch.allclose(v_f, v_p, rtol=1e-5, atol=1e-5)
+    assert torch.allclose(a_f, a_p, atol=1e-5)
+    if method == "modem_v2":
+        (b_f, _, j_f), (b_p, _, j_p) = run(low, True), run(low, False)
+        assert j_f.rescored > 0 and j_p.rescored > 0
+        scale = v_p.abs().max()
+        assert (j_f.values["model"] - j_p.values["model"]).abs().max() < 2e-2 * scale
+        elites = [set(i.values["model"][0].topk(cfg.num_elites).indices.tolist()) for i in (j_f, i_p)]
+        assert elites[0] == elites[1]  # the fused bf16 plan keeps float32's elite set
+        assert (b_f - b_p).abs().max() < 2e-2
+
+
+def test_the_kernels_can_be_switched_off_and_a_failed_build_falls_back(tmp_path, monkeypatch):
+    env = dict(os.environ, LEROBOT_MODEM_KERNELS="0")
+    code = "from lerobot_modem.policy import kernels; print(kernels.available())"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+    broken = tmp_path / "broken.cpp"
+    broken.write_text("this is not C++\n")
+    monkeypatch.setattr(kernels, "_SOURCE", broken)
+    monkeypatch.setattr(kernels, "_name", lambda: "modem_planner_ops_broken_test")
+    with pytest.warns(UserWarning, match="could not be built"):
+        assert kernels._build() is False
+    with kernels.disabled():
+        assert not kernels.available() and not kernels.usable(torch.zeros(1))
+    with pytest.raises(RuntimeError, match="not available"), kernels.disabled():
+        kernels.bias_elu_(torch.zeros(4))
