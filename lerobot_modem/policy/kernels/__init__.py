@@ -26,6 +26,7 @@ import hashlib
 import logging
 import os
 import platform
+import types
 import warnings
 from pathlib import Path
 
@@ -34,6 +35,7 @@ from torch import Tensor
 
 _SOURCE = Path(__file__).with_name("planner_ops.cpp")
 _FLAGS = [
+    "-std=c++20",  # (templated lambdas; torch passes c++17 first)
     "-O3",
     "-march=native",
     "-mprefer-vector-width=512",
@@ -41,7 +43,7 @@ _FLAGS = [
     "-fno-trapping-math",
     "-fopenmp",
 ]
-_state: dict[str, bool] = {}  # "ok": built and loaded; "off": disabled() is active
+_state: dict = {}  # "ok": built and loaded, "ops": their handles; "off": disabled() is active
 
 
 def _cpu_signature() -> str:
@@ -85,11 +87,20 @@ def _build() -> bool:
             is_python_module=False,
             verbose=False,
         )
-        return hasattr(torch.ops.modem_planner, "critic_hidden")
+        ops = torch.ops.modem_planner
+        # the op overloads themselves: each call skips the packet's overload lookup
+        _state["ops"] = types.SimpleNamespace(
+            critic_hidden=ops.critic_hidden.default,
+            elu_dot=ops.elu_dot.default,
+            bias_elu_=ops.bias_elu_.default,
+        )
+        return True
     except Exception as err:  # noqa: BLE001 - any build failure means: use the PyTorch path
+        lines = str(err).strip().splitlines() or [repr(err)]
+        reason = next((line for line in lines if "error" in line.lower()), lines[-1])
         warnings.warn(
             f"lerobot_modem: the fused planner kernels could not be built ({type(err).__name__}: "
-            f"{str(err).strip().splitlines()[-1] if str(err).strip() else err!r}); planning uses "
+            f"{reason.strip()}); planning uses "
             "plain PyTorch ops (same results, slower on CPU). Set LEROBOT_MODEM_KERNELS=0 to "
             "skip the build.",
             stacklevel=3,
@@ -128,7 +139,7 @@ def _ops():
             "lerobot_modem: the fused planner kernels are not available here; check "
             "kernels.usable(...) before calling them"
         )
-    return torch.ops.modem_planner
+    return _state["ops"]
 
 
 def critic_hidden(
@@ -141,12 +152,13 @@ def critic_hidden(
 
 
 def elu_dot(x: Tensor, bias: Tensor, w: Tensor, b: float) -> Tensor:
-    """ELU(x + bias) @ w + b in float32: x (R, H) float32 or bfloat16, bias and w (H,) -> (R,)."""
-    return _ops().elu_dot(x, bias.float(), w, b)
+    """ELU(x + bias) @ w + b in float32: x (R, H) and bias (H,) float32 or bfloat16, w (H,)
+    float32 -> (R,)."""
+    return _ops().elu_dot(x, bias, w, b)
 
 
 def bias_elu_(x: Tensor, bias: Tensor | None = None) -> Tensor:
     """x = ELU(x + bias) in place on a contiguous float32 or bfloat16 tensor (..., H); bias None,
-    (H,) or, for x (E, N, H), one row per member (E, 1, H). Returns x."""
-    _ops().bias_elu_(x, None if bias is None else bias.float().reshape(-1, x.shape[-1]))
+    (H,) or, for x (E, N, H), one row per member (E, 1, H), float32 or bfloat16. Returns x."""
+    _ops().bias_elu_(x, bias)
     return x

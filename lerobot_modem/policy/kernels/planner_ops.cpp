@@ -24,41 +24,31 @@
 
 namespace {
 
-// expf to ~1 ulp (Cephes' polynomial), branch-free so that the loops vectorise.
-inline float exp_f(float x) {
-  float xc = x > 88.3762626647949f ? 88.3762626647949f : x;
-  xc = xc < -87.3365447505531f ? -87.3365447505531f : xc;  // NaN passes both (comparisons false)
-  float n = std::floor(xc * 1.44269504088896341f + 0.5f);
-  float r = xc - n * 0.693359375f + n * 2.12194440e-4f;
+// expm1(x) for x <= 0 to a few ulp, branch-free so that the loops vectorise: x = n ln2 + r with
+// |r| <= ln2/2, expm1(r) by Cephes' expf polynomial (without its "+ 1", so no cancellation near
+// 0), then expm1(x) = 2^n expm1(r) + (2^n - 1). NaN stays NaN (every comparison is false).
+inline float expm1_neg_f(float x) {
+  const float xc = x < -87.3365447505531f ? -87.3365447505531f : x;  // expm1 = -1 there anyway
+  const float n = std::floor(xc * 1.44269504088896341f + 0.5f);
+  const float r = xc - n * 0.693359375f + n * 2.12194440e-4f;
   float p = 1.9875691500e-4f;
   p = p * r + 1.3981999507e-3f;
   p = p * r + 8.3334519073e-3f;
   p = p * r + 4.1665795894e-2f;
   p = p * r + 1.6666665459e-1f;
   p = p * r + 5.0000001201e-1f;
-  p = p * r * r + r + 1.0f;
-  const int32_t e = (static_cast<int32_t>(n) + 127) << 23;
-  return p * __builtin_bit_cast(float, e);
-}
-
-// expm1 for x <= 0 to a few ulp: a Taylor polynomial near 0, where exp(x) - 1 would cancel
-// (its absolute error, 6e-8, is all of expm1(x) for |x| < 1e-7), exp(x) - 1 below -0.5.
-inline float expm1_neg_f(float x) {
-  float p = x * (1.0f / 5040.0f) + (1.0f / 720.0f);
-  p = p * x + (1.0f / 120.0f);
-  p = p * x + (1.0f / 24.0f);
-  p = p * x + (1.0f / 6.0f);
-  p = p * x + 0.5f;
-  p = p * x * x + x;
-  return std::fabs(x) < 0.5f ? p : exp_f(x) - 1.0f;  // NaN takes the exp branch and stays NaN
+  p = p * r * r + r;
+  const float scale = __builtin_bit_cast(float, (static_cast<int32_t>(n) + 127) << 23);
+  return scale * p + (scale - 1.0f);
 }
 
 // ELU(alpha=1)
 inline float elu_f(float x) { return x > 0.0f ? x : expm1_neg_f(x); }
 
+// tanh(x) = -expm1(-2|x|) / (2 + expm1(-2|x|)), signed: exact-ish near 0, +-1 for large |x|.
 inline float tanh_f(float x) {
-  float t = exp_f(-2.0f * std::fabs(x));
-  return std::copysign((1.0f - t) / (1.0f + t), x);
+  const float e = expm1_neg_f(-2.0f * std::fabs(x));
+  return std::copysign(-e / (2.0f + e), x);
 }
 
 // Storage: float (float32) or uint16_t (bfloat16 bits), arithmetic always in float.
@@ -98,6 +88,27 @@ void check_float(const at::Tensor& t, const char* name) {
   check_cpu_contiguous(t, name);
   TORCH_CHECK(t.scalar_type() == at::kFloat, "modem_planner: ", name, " must be float32, got ",
               t.scalar_type());
+}
+
+// A bias as float32 values (bf16 biases are converted once per call, so that the inner loops
+// read one bf16 stream at most: GCC does not vectorise loops mixing two).
+template <typename B>
+std::vector<float> float_values(const B* p, int64_t n) {
+  std::vector<float> out(n);
+  for (int64_t i = 0; i < n; ++i) out[i] = to_float(p[i]);
+  return out;
+}
+
+// Calls f.template operator()<T>() with T = float or uint16_t (bfloat16 bits) for t's dtype.
+template <typename F>
+void dispatch(const at::Tensor& t, const char* name, F&& f) {
+  if (t.scalar_type() == at::kBFloat16) {
+    f.template operator()<uint16_t>();
+  } else {
+    TORCH_CHECK(t.scalar_type() == at::kFloat, "modem_planner: ", name, " must be float32 or bfloat16, got ",
+                t.scalar_type());
+    f.template operator()<float>();
+  }
 }
 
 template <typename Out>
@@ -160,19 +171,13 @@ void critic_hidden(const at::Tensor& a, const at::Tensor& zw, const at::Tensor& 
   TORCH_CHECK(bias.numel() == h && ln_w.numel() == h && ln_b.numel() == h,
               "modem_planner: bias, ln_w, ln_b must have H values");
   TORCH_CHECK(out.dim() == 2 && out.size(0) == a.size(0) && out.size(1) == h, "modem_planner: out must be (R, H)");
-  if (out.scalar_type() == at::kBFloat16) {
-    critic_hidden_impl<uint16_t>(a, zw, bias, w_a, ln_w, ln_b, eps, out);
-  } else {
-    TORCH_CHECK(out.scalar_type() == at::kFloat, "modem_planner: out must be float32 or bfloat16");
-    critic_hidden_impl<float>(a, zw, bias, w_a, ln_w, ln_b, eps, out);
-  }
+  dispatch(out, "out", [&]<typename Out>() { critic_hidden_impl<Out>(a, zw, bias, w_a, ln_w, ln_b, eps, out); });
 }
 
 template <typename In>
-void elu_dot_impl(const at::Tensor& x, const at::Tensor& bias, const at::Tensor& w, double b, at::Tensor& out) {
+void elu_dot_impl(const at::Tensor& x, const float* cp, const at::Tensor& w, double b, at::Tensor& out) {
   const int64_t rows = x.size(0), h = x.size(1);
   const In* xp = data<In>(x);
-  const float* cp = bias.data_ptr<float>();
   const float* wp = w.data_ptr<float>();
   float* op = out.data_ptr<float>();
   at::parallel_for(0, rows, 16, [&](int64_t begin, int64_t end) {
@@ -188,20 +193,17 @@ void elu_dot_impl(const at::Tensor& x, const at::Tensor& bias, const at::Tensor&
 
 // out[r] = ELU(x[r] + bias) . w + b in float32: the bias and ELU of the critics' last hidden
 // layer (x = its matmul without bias) and their scalar output layer in one pass.
-// x: (R, H) float32 or bfloat16; bias, w: (H,) float32.
+// x: (R, H) and bias (H,) float32 or bfloat16; w: (H,) float32.
 at::Tensor elu_dot(const at::Tensor& x, const at::Tensor& bias, const at::Tensor& w, double b) {
   check_cpu_contiguous(x, "x");
-  check_float(bias, "bias");
+  check_cpu_contiguous(bias, "bias");
   check_float(w, "w");
   TORCH_CHECK(x.dim() == 2 && w.numel() == x.size(1) && bias.numel() == x.size(1),
               "modem_planner: x must be (R, H), bias and w (H,)");
   at::Tensor out = at::empty({x.size(0)}, x.options().dtype(at::kFloat));
-  if (x.scalar_type() == at::kBFloat16) {
-    elu_dot_impl<uint16_t>(x, bias, w, b, out);
-  } else {
-    TORCH_CHECK(x.scalar_type() == at::kFloat, "modem_planner: x must be float32 or bfloat16");
-    elu_dot_impl<float>(x, bias, w, b, out);
-  }
+  std::vector<float> bias_f;
+  dispatch(bias, "bias", [&]<typename B>() { bias_f = float_values(data<B>(bias), bias.numel()); });
+  dispatch(x, "x", [&]<typename In>() { elu_dot_impl<In>(x, bias_f.data(), w, b, out); });
   return out;
 }
 
@@ -225,27 +227,25 @@ void bias_elu_impl(at::Tensor& x, const float* bias, int64_t members, int64_t h)
 }
 
 // x = ELU(x + bias) in place, computed in float32 (bf16 storage: one rounding, at the store).
-// x: (..., H) float32 or bfloat16; bias: None, (H,) or (E, H) float32 for x = (E, N, H)
-// (ensemble members, each with its own bias row).
+// x: (..., H) float32 or bfloat16; bias: None, H values, or E x H values for x = (E, N, H)
+// (ensemble members, each with its own bias row), float32 or bfloat16.
 void bias_elu_(at::Tensor x, const std::optional<at::Tensor>& bias) {
   check_cpu_contiguous(x, "x");
   if (x.numel() == 0) return;
-  int64_t h = x.dim() == 0 ? 1 : x.size(-1), members = 1;
-  const float* bp = nullptr;
-  if (bias.has_value()) {
-    check_float(*bias, "bias");
-    TORCH_CHECK(x.dim() >= 1 && bias->size(-1) == h, "modem_planner: bias must end with x's last dim");
-    members = bias->numel() / h;
-    TORCH_CHECK(members == 1 || (x.dim() == 3 && x.size(0) == members),
-                "modem_planner: a bias of E rows needs x of shape (E, N, H)");
-    bp = bias->data_ptr<float>();
+  const int64_t h = x.dim() == 0 ? 1 : x.size(-1);
+  if (!bias.has_value()) {
+    dispatch(x, "x", [&]<typename T>() { bias_elu_impl<T>(x, nullptr, 1, h); });
+    return;
   }
-  if (x.scalar_type() == at::kBFloat16) {
-    bias_elu_impl<uint16_t>(x, bp, members, h);
-  } else {
-    TORCH_CHECK(x.scalar_type() == at::kFloat, "modem_planner: x must be float32 or bfloat16");
-    bias_elu_impl<float>(x, bp, members, h);
-  }
+  check_cpu_contiguous(*bias, "bias");
+  TORCH_CHECK(x.dim() >= 1 && bias->dim() >= 1 && bias->size(-1) == h,
+              "modem_planner: bias must end with x's last dim");
+  const int64_t members = bias->numel() / h;
+  TORCH_CHECK(members == 1 || (x.dim() == 3 && x.size(0) == members),
+              "modem_planner: a bias of E rows needs x of shape (E, N, H)");
+  std::vector<float> bias_f;
+  dispatch(*bias, "bias", [&]<typename B>() { bias_f = float_values(data<B>(*bias), members * h); });
+  dispatch(x, "x", [&]<typename T>() { bias_elu_impl<T>(x, bias_f.data(), members, h); });
 }
 
 }  // namespace
