@@ -267,6 +267,9 @@ def truncated_noise_action(
     eps = eps.to(mu.dtype)
     a = mu + (std * eps).clamp(-clip, clip)
     bound = 1.0 - 1e-6
+    if not torch.is_grad_enabled():
+        # the same values: c - a is exact for the clamped c near a (Sterbenz), so a + (c - a) == c
+        return a.clamp_(-bound, bound)
     return a + (a.clamp(-bound, bound) - a).detach()
 
 

@@ -190,15 +190,19 @@ class WorldModel(nn.Module):
         hidden = self.q1.weight.shape[-1]
         buf = torch.empty(min(block, j_count) * n, hidden, dtype=self.q2.weight.dtype, device=z.device)
         eps = 1e-5  # F.layer_norm's default, as EnsembleLayerNorm and _q_from_hidden use
-        zw = torch.matmul(z, self.q1.weight[heads, :latent])  # (E, N, H): z @ W_z of every head
         b3 = self.q3.bias[heads, 0, 0].tolist()
+        # z @ W_z of every head in one matmul: (N, E*H); head e reads its column block (its bias
+        # is added in the kernel)
+        w_z = self.q1.weight[heads, :latent].transpose(0, 1).reshape(latent, e_count * hidden)
+        zw_all = torch.mm(z, w_z)
         for e, m in enumerate(range(heads.start, heads.stop)):
+            zw = zw_all[:, e * hidden : (e + 1) * hidden]
             w_a, b1 = self.q1.weight[m, latent:], self.q1.bias[m, 0]
             ln_w, ln_b = self.q1_norm.weight[m, 0], self.q1_norm.bias[m, 0]
             w3 = self.q3.weight[m, :, 0].contiguous()
             for j0 in range(0, j_count, block):
                 aj = a[e, j0 : j0 + block].reshape(-1, a_dim).float().contiguous()  # (jb*N, A)
-                h = kernels.critic_hidden(aj, zw[e], b1, w_a, ln_w, ln_b, eps, buf[: len(aj)])
+                h = kernels.critic_hidden(aj, zw, b1, w_a, ln_w, ln_b, eps, buf[: len(aj)])
                 h = torch.mm(h, self.q2.weight[m])  # its bias is added in elu_dot
                 out[e, j0 : j0 + block] = kernels.elu_dot(h, self.q2.bias[m, 0], w3, b3[e]).view(-1, n)
         return out

@@ -114,7 +114,7 @@ void dispatch(const at::Tensor& t, const char* name, F&& f) {
 template <typename Out>
 void critic_hidden_impl(const at::Tensor& a, const at::Tensor& zw, const at::Tensor& bias, const at::Tensor& w_a,
                         const at::Tensor& ln_w, const at::Tensor& ln_b, double eps, at::Tensor& out) {
-  const int64_t rows = a.size(0), adim = a.size(1), n = zw.size(0), h = zw.size(1);
+  const int64_t rows = a.size(0), adim = a.size(1), n = zw.size(0), h = zw.size(1), zstride = zw.stride(0);
   const float* ap = a.data_ptr<float>();
   const float* zp = zw.data_ptr<float>();
   const float* cp = bias.data_ptr<float>();
@@ -127,17 +127,17 @@ void critic_hidden_impl(const at::Tensor& a, const at::Tensor& zw, const at::Ten
     std::vector<float> buf(h);
     float* x = buf.data();
     for (int64_t r = begin; r < end; ++r) {
-      const float* z = zp + (r % n) * h;
+      const float* z = zp + (r % n) * zstride;
       const float* ar = ap + r * adim;
+      float sum = 0.0f;
 #pragma omp simd
       for (int64_t k = 0; k < h; ++k) x[k] = z[k] + cp[k];
-      for (int64_t j = 0; j < adim; ++j) {
-        const float aj = ar[j];
+      for (int64_t j = 0; j < adim; ++j) {  // (one pass per action dim: faster than one fused pass)
+        const float a_j = ar[j];
         const float* w = wp + j * h;
 #pragma omp simd
-        for (int64_t k = 0; k < h; ++k) x[k] += aj * w[k];
+        for (int64_t k = 0; k < h; ++k) x[k] += a_j * w[k];
       }
-      float sum = 0.0f;
 #pragma omp simd reduction(+ : sum)
       for (int64_t k = 0; k < h; ++k) sum += x[k];
       const float mean = sum * inv_h;
@@ -153,11 +153,13 @@ void critic_hidden_impl(const at::Tensor& a, const at::Tensor& zw, const at::Ten
 }
 
 // out[r] = tanh(LayerNorm(a[r] @ w_a + zw[r % N] + bias) * ln_w + ln_b): the critic's first
-// layer (its latent part z @ W_z precomputed once per head as zw), LayerNorm and tanh, in one pass.
+// layer (its latent part z @ W_z precomputed as zw, whose rows may be strided: a column block of
+// all heads' z @ W_z), LayerNorm and tanh, in one pass.
 void critic_hidden(const at::Tensor& a, const at::Tensor& zw, const at::Tensor& bias, const at::Tensor& w_a,
                    const at::Tensor& ln_w, const at::Tensor& ln_b, double eps, at::Tensor out) {
   check_float(a, "a");
-  check_float(zw, "zw");
+  TORCH_CHECK(zw.device().is_cpu() && zw.scalar_type() == at::kFloat && zw.dim() == 2 && zw.stride(1) == 1,
+              "modem_planner: zw must be a float32 CPU matrix with contiguous rows");
   check_float(bias, "bias");
   check_float(w_a, "w_a");
   check_float(ln_w, "ln_w");
