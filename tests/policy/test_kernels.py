@@ -2,6 +2,7 @@
 
 import contextlib
 import os
+import shutil
 import subprocess
 import sys
 
@@ -13,7 +14,11 @@ from lerobot_modem.policy import ModemV2Policy, kernels
 from lerobot_modem.policy.planner import PlanSettings, plan, planning_copy
 from tests.policy.conftest import observation, tiny_config
 
-pytestmark = pytest.mark.skipif(not kernels.available(), reason="fused kernels not built here")
+# Where no compiler is installed the kernels cannot exist (the planner falls back, see the last
+# test); where one is, they must build: CI would otherwise test only the fallback.
+HAS_COMPILER = bool(shutil.which("g++") or shutil.which("c++")) and bool(shutil.which("ninja"))
+SWITCHED_OFF = os.environ.get("LEROBOT_MODEM_KERNELS") == "0"
+needs_kernels = pytest.mark.skipif(not kernels.available(), reason="fused kernels not built here")
 
 H, N, A = 64, 37, 5
 
@@ -32,6 +37,7 @@ def _critic_reference(a, zw, bias, w_a, ln_w, ln_b):
     return torch.tanh(F.layer_norm(x, (H,), ln_w, ln_b)).view(-1, H)
 
 
+@needs_kernels
 def test_critic_hidden_is_first_layer_layernorm_tanh_in_both_output_dtypes():
     args = _critic_inputs()
     expected = _critic_reference(*args)
@@ -46,6 +52,7 @@ def test_critic_hidden_is_first_layer_layernorm_tanh_in_both_output_dtypes():
     assert (out16 == expected.bfloat16()).float().mean() > 0.99
 
 
+@needs_kernels
 def test_elu_dot_is_bias_elu_and_the_scalar_output_layer():
     g = torch.Generator().manual_seed(1)
     x, bias, w = torch.randn(50, H, generator=g), torch.randn(H, generator=g), torch.randn(H, generator=g)
@@ -58,6 +65,7 @@ def test_elu_dot_is_bias_elu_and_the_scalar_output_layer():
             assert torch.allclose(got, expected, atol=1e-5, rtol=1e-5)
 
 
+@needs_kernels
 def test_bias_elu_applies_each_members_bias_in_place():
     g = torch.Generator().manual_seed(2)
     x, bias = torch.randn(3, 11, H, generator=g), torch.randn(3, 1, H, generator=g)
@@ -73,6 +81,7 @@ def test_bias_elu_applies_each_members_bias_in_place():
         assert torch.allclose(kernels.bias_elu_(x.clone(), shared), F.elu(x + shared), atol=3e-7)
 
 
+@needs_kernels
 def test_non_finite_values_stay_visible():
     """The planner replaces non-finite plans by the BC action: the kernels must not hide them."""
     nan, inf = float("nan"), float("inf")
@@ -89,6 +98,7 @@ def test_non_finite_values_stay_visible():
         assert out[4].isnan().all() and torch.isfinite(out[torch.arange(len(a)) != 4]).all()
 
 
+@needs_kernels
 def test_bad_inputs_name_the_argument():
     a, zw, bias, w_a, ln_w, ln_b = _critic_inputs()
     out = torch.empty(len(a), H)
@@ -104,6 +114,7 @@ def test_bad_inputs_name_the_argument():
         kernels.elu_dot(torch.randn(3, H), torch.zeros(H), torch.ones(H + 1), 0.0)
 
 
+@needs_kernels
 @pytest.mark.parametrize("method", ["modem_v2", "modem_v1"])
 def test_planning_with_the_kernels_equals_planning_without(method):
     """float32: the same values, elites and action up to float32 rounding; bf16: the same plan up
@@ -141,12 +152,18 @@ def test_planning_with_the_kernels_equals_planning_without(method):
         assert (b_f - b_p).abs().max() < 2e-2
 
 
+@pytest.mark.skipif(not HAS_COMPILER or SWITCHED_OFF, reason="no C++ compiler / ninja, or switched off")
+def test_the_kernels_build_where_a_compiler_is_present():
+    assert kernels.available(), "g++ and ninja are installed but the fused kernels did not build"
+
+
 def test_the_kernels_can_be_switched_off_and_a_failed_build_falls_back(tmp_path, monkeypatch):
     env = dict(os.environ, LEROBOT_MODEM_KERNELS="0")
     code = "from lerobot_modem.policy import kernels; print(kernels.available())"
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
+    monkeypatch.delenv("LEROBOT_MODEM_KERNELS", raising=False)
     broken = tmp_path / "broken.cpp"
     broken.write_text("this is not C++\n")
     monkeypatch.setattr(kernels, "_SOURCE", broken)

@@ -153,7 +153,10 @@ def test_conv_forward_equals_the_sequential_stack_in_chunks_and_with_autograd(mo
         assert torch.allclose(g, e, atol=1e-5)
 
 
-@pytest.mark.parametrize("fused", [True, False])  # the fused kernel, the PyTorch fast path
+FUSED = pytest.param(True, marks=pytest.mark.skipif(not kernels.available(), reason="no fused kernels here"))
+
+
+@pytest.mark.parametrize("fused", [FUSED, False])  # the fused kernel, the PyTorch fast path
 def test_fast_elu_matches_elu_in_every_dtype_and_mode(fused):
     x = torch.linspace(-20, 5, 100_001)  # above the fast path's size threshold
     x = torch.cat([x, -torch.logspace(-12, 0, 1001)])  # tiny negatives: expm1, not exp - 1
@@ -176,7 +179,7 @@ def test_fast_elu_matches_elu_in_every_dtype_and_mode(fused):
 
 
 @pytest.mark.parametrize(
-    "rows, fused", [(30, True), (510, True), (510, False)]
+    "rows, fused", [(30, True), (510, FUSED), (510, False)]
 )  # batched over heads / head by head in row blocks, with the fused kernels or PyTorch ops
 def test_terminal_critic_forms_equal_the_training_critic(rows, fused):
     torch.manual_seed(0)

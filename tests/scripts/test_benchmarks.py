@@ -39,6 +39,8 @@ def test_bench_planner_prints_its_keys():
         "matmul_efficiency_bf16",
         "bf16_value_max_rel_err",
         "bf16_elite_overlap",
+        "fused_kernels",
+        "planner_ms_paper_bf16_pytorch_ops",
     ):
         assert key in keys and keys[key] >= 0, key
 
