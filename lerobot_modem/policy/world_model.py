@@ -191,12 +191,10 @@ class WorldModel(nn.Module):
         buf = torch.empty(min(block, j_count) * n, hidden, dtype=self.q2.weight.dtype, device=z.device)
         eps = 1e-5  # F.layer_norm's default, as EnsembleLayerNorm and _q_from_hidden use
         b3 = self.q3.bias[heads, 0, 0].tolist()
-        # z @ W_z of every head in one matmul: (N, E*H); head e reads its column block (its bias
-        # is added in the kernel)
-        w_z = self.q1.weight[heads, :latent].transpose(0, 1).reshape(latent, e_count * hidden)
-        zw_all = torch.mm(z, w_z)
         for e, m in enumerate(range(heads.start, heads.stop)):
-            zw = zw_all[:, e * hidden : (e + 1) * hidden]
+            # z @ W_z once per head (its bias is added in the kernel); one matmul for all heads'
+            # (N, E*H) was slower on CPU (MKL's small-K float32 path)
+            zw = torch.mm(z, self.q1.weight[m, :latent])
             w_a, b1 = self.q1.weight[m, latent:], self.q1.bias[m, 0]
             ln_w, ln_b = self.q1_norm.weight[m, 0], self.q1_norm.bias[m, 0]
             w3 = self.q3.weight[m, :, 0].contiguous()

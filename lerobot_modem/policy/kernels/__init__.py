@@ -57,8 +57,15 @@ def _cpu_signature() -> str:
     return platform.processor() or platform.machine()
 
 
+def _flags() -> list[str]:
+    """-march=native, plus AVX512-BF16 where the CPU has it (gcc 12 calls e.g. Sapphire Rapids
+    "rocketlake" and leaves it out): bf16 stores in one instruction."""
+    extra = ["-mavx512bf16"] if " avx512_bf16" in _cpu_signature() else []
+    return _FLAGS + extra
+
+
 def _name() -> str:
-    digest = hashlib.sha1((_cpu_signature() + " ".join(_FLAGS)).encode()).hexdigest()[:10]
+    digest = hashlib.sha1((_cpu_signature() + " ".join(_flags())).encode()).hexdigest()[:10]
     return f"modem_planner_ops_{digest}"
 
 
@@ -82,7 +89,7 @@ def _build() -> bool:
         cpp_extension.load(
             name=_name(),
             sources=[str(_SOURCE)],
-            extra_cflags=_FLAGS,
+            extra_cflags=_flags(),
             extra_ldflags=["-fopenmp"],
             is_python_module=False,
             verbose=False,

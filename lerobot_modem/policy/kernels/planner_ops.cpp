@@ -6,8 +6,8 @@
 // here does one pass, one row at a time while the row is in L1, and keeps float32 arithmetic
 // whatever the storage dtype. Compiled on the machine that runs it (-march=native).
 //
-// NaN propagates as in PyTorch (no -ffast-math; -fno-trapping-math only lets floor vectorise): the planner relies on non-finite values being
-// visible to replace them by the BC action.
+// NaN propagates as in PyTorch (no -ffast-math; -fno-trapping-math only lets floor vectorise):
+// the planner relies on non-finite values being visible to replace them by the BC action.
 
 #include <ATen/Parallel.h>
 #include <ATen/core/Tensor.h>
@@ -79,6 +79,157 @@ T* data(const at::Tensor& t) {
   }
 }
 
+// ---- row kernels --------------------------------------------------------------------------
+// AVX-512 intrinsics where the compiler targets it (-march=native on such a CPU): exp's 2^n by
+// vscalefps, the tanh division by a reciprocal and one Newton step, bf16 stores by vcvtneps2bf16
+// where the CPU has AVX512-BF16; else loops the compiler vectorises itself. Same arithmetic up
+// to float32 rounding (the tests compare both against PyTorch).
+#if defined(__AVX512F__) && defined(__AVX512BW__) && defined(__AVX512VL__)
+}  // namespace
+#include <immintrin.h>
+namespace {
+
+inline __mmask16 tail_mask(int64_t k, int64_t h) {
+  return h - k >= 16 ? static_cast<__mmask16>(0xFFFF) : static_cast<__mmask16>((1u << (h - k)) - 1u);
+}
+
+inline __m512 vload(const float* p, __mmask16 m) { return _mm512_maskz_loadu_ps(m, p); }
+inline __m512 vload(const uint16_t* p, __mmask16 m) {
+  const __m256i v = _mm256_maskz_loadu_epi16(m, p);
+  return _mm512_castsi512_ps(_mm512_slli_epi32(_mm512_cvtepu16_epi32(v), 16));
+}
+
+inline void vstore(float* p, __m512 v, __mmask16 m) { _mm512_mask_storeu_ps(p, m, v); }
+inline void vstore(uint16_t* p, __m512 v, __mmask16 m) {
+#if defined(__AVX512BF16__)
+  // round to nearest even (float32 denormals, below 1.2e-38, become zero)
+  const __m256i b = reinterpret_cast<__m256i>(_mm512_cvtneps_pbh(v));
+#else
+  const __m512i bits = _mm512_castps_si512(v);
+  const __m512i lsb = _mm512_and_si512(_mm512_srli_epi32(bits, 16), _mm512_set1_epi32(1));
+  __m512i r = _mm512_srli_epi32(_mm512_add_epi32(bits, _mm512_add_epi32(lsb, _mm512_set1_epi32(0x7fff))), 16);
+  r = _mm512_mask_blend_epi32(_mm512_cmp_ps_mask(v, v, _CMP_UNORD_Q), r, _mm512_set1_epi32(0x7fc0));
+  const __m256i b = _mm512_cvtepi32_epi16(r);
+#endif
+  _mm256_mask_storeu_epi16(p, m, b);
+}
+
+// expm1_neg_f, 16 lanes. max(c, x) keeps a NaN x (vmaxps returns its second operand then).
+inline __m512 expm1_neg_v(__m512 x) {
+  x = _mm512_max_ps(_mm512_set1_ps(-87.3365447505531f), x);
+  const __m512 n =
+      _mm512_roundscale_ps(_mm512_mul_ps(x, _mm512_set1_ps(1.44269504088896341f)), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  __m512 r = _mm512_fnmadd_ps(n, _mm512_set1_ps(0.693359375f), x);
+  r = _mm512_fmadd_ps(n, _mm512_set1_ps(2.12194440e-4f), r);
+  __m512 p = _mm512_set1_ps(1.9875691500e-4f);
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.3981999507e-3f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(8.3334519073e-3f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(4.1665795894e-2f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.6666665459e-1f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(5.0000001201e-1f));
+  p = _mm512_fmadd_ps(p, _mm512_mul_ps(r, r), r);
+  const __m512 one = _mm512_set1_ps(1.0f);
+  return _mm512_add_ps(_mm512_scalef_ps(p, n), _mm512_sub_ps(_mm512_scalef_ps(one, n), one));
+}
+
+inline __m512 elu_v(__m512 x) {
+  return _mm512_mask_blend_ps(_mm512_cmp_ps_mask(x, _mm512_setzero_ps(), _CMP_GT_OQ), expm1_neg_v(x), x);
+}
+
+inline __m512 tanh_v(__m512 x) {
+  const __m512i sign = _mm512_set1_epi32(static_cast<int32_t>(0x80000000u));
+  const __m512 ax = _mm512_castsi512_ps(_mm512_andnot_si512(sign, _mm512_castps_si512(x)));
+  const __m512 e = expm1_neg_v(_mm512_mul_ps(_mm512_set1_ps(-2.0f), ax));
+  const __m512 d = _mm512_add_ps(_mm512_set1_ps(2.0f), e);  // in [1, 2]
+  __m512 y = _mm512_rcp14_ps(d);
+  y = _mm512_mul_ps(y, _mm512_fnmadd_ps(d, y, _mm512_set1_ps(2.0f)));  // one Newton step
+  const __m512 t = _mm512_mul_ps(_mm512_sub_ps(_mm512_setzero_ps(), e), y);
+  return _mm512_castsi512_ps(
+      _mm512_or_si512(_mm512_castps_si512(t), _mm512_and_si512(sign, _mm512_castps_si512(x))));
+}
+
+template <typename T>
+void elu_row(T* x, const float* bias, int64_t h) {
+  for (int64_t k = 0; k < h; k += 16) {
+    const __mmask16 m = tail_mask(k, h);
+    vstore(x + k, elu_v(_mm512_add_ps(vload(x + k, m), vload(bias + k, m))), m);
+  }
+}
+
+template <typename In>
+float elu_dot_row(const In* x, const float* bias, const float* w, int64_t h) {
+  __m512 acc = _mm512_setzero_ps();
+  for (int64_t k = 0; k < h; k += 16) {
+    const __mmask16 m = tail_mask(k, h);
+    acc = _mm512_fmadd_ps(elu_v(_mm512_add_ps(vload(x + k, m), vload(bias + k, m))), vload(w + k, m), acc);
+  }
+  return _mm512_reduce_add_ps(acc);
+}
+
+template <typename Out>
+void tanh_affine_row(const float* x, float mean, float rstd, const float* g, const float* b, Out* o, int64_t h) {
+  const __m512 vm = _mm512_set1_ps(mean), vr = _mm512_set1_ps(rstd);
+  for (int64_t k = 0; k < h; k += 16) {
+    const __mmask16 m = tail_mask(k, h);
+    const __m512 y = _mm512_fmadd_ps(_mm512_mul_ps(_mm512_sub_ps(vload(x + k, m), vm), vr), vload(g + k, m), vload(b + k, m));
+    vstore(o + k, tanh_v(y), m);
+  }
+}
+
+// x = z + bias + sum_j a[j] * w[j] (w: adim rows of h); returns sum(x) (the LayerNorm mean's).
+inline float first_layer_row(const float* z, const float* bias, const float* a, const float* w, int64_t adim,
+                             int64_t h, float* x) {
+  __m512 sum = _mm512_setzero_ps();
+  for (int64_t k = 0; k < h; k += 16) {
+    const __mmask16 m = tail_mask(k, h);
+    __m512 v = _mm512_add_ps(vload(z + k, m), vload(bias + k, m));
+    for (int64_t j = 0; j < adim; ++j) v = _mm512_fmadd_ps(_mm512_set1_ps(a[j]), vload(w + j * h + k, m), v);
+    _mm512_mask_storeu_ps(x + k, m, v);
+    sum = _mm512_add_ps(sum, v);  // (masked-off lanes are zero)
+  }
+  return _mm512_reduce_add_ps(sum);
+}
+
+#else  // portable: loops the compiler vectorises
+
+inline float first_layer_row(const float* z, const float* bias, const float* a, const float* w, int64_t adim,
+                             int64_t h, float* x) {
+#pragma omp simd
+  for (int64_t k = 0; k < h; ++k) x[k] = z[k] + bias[k];
+  for (int64_t j = 0; j < adim; ++j) {  // (one pass per action dim: gcc vectorises these best)
+    const float a_j = a[j];
+    const float* wj = w + j * h;
+#pragma omp simd
+    for (int64_t k = 0; k < h; ++k) x[k] += a_j * wj[k];
+  }
+  float sum = 0.0f;
+#pragma omp simd reduction(+ : sum)
+  for (int64_t k = 0; k < h; ++k) sum += x[k];
+  return sum;
+}
+
+template <typename T>
+void elu_row(T* x, const float* bias, int64_t h) {
+#pragma omp simd
+  for (int64_t k = 0; k < h; ++k) x[k] = from_float<T>(elu_f(to_float(x[k]) + bias[k]));
+}
+
+template <typename In>
+float elu_dot_row(const In* x, const float* bias, const float* w, int64_t h) {
+  float acc = 0.0f;
+#pragma omp simd reduction(+ : acc)
+  for (int64_t k = 0; k < h; ++k) acc += elu_f(to_float(x[k]) + bias[k]) * w[k];
+  return acc;
+}
+
+template <typename Out>
+void tanh_affine_row(const float* x, float mean, float rstd, const float* g, const float* b, Out* o, int64_t h) {
+#pragma omp simd
+  for (int64_t k = 0; k < h; ++k) o[k] = from_float<Out>(tanh_f((x[k] - mean) * rstd * g[k] + b[k]));
+}
+
+#endif
+
 void check_cpu_contiguous(const at::Tensor& t, const char* name) {
   TORCH_CHECK(t.device().is_cpu(), "modem_planner: ", name, " must be a CPU tensor");
   TORCH_CHECK(t.is_contiguous(), "modem_planner: ", name, " must be contiguous");
@@ -129,25 +280,12 @@ void critic_hidden_impl(const at::Tensor& a, const at::Tensor& zw, const at::Ten
     for (int64_t r = begin; r < end; ++r) {
       const float* z = zp + (r % n) * zstride;
       const float* ar = ap + r * adim;
-      float sum = 0.0f;
-#pragma omp simd
-      for (int64_t k = 0; k < h; ++k) x[k] = z[k] + cp[k];
-      for (int64_t j = 0; j < adim; ++j) {  // (one pass per action dim: faster than one fused pass)
-        const float a_j = ar[j];
-        const float* w = wp + j * h;
-#pragma omp simd
-        for (int64_t k = 0; k < h; ++k) x[k] += a_j * w[k];
-      }
-#pragma omp simd reduction(+ : sum)
-      for (int64_t k = 0; k < h; ++k) sum += x[k];
-      const float mean = sum * inv_h;
+      const float mean = first_layer_row(z, cp, ar, wp, adim, h, x) * inv_h;
       float sq = 0.0f;
 #pragma omp simd reduction(+ : sq)
       for (int64_t k = 0; k < h; ++k) sq += (x[k] - mean) * (x[k] - mean);
       const float rstd = 1.0f / std::sqrt(sq * inv_h + static_cast<float>(eps));
-      Out* o = op + r * h;
-#pragma omp simd
-      for (int64_t k = 0; k < h; ++k) o[k] = from_float<Out>(tanh_f((x[k] - mean) * rstd * gp[k] + bp[k]));
+      tanh_affine_row(x, mean, rstd, gp, bp, op + r * h, h);
     }
   });
 }
@@ -183,13 +321,7 @@ void elu_dot_impl(const at::Tensor& x, const float* cp, const at::Tensor& w, dou
   const float* wp = w.data_ptr<float>();
   float* op = out.data_ptr<float>();
   at::parallel_for(0, rows, 16, [&](int64_t begin, int64_t end) {
-    for (int64_t r = begin; r < end; ++r) {
-      const In* xr = xp + r * h;
-      float acc = 0.0f;
-#pragma omp simd reduction(+ : acc)
-      for (int64_t k = 0; k < h; ++k) acc += elu_f(to_float(xr[k]) + cp[k]) * wp[k];
-      op[r] = acc + static_cast<float>(b);
-    }
+    for (int64_t r = begin; r < end; ++r) op[r] = elu_dot_row(xp + r * h, cp, wp, h) + static_cast<float>(b);
   });
 }
 
@@ -214,17 +346,7 @@ void bias_elu_impl(at::Tensor& x, const float* bias, int64_t members, int64_t h)
   T* p = data<T>(x);
   const int64_t rows = x.numel() / h, per_member = rows / members;
   at::parallel_for(0, rows, std::max<int64_t>(1, 16384 / h), [&](int64_t begin, int64_t end) {
-    for (int64_t r = begin; r < end; ++r) {
-      T* xr = p + r * h;
-      if (bias == nullptr) {
-#pragma omp simd
-        for (int64_t k = 0; k < h; ++k) xr[k] = from_float<T>(elu_f(to_float(xr[k])));
-      } else {
-        const float* br = bias + (r / per_member) * h;
-#pragma omp simd
-        for (int64_t k = 0; k < h; ++k) xr[k] = from_float<T>(elu_f(to_float(xr[k]) + br[k]));
-      }
-    }
+    for (int64_t r = begin; r < end; ++r) elu_row(p + r * h, bias + (r / per_member) * h, h);
   });
 }
 
@@ -236,7 +358,8 @@ void bias_elu_(at::Tensor x, const std::optional<at::Tensor>& bias) {
   if (x.numel() == 0) return;
   const int64_t h = x.dim() == 0 ? 1 : x.size(-1);
   if (!bias.has_value()) {
-    dispatch(x, "x", [&]<typename T>() { bias_elu_impl<T>(x, nullptr, 1, h); });
+    const std::vector<float> zeros(h, 0.0f);
+    dispatch(x, "x", [&]<typename T>() { bias_elu_impl<T>(x, zeros.data(), 1, h); });
     return;
   }
   check_cpu_contiguous(*bias, "bias");
