@@ -157,6 +157,34 @@ def test_the_kernels_build_where_a_compiler_is_present():
     assert kernels.available(), "g++ and ninja are installed but the fused kernels did not build"
 
 
+PORTABLE_CHECK = """
+import torch, torch.nn.functional as F
+from lerobot_modem.policy import kernels
+assert kernels.available()
+g = torch.Generator().manual_seed(0)
+x, bias, w = torch.randn(37, 70, generator=g), torch.randn(70, generator=g), torch.randn(70, generator=g)
+with torch.no_grad():
+    assert torch.allclose(kernels.bias_elu_(x.clone(), bias), F.elu(x + bias), atol=3e-7)
+    assert torch.allclose(kernels.elu_dot(x, bias, w, 0.5), F.elu(x + bias) @ w + 0.5, atol=1e-5)
+    a, zw, wa = torch.rand(74, 3, generator=g), torch.randn(37, 70, generator=g), torch.randn(3, 70, generator=g)
+    out = kernels.critic_hidden(a, zw, bias, wa, w.abs(), bias, 1e-5, torch.empty(74, 70))
+    ref = torch.tanh(F.layer_norm((a @ wa).view(2, 37, 70) + zw + bias, (70,), w.abs(), bias)).view(74, 70)
+    assert (out - ref).abs().max() < 1e-6
+print("portable ok")
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not HAS_COMPILER or SWITCHED_OFF, reason="no C++ compiler / ninja, or switched off")
+def test_the_portable_loops_build_and_match_pytorch():
+    """Built without AVX-512 (the loops every other x86 CPU runs), odd sizes (masked tails)."""
+    env = dict(os.environ, LEROBOT_MODEM_KERNELS_CFLAGS="-mno-avx512f")
+    out = subprocess.run(
+        [sys.executable, "-c", PORTABLE_CHECK], env=env, capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0 and "portable ok" in out.stdout, out.stderr[-2000:]
+
+
 def test_the_kernels_can_be_switched_off_and_a_failed_build_falls_back(tmp_path, monkeypatch):
     env = dict(os.environ, LEROBOT_MODEM_KERNELS="0")
     code = "from lerobot_modem.policy import kernels; print(kernels.available())"

@@ -59,9 +59,10 @@ def _cpu_signature() -> str:
 
 def _flags() -> list[str]:
     """-march=native, plus AVX512-BF16 where the CPU has it (gcc 12 calls e.g. Sapphire Rapids
-    "rocketlake" and leaves it out): bf16 stores in one instruction."""
+    "rocketlake" and leaves it out): bf16 stores in one instruction. `LEROBOT_MODEM_KERNELS_CFLAGS`
+    appends flags (e.g. -mno-avx512f builds the portable loops: the tests check them so)."""
     extra = ["-mavx512bf16"] if " avx512_bf16" in _cpu_signature() else []
-    return _FLAGS + extra
+    return _FLAGS + extra + os.environ.get("LEROBOT_MODEM_KERNELS_CFLAGS", "").split()
 
 
 def _name() -> str:
