@@ -44,7 +44,7 @@ def elu(x: Tensor) -> Tensor:
     rounded to 8 bits before the - 1, which would lose the small negative values."""
     if torch.is_grad_enabled():
         return F.elu(x)
-    if _fused(x):
+    if x.is_contiguous() and _fused(x):
         return kernels.bias_elu_(x)  # one pass, float32 arithmetic (see lerobot_modem.policy.kernels)
     if x.dtype != torch.float32 or x.device.type != "cpu" or x.numel() < _FAST_ELU_MIN_NUMEL:
         return F.elu_(x)  # (small tensors: one kernel beats four launches)
@@ -53,19 +53,20 @@ def elu(x: Tensor) -> Tensor:
 
 
 def _fused(x: Tensor) -> bool:
-    """The fused CPU kernels apply to x (no graph recorded, CPU, float32/bf16, contiguous)."""
-    return x.dtype in (torch.float32, torch.bfloat16) and x.is_contiguous() and kernels.usable(x)
+    """The fused CPU kernels apply to x, or to a matmul's (contiguous) output of x: no graph
+    recorded, CPU, float32 or bf16."""
+    return x.dtype in (torch.float32, torch.bfloat16) and kernels.usable(x)
 
 
 def linear_elu(x: Tensor, weight: Tensor, bias: Tensor, ensemble: bool = False) -> Tensor:
     """ELU(x W^T + b) (nn.Linear weight) or, with `ensemble`, ELU(x @ W + b) for
     EnsembleLinear's (E, in, out) weight and (E, 1, out) bias. Without autograd on CPU the
     matmul runs without bias and one fused pass adds the bias and applies ELU (PyTorch's
-    addmm would first copy the broadcast bias into its output: one more pass)."""
-    y = torch.bmm(x, weight) if ensemble else F.linear(x, weight)
-    if _fused(y):
-        return kernels.bias_elu_(y, bias)
-    return elu(y + bias)
+    addmm would first copy the broadcast bias into its output: one more pass); training keeps
+    the plain ops."""
+    if _fused(x):
+        return kernels.bias_elu_(torch.bmm(x, weight) if ensemble else F.linear(x, weight), bias)
+    return elu(torch.baddbmm(bias, x, weight) if ensemble else F.linear(x, weight, bias))
 
 
 def mlp_forward(net: nn.Sequential, x: Tensor) -> Tensor:

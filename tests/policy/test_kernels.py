@@ -45,11 +45,27 @@ def test_critic_hidden_is_first_layer_layernorm_tanh_in_both_output_dtypes():
         out32 = kernels.critic_hidden(*args, 1e-5, torch.empty(len(args[0]), H))
         out16 = kernels.critic_hidden(*args, 1e-5, torch.empty(len(args[0]), H, dtype=torch.bfloat16))
     assert (out32 - expected).abs().max() < 1e-6
-    # bf16: the float32 value rounded once (at most half a bf16 step apart from PyTorch's cast,
-    # where the two float32 values straddle a rounding boundary)
+    # bf16: tanh to 1e-4 (a Pade approximant on AVX-512), rounded once: within half a bf16 step
+    # (2^-9 below 1) + 1e-4 of the exact value, and almost always PyTorch's bf16 value
     assert out16.dtype == torch.bfloat16
-    assert (out16.float() - expected).abs().max() <= 2**-9
+    assert (out16.float() - expected).abs().max() <= 2**-9 + 1e-4
     assert (out16 == expected.bfloat16()).float().mean() > 0.99
+
+
+@needs_kernels
+def test_critic_hidden_bf16_tanh_over_the_whole_range():
+    g = torch.Generator().manual_seed(4)
+    x = torch.randn(400, H, generator=g, dtype=torch.float64)
+    x = ((x - x.mean(1, keepdim=True)) / x.std(1, unbiased=False, keepdim=True)).float()  # LN ~ identity
+    a, w_a = torch.zeros(len(x), 1), torch.zeros(1, H)
+    for gain in (0.3, 1.0, 4.0):  # tanh inputs up to ~ +-16
+        ln_w = torch.full((H,), gain)
+        out = kernels.critic_hidden(
+            a, x, torch.zeros(H), w_a, ln_w, torch.zeros(H), 1e-5, torch.empty(x.shape, dtype=torch.bfloat16)
+        )
+        exact = torch.tanh(F.layer_norm(x.double(), (H,), ln_w.double(), eps=1e-5))
+        assert (out.double() - exact).abs().max() <= 2**-9 + 1e-4
+        assert (out == exact.float().bfloat16()).float().mean() > 0.999
 
 
 @needs_kernels

@@ -148,6 +148,27 @@ inline __m512 tanh_v(__m512 x) {
       _mm512_or_si512(_mm512_castps_si512(t), _mm512_and_si512(sign, _mm512_castps_si512(x))));
 }
 
+// tanh to ~1e-4 for bf16 results (8 bits, a rounding step of 4e-3 below 1): the [7/6] Pade
+// approximant of tanh, exact to 1e-6 for |x| <= 3, clamped to 1 from |x| ~ 4.97 (where
+// tanh > 1 - 1e-4 rounds to 1 in bf16 anyway); no exp, one reciprocal.
+inline __m512 tanh_bf16_v(__m512 x) {
+  const __m512i sign = _mm512_set1_epi32(static_cast<int32_t>(0x80000000u));
+  __m512 ax = _mm512_castsi512_ps(_mm512_andnot_si512(sign, _mm512_castps_si512(x)));
+  ax = _mm512_min_ps(_mm512_set1_ps(9.0f), ax);  // (keeps NaN; no overflow of x^6)
+  const __m512 x2 = _mm512_mul_ps(ax, ax);
+  __m512 p = _mm512_add_ps(x2, _mm512_set1_ps(378.0f));
+  p = _mm512_fmadd_ps(p, x2, _mm512_set1_ps(17325.0f));
+  p = _mm512_mul_ps(_mm512_fmadd_ps(p, x2, _mm512_set1_ps(135135.0f)), ax);
+  __m512 q = _mm512_fmadd_ps(_mm512_set1_ps(28.0f), x2, _mm512_set1_ps(3150.0f));
+  q = _mm512_fmadd_ps(q, x2, _mm512_set1_ps(62370.0f));
+  q = _mm512_fmadd_ps(q, x2, _mm512_set1_ps(135135.0f));
+  __m512 y = _mm512_rcp14_ps(q);
+  y = _mm512_mul_ps(y, _mm512_fnmadd_ps(q, y, _mm512_set1_ps(2.0f)));
+  const __m512 t = _mm512_min_ps(_mm512_set1_ps(1.0f), _mm512_mul_ps(p, y));
+  return _mm512_castsi512_ps(
+      _mm512_or_si512(_mm512_castps_si512(t), _mm512_and_si512(sign, _mm512_castps_si512(x))));
+}
+
 template <typename T>
 void elu_row(T* x, const float* bias, int64_t h) {
   for (int64_t k = 0; k < h; k += 16) {
@@ -172,7 +193,11 @@ void tanh_affine_row(const float* x, float mean, float rstd, const float* g, con
   for (int64_t k = 0; k < h; k += 16) {
     const __mmask16 m = tail_mask(k, h);
     const __m512 y = _mm512_fmadd_ps(_mm512_mul_ps(_mm512_sub_ps(vload(x + k, m), vm), vr), vload(g + k, m), vload(b + k, m));
-    vstore(o + k, tanh_v(y), m);
+    if constexpr (std::is_same_v<Out, float>) {
+      vstore(o + k, tanh_v(y), m);
+    } else {
+      vstore(o + k, tanh_bf16_v(y), m);
+    }
   }
 }
 
