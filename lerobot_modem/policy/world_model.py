@@ -191,10 +191,11 @@ class WorldModel(nn.Module):
         buf = torch.empty(min(block, j_count) * n, hidden, dtype=self.q2.weight.dtype, device=z.device)
         eps = 1e-5  # F.layer_norm's default, as EnsembleLayerNorm and _q_from_hidden use
         b3 = self.q3.bias[heads, 0, 0].tolist()
+        # z @ W_z once per head (its bias is added in the kernel), all before the first head's
+        # kernels (one (N, E*H) matmul was slower on CPU: MKL's small-K float32 path)
+        zws = [torch.mm(z, self.q1.weight[m, :latent]) for m in range(heads.start, heads.stop)]
         for e, m in enumerate(range(heads.start, heads.stop)):
-            # z @ W_z once per head (its bias is added in the kernel); one matmul for all heads'
-            # (N, E*H) was slower on CPU (MKL's small-K float32 path)
-            zw = torch.mm(z, self.q1.weight[m, :latent])
+            zw = zws[e]
             w_a, b1 = self.q1.weight[m, latent:], self.q1.bias[m, 0]
             ln_w, ln_b = self.q1_norm.weight[m, 0], self.q1_norm.bias[m, 0]
             w3 = self.q3.weight[m, :, 0].contiguous()

@@ -26,6 +26,7 @@ import hashlib
 import logging
 import os
 import platform
+import threading
 import types
 import warnings
 from pathlib import Path
@@ -43,6 +44,7 @@ _FLAGS = [
     "-fno-trapping-math",
     "-fopenmp",
 ]
+_build_lock = threading.Lock()
 _state: dict = {}  # "ok": built and loaded, "ops": their handles; "off": disabled() is active
 
 
@@ -132,7 +134,9 @@ def available() -> bool:
     if _state.get("off"):
         return False
     if "ok" not in _state:
-        _state["ok"] = _build()
+        with _build_lock:  # (two threads planning at once build and register the ops once)
+            if "ok" not in _state:
+                _state["ok"] = _build()
     return _state["ok"]
 
 
