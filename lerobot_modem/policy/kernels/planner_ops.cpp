@@ -15,8 +15,8 @@
 #include <c10/util/BFloat16.h>
 #include <torch/library.h>
 
-#include <cmath>
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <optional>
 #include <type_traits>
@@ -82,8 +82,9 @@ T* data(const at::Tensor& t) {
 // ---- row kernels --------------------------------------------------------------------------
 // AVX-512 intrinsics where the compiler targets it (-march=native on such a CPU): exp's 2^n by
 // vscalefps, the tanh division by a reciprocal and one Newton step, bf16 stores by vcvtneps2bf16
-// where the CPU has AVX512-BF16; else loops the compiler vectorises itself. Same arithmetic up
-// to float32 rounding (the tests compare both against PyTorch).
+// where the CPU has AVX512-BF16, bf16-output tanh by a Pade approximant (to 1e-4, below bf16's
+// resolution); else loops the compiler vectorises itself. Otherwise the same results up to
+// float32 rounding (the tests compare both builds against PyTorch).
 #if defined(__AVX512F__) && defined(__AVX512BW__) && defined(__AVX512VL__)
 }  // namespace
 #include <immintrin.h>
@@ -136,25 +137,30 @@ inline __m512 elu_v(__m512 x) {
   return _mm512_mask_blend_ps(_mm512_cmp_ps_mask(x, _mm512_setzero_ps(), _CMP_GT_OQ), expm1_neg_v(x), x);
 }
 
+inline __m512 abs_v(__m512 x) {
+  return _mm512_castsi512_ps(_mm512_andnot_si512(_mm512_set1_epi32(INT32_MIN), _mm512_castps_si512(x)));
+}
+
+// t (>= 0) with the sign of x: tanh is odd.
+inline __m512 with_sign_of(__m512 t, __m512 x) {
+  const __m512i sign = _mm512_and_si512(_mm512_set1_epi32(INT32_MIN), _mm512_castps_si512(x));
+  return _mm512_castsi512_ps(_mm512_or_si512(_mm512_castps_si512(t), sign));
+}
+
 inline __m512 tanh_v(__m512 x) {
-  const __m512i sign = _mm512_set1_epi32(static_cast<int32_t>(0x80000000u));
-  const __m512 ax = _mm512_castsi512_ps(_mm512_andnot_si512(sign, _mm512_castps_si512(x)));
+  const __m512 ax = abs_v(x);
   const __m512 e = expm1_neg_v(_mm512_mul_ps(_mm512_set1_ps(-2.0f), ax));
   const __m512 d = _mm512_add_ps(_mm512_set1_ps(2.0f), e);  // in [1, 2]
   __m512 y = _mm512_rcp14_ps(d);
   y = _mm512_mul_ps(y, _mm512_fnmadd_ps(d, y, _mm512_set1_ps(2.0f)));  // one Newton step
-  const __m512 t = _mm512_mul_ps(_mm512_sub_ps(_mm512_setzero_ps(), e), y);
-  return _mm512_castsi512_ps(
-      _mm512_or_si512(_mm512_castps_si512(t), _mm512_and_si512(sign, _mm512_castps_si512(x))));
+  return with_sign_of(_mm512_mul_ps(_mm512_sub_ps(_mm512_setzero_ps(), e), y), x);
 }
 
 // tanh to ~1e-4 for bf16 results (8 bits, a rounding step of 4e-3 below 1): the [7/6] Pade
 // approximant of tanh, exact to 1e-6 for |x| <= 3, clamped to 1 from |x| ~ 4.97 (where
 // tanh > 1 - 1e-4 rounds to 1 in bf16 anyway); no exp, one reciprocal.
 inline __m512 tanh_bf16_v(__m512 x) {
-  const __m512i sign = _mm512_set1_epi32(static_cast<int32_t>(0x80000000u));
-  __m512 ax = _mm512_castsi512_ps(_mm512_andnot_si512(sign, _mm512_castps_si512(x)));
-  ax = _mm512_min_ps(_mm512_set1_ps(9.0f), ax);  // (keeps NaN; no overflow of x^6)
+  const __m512 ax = _mm512_min_ps(_mm512_set1_ps(9.0f), abs_v(x));  // (keeps NaN; no overflow of x^6)
   const __m512 x2 = _mm512_mul_ps(ax, ax);
   __m512 p = _mm512_add_ps(x2, _mm512_set1_ps(378.0f));
   p = _mm512_fmadd_ps(p, x2, _mm512_set1_ps(17325.0f));
@@ -164,9 +170,7 @@ inline __m512 tanh_bf16_v(__m512 x) {
   q = _mm512_fmadd_ps(q, x2, _mm512_set1_ps(135135.0f));
   __m512 y = _mm512_rcp14_ps(q);
   y = _mm512_mul_ps(y, _mm512_fnmadd_ps(q, y, _mm512_set1_ps(2.0f)));
-  const __m512 t = _mm512_min_ps(_mm512_set1_ps(1.0f), _mm512_mul_ps(p, y));
-  return _mm512_castsi512_ps(
-      _mm512_or_si512(_mm512_castps_si512(t), _mm512_and_si512(sign, _mm512_castps_si512(x))));
+  return with_sign_of(_mm512_min_ps(_mm512_set1_ps(1.0f), _mm512_mul_ps(p, y)), x);
 }
 
 template <typename T>
