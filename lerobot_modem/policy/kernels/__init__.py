@@ -10,10 +10,14 @@ op). Three kernels each do one pass, in float32 arithmetic whatever the storage 
 * `bias_elu_`: bias and ELU in place after a matmul without bias (float32 or bfloat16 storage):
   PyTorch's addmm first copies the broadcast bias into its output, one more pass.
 
+On AVX-512 CPUs the rows run on intrinsics (and a bf16-output tanh on a Pade approximant, to 1e-4,
+below bf16's resolution); elsewhere on loops the compiler vectorises. Results match PyTorch's ops
+to float32 rounding otherwise (tests/policy/test_kernels.py checks both builds).
+
 They serve inference only (no autograd). `available()` is False, and every caller takes the
 PyTorch path, when the tensors are not on CPU, when `LEROBOT_MODEM_KERNELS=0`, or when the
 compiler is missing or the build fails (a warning says why, once). The build (g++ and ninja, as
-`torch.utils.cpp_extension` needs) takes ~20 s once per machine and is cached under the torch
+`torch.utils.cpp_extension` needs) takes ~15 s once per machine and is cached under the torch
 extensions directory, keyed by this CPU's instruction-set flags (the code is built with
 -march=native, so a cache shared with another CPU model is never reused).
 `python -m lerobot_modem.policy.kernels` builds it ahead of time (`make install` does).
@@ -111,7 +115,7 @@ def _build() -> bool:
         warnings.warn(
             f"lerobot_modem: the fused planner kernels could not be built ({type(err).__name__}: "
             f"{reason.strip()}); planning uses "
-            "plain PyTorch ops (same results, slower on CPU). Set LEROBOT_MODEM_KERNELS=0 to "
+            "plain PyTorch ops (the same plans up to rounding, slower on CPU). Set LEROBOT_MODEM_KERNELS=0 to "
             "skip the build.",
             stacklevel=3,
         )
