@@ -177,6 +177,7 @@ class WorldModel(nn.Module):
             self.q1.weight.dtype == f32
             and self.q1_norm.weight.dtype == f32
             and self.q3.weight.dtype == f32
+            and self.q2.weight.dtype in (f32, torch.bfloat16)  # (the kernels' storage types)
             and kernels.usable(z)
         )
 
