@@ -32,7 +32,7 @@ $(STAMP): pyproject.toml
 	fi; \
 	$(PY) -m pip install -q --upgrade pip; \
 	$(PY) -m pip install -q -e '.[dev]'
-	@# the planner's fused CPU kernels, compiled for this CPU once (~20 s); without a compiler
+	@# the planner's fused CPU kernels, compiled for this CPU once (~15 s); without a compiler
 	@# the planner warns and uses plain PyTorch ops
 	-$(PY) -m lerobot_modem.policy.kernels
 	@touch $(STAMP)

@@ -8,10 +8,10 @@ set, with and without the float32 re-score of the elite boundary (`planner_resco
 are with it, the default, and `planner_ms_paper_bf16_no_rescore` without); times use the fused
 CPU kernels when they are built (`planner_ms_paper_bf16_pytorch_ops`: plain PyTorch ops instead);
 LeRobot's TD-MPC at its default planning config in float32 (its default) and under bf16
-autocast; and the ratios, at
-TD-MPC's default and dtype for dtype. Times are the best over `--repeats` rounds in each of which
-every configuration, ours and TD-MPC, is timed in turn (the least disturbed run on a shared
-machine, and no side of a ratio gets a quieter phase of it). Ends with key=value lines.
+autocast; and the ratios, at TD-MPC's default and dtype for dtype. Times are the best over
+`--repeats` rounds in each of which every configuration, ours and TD-MPC, is timed in turn (the
+least disturbed run on a shared machine, and no side of a ratio gets a quieter phase of it).
+Ends with key=value lines.
 
     python scripts/bench_planner.py            # full run (~1-2 min on 2 cores)
     python scripts/bench_planner.py --smoke    # tiny sizes: checks the script, not the numbers

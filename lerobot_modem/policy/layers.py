@@ -36,7 +36,8 @@ _FAST_ELU_MIN_NUMEL = 1 << 15
 
 
 def elu(x: Tensor) -> Tensor:
-    """ELU; without autograd, in place and, for float32 on CPU, as max(x, exp(min(x, 0)) - 1).
+    """ELU; without autograd, in place: by the fused CPU kernel (`kernels.bias_elu_`) when it
+    applies, else, for float32 on CPU, as max(x, exp(min(x, 0)) - 1).
 
     PyTorch's CPU ELU goes through expm1, which is several times slower than its vectorised
     exp, and the planner is bound by its activations, not its matmuls. exp - 1 differs from

@@ -24,50 +24,9 @@
 
 namespace {
 
-// expm1(x) for x <= 0 to a few ulp, branch-free so that the loops vectorise: x = n ln2 + r with
-// |r| <= ln2/2, expm1(r) by Cephes' expf polynomial (without its "+ 1", so no cancellation near
-// 0), then expm1(x) = 2^n expm1(r) + (2^n - 1). NaN stays NaN (every comparison is false).
-inline float expm1_neg_f(float x) {
-  const float xc = x < -87.3365447505531f ? -87.3365447505531f : x;  // expm1 = -1 there anyway
-  const float n = std::floor(xc * 1.44269504088896341f + 0.5f);
-  const float r = xc - n * 0.693359375f + n * 2.12194440e-4f;
-  float p = 1.9875691500e-4f;
-  p = p * r + 1.3981999507e-3f;
-  p = p * r + 8.3334519073e-3f;
-  p = p * r + 4.1665795894e-2f;
-  p = p * r + 1.6666665459e-1f;
-  p = p * r + 5.0000001201e-1f;
-  p = p * r * r + r;
-  const float scale = __builtin_bit_cast(float, (static_cast<int32_t>(n) + 127) << 23);
-  return scale * p + (scale - 1.0f);
-}
-
-// ELU(alpha=1)
-inline float elu_f(float x) { return x > 0.0f ? x : expm1_neg_f(x); }
-
-// tanh(x) = -expm1(-2|x|) / (2 + expm1(-2|x|)), signed: exact-ish near 0, +-1 for large |x|.
-inline float tanh_f(float x) {
-  const float e = expm1_neg_f(-2.0f * std::fabs(x));
-  return std::copysign(-e / (2.0f + e), x);
-}
-
 // Storage: float (float32) or uint16_t (bfloat16 bits), arithmetic always in float.
 inline float to_float(float v) { return v; }
 inline float to_float(uint16_t v) { return __builtin_bit_cast(float, static_cast<uint32_t>(v) << 16); }
-
-template <typename T>
-inline T from_float(float v);
-template <>
-inline float from_float<float>(float v) {
-  return v;
-}
-// Round to nearest even, as c10::BFloat16's constructor; NaN stays a (quiet) NaN.
-template <>
-inline uint16_t from_float<uint16_t>(float v) {
-  const uint32_t bits = __builtin_bit_cast(uint32_t, v);
-  const uint32_t rounded = (bits + 0x7fffu + ((bits >> 16) & 1u)) >> 16;
-  return static_cast<uint16_t>(v != v ? 0x7fc0u : rounded);
-}
 
 // Raw storage pointer of a float32 or bfloat16 tensor.
 template <typename T>
@@ -115,7 +74,8 @@ inline void vstore(uint16_t* p, __m512 v, __mmask16 m) {
   _mm256_mask_storeu_epi16(p, m, b);
 }
 
-// expm1_neg_f, 16 lanes. max(c, x) keeps a NaN x (vmaxps returns its second operand then).
+// expm1(x) for x <= 0, 16 lanes, by the method of the portable branch's expm1_neg_f (below).
+// max(c, x) keeps a NaN x (vmaxps returns its second operand then).
 inline __m512 expm1_neg_v(__m512 x) {
   x = _mm512_max_ps(_mm512_set1_ps(-87.3365447505531f), x);
   const __m512 n =
@@ -220,6 +180,48 @@ inline float first_layer_row(const float* z, const float* bias, const float* a, 
 }
 
 #else  // portable: loops the compiler vectorises
+
+// expm1(x) for x <= 0 to a few ulp, branch-free so that the loops vectorise: x = n ln2 + r with
+// |r| <= ln2/2, expm1(r) by Cephes' expf polynomial (without its "+ 1", so no cancellation near
+// 0), then expm1(x) = 2^n expm1(r) + (2^n - 1). NaN stays NaN (every comparison is false).
+inline float expm1_neg_f(float x) {
+  const float xc = x < -87.3365447505531f ? -87.3365447505531f : x;  // expm1 = -1 there anyway
+  const float n = std::floor(xc * 1.44269504088896341f + 0.5f);
+  const float r = xc - n * 0.693359375f + n * 2.12194440e-4f;
+  float p = 1.9875691500e-4f;
+  p = p * r + 1.3981999507e-3f;
+  p = p * r + 8.3334519073e-3f;
+  p = p * r + 4.1665795894e-2f;
+  p = p * r + 1.6666665459e-1f;
+  p = p * r + 5.0000001201e-1f;
+  p = p * r * r + r;
+  const float scale = __builtin_bit_cast(float, (static_cast<int32_t>(n) + 127) << 23);
+  return scale * p + (scale - 1.0f);
+}
+
+// ELU(alpha=1)
+inline float elu_f(float x) { return x > 0.0f ? x : expm1_neg_f(x); }
+
+// tanh(x) = -expm1(-2|x|) / (2 + expm1(-2|x|)), signed: exact-ish near 0, +-1 for large |x|.
+inline float tanh_f(float x) {
+  const float e = expm1_neg_f(-2.0f * std::fabs(x));
+  return std::copysign(-e / (2.0f + e), x);
+}
+
+template <typename T>
+inline T from_float(float v);
+template <>
+inline float from_float<float>(float v) {
+  return v;
+}
+// Round to nearest even, as c10::BFloat16's constructor; NaN stays a (quiet) NaN.
+template <>
+inline uint16_t from_float<uint16_t>(float v) {
+  const uint32_t bits = __builtin_bit_cast(uint32_t, v);
+  const uint32_t rounded = (bits + 0x7fffu + ((bits >> 16) & 1u)) >> 16;
+  return static_cast<uint16_t>(v != v ? 0x7fc0u : rounded);
+}
+
 
 inline float first_layer_row(const float* z, const float* bias, const float* a, const float* w, int64_t adim,
                              int64_t h, float* x) {
