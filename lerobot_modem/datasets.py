@@ -29,7 +29,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-from lerobot.utils.constants import ACTION, DONE, OBS_IMAGES, OBS_STATE, REWARD, SUCCESS
+from lerobot.utils.constants import ACTION, DONE, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE, REWARD, SUCCESS
 
 from lerobot_modem.control.depth import uint8_to_depth
 
@@ -49,16 +49,23 @@ CARDS_DIR = Path(__file__).resolve().parents[1] / "datasets_cards"
 
 
 def dataset_features(
-    image_shapes: dict[str, tuple[int, int, int]], state_dim: int, action_dim: int, safety_kinds: bool = False
+    image_shapes: dict[str, tuple[int, int, int]],
+    state_dim: int,
+    action_dim: int,
+    safety_kinds: bool = False,
+    env_state_dim: int = 0,
 ) -> dict:
     """LeRobotDataset features of a MoDem task episode (images stored as PNG in parquet: small
-    CPU datasets need no video decoder). `safety_kinds` adds one flag per safety monitor."""
+    CPU datasets need no video decoder). `safety_kinds` adds one flag per safety monitor;
+    `env_state_dim` > 0 adds `observation.environment_state` (the sims' privileged object state)."""
     features = {}
     for key, shape in image_shapes.items():
         features[key] = {"dtype": "image", "shape": tuple(shape), "names": ["height", "width", "channels"]}
         if is_depth_shape(shape):
             features[key]["info"] = {"is_depth_map": True, "depth_unit": "m"}
     features[OBS_STATE] = {"dtype": "float32", "shape": (state_dim,), "names": None}
+    if env_state_dim:
+        features[OBS_ENV_STATE] = {"dtype": "float32", "shape": (env_state_dim,), "names": None}
     features[ACTION] = {"dtype": "float32", "shape": (action_dim,), "names": None}
     features[REWARD] = {"dtype": "float32", "shape": (1,), "names": None}
     features[DONE] = {"dtype": "bool", "shape": (1,), "names": None}
@@ -81,9 +88,10 @@ def step_frame(
     branch: str,
     task: str,
     safety_kinds: bool = False,
+    env_state: np.ndarray | None = None,
 ) -> dict:
     """One dataset row (LeRobot's convention: o_t, a_t, r_t after a_t); 1-channel uint8 depth
-    images become depth maps in metres."""
+    images become depth maps in metres. `env_state`: the observation's `environment_state`."""
     frame = {
         **{k: uint8_to_depth(v) if is_depth_shape(v.shape) else v for k, v in images.items()},
         OBS_STATE: np.asarray(state, dtype=np.float32),
@@ -95,6 +103,8 @@ def step_frame(
         BRANCH: np.array([BRANCH_CODES[branch]], dtype=np.int64),
         "task": task,
     }  # fmt: skip
+    if env_state is not None:
+        frame[OBS_ENV_STATE] = np.asarray(env_state, dtype=np.float32)
     if safety_kinds:
         for key in SAFETY_KINDS:
             frame[key] = np.array([bool(info[key])])
@@ -161,7 +171,10 @@ def record(
     root = Path(root)
     obs, _ = env.reset(seed=seed)
     shapes = {k: v.shape for k, v in observation_images(obs, image_keys).items()}
-    features = dataset_features(shapes, obs["agent_pos"].shape[0], env.action_space.shape[0], safety_kinds)
+    env_state_dim = obs["environment_state"].shape[0] if "environment_state" in obs else 0
+    features = dataset_features(
+        shapes, obs["agent_pos"].shape[0], env.action_space.shape[0], safety_kinds, env_state_dim
+    )
     previous = read_recording_summary(root) if resume else RecordingSummary(next_seed=seed)
     if resume:
         meta = LeRobotDatasetMetadata(repo_id, root=root)  # checked before the writer opens
@@ -201,7 +214,7 @@ def record(
             frames.append(
                 step_frame(
                     observation_images(obs, image_keys), obs["agent_pos"], action, reward, done, info, "expert",
-                    task_description, safety_kinds,
+                    task_description, safety_kinds, obs.get("environment_state"),
                 )
             )  # fmt: skip
             obs = next_obs

@@ -41,10 +41,9 @@ import torch  # noqa: E402
 
 from lerobot_modem.online.engine import replay_batch  # noqa: E402
 from lerobot_modem.online.replay import Episode, EpisodeReplay  # noqa: E402
-from lerobot_modem.policy import ModemV2Config, make_modem_v2_pre_post_processors  # noqa: E402
-from lerobot_modem.policy.modeling_modem_v2 import BC_LATENTS, PER_WEIGHTS  # noqa: E402
+from lerobot_modem.policy import make_modem_v2_pre_post_processors  # noqa: E402
 from lerobot_modem.policy.presets import visual_features  # noqa: E402
-from lerobot_modem.utils.bench import SMOKE_SIZES, print_keys, update_step, world_model_policy  # noqa: E402
+from lerobot_modem.utils.bench import print_keys, update_step, world_model_policy  # noqa: E402
 
 CAMERAS, STATE, ACTION_DIM, EPISODE_LEN = ("left", "right"), 23, 6, 100
 
@@ -149,11 +148,7 @@ def main() -> None:
         flush=True,
     )
     baseline = rss_gb()[0]  # the interpreter, torch and lerobot, before the replay exists
-    # The replay caches the frozen BC encoder's latents of the policy built below.
-    latent_dim = SMOKE_SIZES["latent_dim"] if args.smoke else ModemV2Config.latent_dim
-    replay = EpisodeReplay(
-        shapes, STATE, ACTION_DIM, steps, horizon, frames, directory=directory, latent_dim=latent_dim
-    )
+    replay = EpisodeReplay(shapes, STATE, ACTION_DIM, steps, horizon, frames, directory=directory)
     rng = np.random.default_rng(0)
     try:
         t0 = time.perf_counter()
@@ -185,29 +180,25 @@ def main() -> None:
         pre, _ = make_modem_v2_pre_post_processors(policy.config, dataset_stats=stats)
         image_keys = policy.config.used_image_keys
 
-        def feed() -> tuple[dict[str, torch.Tensor], np.ndarray]:
+        def feed() -> tuple[dict[str, torch.Tensor], np.ndarray, np.ndarray]:
             """A sampled batch as the engine hands it to the update."""
             arrays, starts, weights = replay.sample(batch, rng)
-            data = pre(replay_batch(arrays, image_keys))
-            data[PER_WEIGHTS] = torch.from_numpy(weights)
-            data[BC_LATENTS] = torch.from_numpy(arrays["bc_latent"])
-            return data, starts
+            return pre(replay_batch(arrays, image_keys)), starts, weights
 
         feed_s = []
         for _ in range(1 + min(batches, 5)):  # 1 untimed warmup
             start = time.perf_counter()
-            data, starts = feed()
+            data, starts, weights = feed()
             feed_s.append(time.perf_counter() - start)
             del data
         feed_ms = min(feed_s[1:]) * 1e3
 
-        data, starts = feed()
-        step = update_step(policy, data, warmup=False)
+        data, starts, weights = feed()
+        step = update_step(policy, data, weights, warmup=False)
         update_s = []
         for i in range(1 + updates):  # 1 untimed warmup
             start = time.perf_counter()
-            step()
-            replay.update_priorities(starts, policy.last_priorities.detach().numpy())
+            replay.update_priorities(starts, step().priorities)
             if i:
                 update_s.append(time.perf_counter() - start)
         update_ms = min(update_s) * 1e3

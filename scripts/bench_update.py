@@ -24,7 +24,6 @@ from lerobot.configs.types import FeatureType, PolicyFeature  # noqa: E402
 from lerobot.policies.tdmpc.configuration_tdmpc import TDMPCConfig  # noqa: E402
 from lerobot.policies.tdmpc.modeling_tdmpc import TDMPCPolicy  # noqa: E402
 
-from lerobot_modem.policy.modeling_modem_v2 import BC_LATENTS  # noqa: E402
 from lerobot_modem.policy.presets import visual_features  # noqa: E402
 from lerobot_modem.utils.bench import (  # noqa: E402
     interleaved_best_ms,
@@ -44,7 +43,6 @@ def ours(method: str, size: int, batch: int, smoke: bool):
     data = {k: torch.rand(batch, t_obs, *f.shape) for k, f in inputs.items()}
     data["action"] = torch.rand(batch, HORIZON, ACTION_DIM) * 2 - 1
     data["next.reward"] = (torch.rand(batch, HORIZON) > 0.5).float()
-    data[BC_LATENTS] = torch.randn(batch, HORIZON + 1, cfg.latent_dim)
     return policy, data
 
 

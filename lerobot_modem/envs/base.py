@@ -247,6 +247,7 @@ class ModemFrankaEnv(gym.Env):
         info = {
             "is_success": self._is_solved(),
             "ik_position_error": 0.0,
+            "joint_torque_norm": 0.0,
             **safety_info(StepSafety.none(), self.monitor.episode),
         }
         return self._observation(), info
@@ -264,6 +265,7 @@ class ModemFrankaEnv(gym.Env):
         info = {
             "is_success": solved,
             "ik_position_error": self.ik.last_error[0],
+            "joint_torque_norm": self._last_torque_norm,
             **safety_info(safety, self.monitor.episode),
         }
         return self._observation(), reward, terminated, False, info

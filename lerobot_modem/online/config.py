@@ -184,6 +184,13 @@ class OnlineConfig:
             raise ValueError(f"dataset.push_every: expected > 0 episodes, got {self.dataset.push_every}")
         if self.demos.num_episodes <= 0:
             raise ValueError(f"demos.num_episodes: expected > 0, got {self.demos.num_episodes}")
+        env_penalty = getattr(self.env, "torque_penalty", 0.0) or 0.0
+        if env_penalty > 0 and (self.policy.torque_penalty or 0.0) > 0:
+            raise ValueError(
+                f"torque_penalty: set in both --env.torque_penalty={env_penalty} and "
+                f"--policy.torque_penalty={self.policy.torque_penalty}, which would subtract it twice; "
+                "keep --policy.torque_penalty (the modem_v1_torque_penalty preset sets it)"
+            )
 
     def _validate_robot(self) -> None:
         if not isinstance(getattr(self.robot, "task", None), str):

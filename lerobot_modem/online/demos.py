@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from lerobot.utils.constants import ACTION, OBS_STATE, REWARD
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE, REWARD
 
 from lerobot_modem.control.depth import depth_to_uint8
 from lerobot_modem.datasets import (
@@ -64,12 +64,16 @@ def load_demo_episodes(
         images = {
             k: np.stack([_hwc_uint8(item[k], k in ds.meta.depth_keys) for item in items]) for k in image_keys
         }
+        env_state = None
+        if OBS_ENV_STATE in ds.meta.features:
+            env_state = np.stack([item[OBS_ENV_STATE].numpy() for item in items]).astype(np.float32)
         episodes.append(
             Episode(
                 images=images,
                 state=np.stack([item[OBS_STATE].numpy() for item in items]).astype(np.float32),
                 action=np.stack([item[ACTION].numpy() for item in items]).astype(np.float32),
                 reward=np.array([float(item[REWARD]) for item in items], dtype=np.float32),
+                env_state=env_state,
             )
         )
     return episodes, ds.meta.stats

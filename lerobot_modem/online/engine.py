@@ -1,13 +1,15 @@
 """The online MoDem-V2 loop: BC -> seeding -> initial model fit -> online interaction.
 
-Everything is visible top to bottom in `train()`; the helpers below only convert data. Phases
-(paper, ALGORITHM.md):
+`train(cfg)` builds the run (`build_run`), trains BC (phase 1) and then loops over episodes:
+collect one (`collect_episode`), store it, train on it (`train_after_episode`), log, evaluate and
+checkpoint. Phases (paper):
 1. BC pretraining of the BC encoder + actor on the demos (skipped with --policy.path=<BC ckpt>).
 2. Seeding: `seed_steps` env steps with the noisy BC policy.
 3. Initial fit: `initial_fit_updates` model updates on frozen BC features.
 4. Online: the planner acts (alpha from the agency schedule); after every episode, one update per
    env step of that episode (UTD 1) -- never inside the control loop, as on a real robot.
 Batches mix demos and online data (demo fraction 0.75 -> 0.25), each buffer with its own PER.
+The optimisers and the phases' objectives live in the `Learner` (online/learner.py).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from lerobot.envs.utils import preprocess_observation
-from lerobot.utils.constants import ACTION, OBS_STATE, REWARD, SUCCESS
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE, REWARD, SUCCESS
 from tqdm import tqdm
 
 from lerobot_modem.online.config import OnlineConfig
@@ -39,13 +41,21 @@ from lerobot_modem.online.demos import (
     record,
     step_frame,
 )
+from lerobot_modem.online.learner import Learner
 from lerobot_modem.online.replay import Episode, EpisodeReplay
-from lerobot_modem.online.sources import open_source
+from lerobot_modem.online.sources import EpisodeSource, open_source
 from lerobot_modem.policy import ModemV2Config, ModemV2Policy, make_modem_v2_pre_post_processors
-from lerobot_modem.policy.modeling_modem_v2 import BC_LATENTS, PER_WEIGHTS
 from lerobot_modem.policy.schedules import demo_fraction
 
 log = logging.getLogger(__name__)
+
+# Steps an episode must stay solved, counted from its first solved step to its end, for the
+# official code's success (its eval counts sum_t sticky_success >= 5); logged beside ours.
+OFFICIAL_SUCCESS_STEPS = 5
+# Episode seeds: far apart, so a run's training episodes never repeat another run's (seed + 1).
+EPISODE_SEED_STRIDE = 7919
+# Seeds of the scripted demos a run records itself: their own block, away from episode seeds.
+DEMO_SEED_STRIDE = 1000
 
 
 @dataclass
@@ -72,6 +82,8 @@ def replay_batch(arrays: dict[str, np.ndarray], image_keys: list[str]) -> dict[s
         k: torch.from_numpy(arrays[f"image:{k}"]).permute(0, 1, 4, 2, 3).float().div_(255) for k in image_keys
     }
     batch[OBS_STATE] = torch.from_numpy(arrays["state"])
+    if "env_state" in arrays:
+        batch[OBS_ENV_STATE] = torch.from_numpy(arrays["env_state"])
     batch[ACTION] = torch.from_numpy(arrays["action"])
     batch[REWARD] = torch.from_numpy(arrays["reward"])
     return batch
@@ -96,23 +108,6 @@ def sample_mixed(
     return merged, parts, np.concatenate(weights), n_demo
 
 
-def fill_bc_latents(
-    policy: ModemV2Policy, pre, replay: EpisodeReplay, start: int, stop: int, chunk: int = 256
-) -> None:
-    """Cache the frozen BC encoder's latent of every observation row in [start, stop)."""
-    for first in range(start, stop, chunk):
-        rows = np.arange(first, min(first + chunk, stop))
-        stack = replay.frame_stack_rows(rows)
-        arrays = {f"image:{k}": np.asarray(v[stack]) for k, v in replay.images.items()}
-        arrays.update(
-            state=np.asarray(replay.state[stack]),
-            action=np.zeros((len(rows), 1, replay.action.shape[1]), np.float32),
-        )
-        arrays["reward"] = np.zeros((len(rows), 1), np.float32)
-        batch = pre(replay_batch(arrays, replay.image_keys))
-        replay.bc_latent[rows] = policy.bc_latents(batch).float().cpu().numpy()
-
-
 def policy_observation(obs: dict, preprocessor) -> dict[str, torch.Tensor]:
     batch = preprocess_observation({k: v for k, v in obs.items() if k != "depth"})
     return preprocessor(batch)
@@ -130,6 +125,29 @@ def act(policy: ModemV2Policy, obs: dict, preprocessor, postprocessor, explore: 
         action = policy.select_action(policy_observation(obs, preprocessor), explore=explore)
         action = postprocessor(action)
     return action[0].cpu().numpy().astype(np.float32)
+
+
+def official_success(solved: list[bool], min_steps: int = OFFICIAL_SUCCESS_STEPS) -> bool:
+    """The official code's episode success: the task was first solved at least `min_steps`
+    steps before the end (its eval sums a sticky success flag over the steps, >= 5)."""
+    first = next((t for t, s in enumerate(solved) if s), None)
+    return first is not None and len(solved) - first >= min_steps
+
+
+def training_rewards(
+    rewards: np.ndarray, torque_norms: np.ndarray | None, torque_penalty: float
+) -> np.ndarray:
+    """The rewards the update sees: the task's sparse reward minus c * ||tau|| per step (the
+    torque-penalty baseline of the paper's appendix; c = --policy.torque_penalty, 0 = off)."""
+    rewards = np.asarray(rewards, dtype=np.float32)
+    if torque_penalty == 0.0:
+        return rewards
+    if torque_norms is None:
+        raise ValueError(
+            "policy.torque_penalty: the episode source reports no joint torques "
+            "(info['joint_torque_norm']); the torque-penalty baseline runs on the simulated tasks"
+        )
+    return (rewards - torque_penalty * np.asarray(torque_norms, dtype=np.float32)).astype(np.float32)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -152,28 +170,34 @@ def apply_episode_rewards(rewards: np.ndarray, rows: dict[str, list], frames: li
 
 
 def evaluate(env: gym.Env, policy: ModemV2Policy, pre, post, episodes: int, seed: int) -> dict:
-    """Deterministic-mode evaluation. Success criterion (one, documented): the task is solved at
-    the episode's last step. Safety: violations per episode from the env's monitor."""
+    """Deterministic-mode evaluation. Success criterion (ours, documented): the task is solved at
+    the episode's last step; the official code's (solved for the last >= 5 steps, first solved
+    that early) is logged beside it as `success_rate_official`, so numbers compare with the
+    paper's. Safety: violations per episode from the env's monitor."""
     was_training = policy.training
     policy.eval()
-    successes, violations, returns = [], [], []
+    successes, official, violations, returns = [], [], [], []
     for i in range(episodes):
         obs, info = env.reset(seed=seed + i)
         policy.reset()
-        done, ret = False, 0.0
+        done, ret, solved = False, 0.0, []
         while not done:
             obs, reward, terminated, truncated, info = env.step(act(policy, obs, pre, post, explore=False))
             ret += reward
+            solved.append(bool(info["is_success"]))
             done = terminated or truncated
         if "episode_rewards" in info:  # a post-episode check decided the rewards (and success)
             ret = float(np.sum(info["episode_rewards"]))
+            solved = [bool(r > 0) for r in info["episode_rewards"]]
         successes.append(bool(info["is_success"]))
+        official.append(official_success(solved))
         violations.append(int(info["safety_episode_violations"]))
         returns.append(ret)
     policy.train(was_training)
     settings = policy.plan_settings(explore=False)
     return {
         "success_rate": float(np.mean(successes)),
+        "success_rate_official": float(np.mean(official)),
         "violations_total": int(np.sum(violations)),
         "violations_per_episode": violations,
         "return_mean": float(np.mean(returns)),
@@ -189,9 +213,10 @@ def evaluate(env: gym.Env, policy: ModemV2Policy, pre, post, episodes: int, seed
 
 
 TRAIN_COLUMNS = (
-    "env_step", "episode", "phase", "return", "success", "violations", "alpha", "horizon", "demo_fraction",
-    "updates", "episode_seconds", "deadline_misses", "loss", "grad_norm", "demo_batch_fraction", "bc_loss", "consistency_loss",
-    "reward_loss", "value_loss", "model_loss", "pi_loss",
+    "env_step", "episode", "phase", "return", "success", "success_official", "violations", "alpha", "horizon",
+    "demo_fraction", "model_branch_fraction", "updates", "episode_seconds", "deadline_misses", "loss", "grad_norm",
+    "pi_grad_norm", "demo_batch_fraction", "bc_loss", "consistency_loss", "reward_loss", "value_loss", "model_loss",
+    "pi_loss",
 )  # fmt: skip
 
 
@@ -246,7 +271,7 @@ def save_checkpoint(
     policy,
     pre,
     post,
-    optimizer,
+    learner: Learner,
     state: RunState,
     demos: EpisodeReplay,
     online: EpisodeReplay,
@@ -264,7 +289,7 @@ def save_checkpoint(
     pre.save_pretrained(model_dir)
     post.save_pretrained(model_dir)
     state_dir.mkdir(parents=True)
-    torch.save(optimizer.state_dict(), state_dir / "optimizer.pt")
+    torch.save(learner.state_dict(), state_dir / "optimizer.pt")
     (state_dir / "run_state.json").write_text(json.dumps(state.__dict__, indent=1))
     torch.save(
         {"torch": torch.get_rng_state(), "replay": rng.bit_generator.state, "python": random.getstate()},
@@ -293,6 +318,55 @@ def run_config_json(cfg: OnlineConfig) -> dict:
 # ---------------------------------------------------------------------------------------------
 
 
+@dataclass
+class Run:
+    """What a run holds while it trains (built once by `build_run`)."""
+
+    cfg: OnlineConfig
+    source: EpisodeSource
+    policy: ModemV2Policy
+    pre: object
+    post: object
+    learner: Learner
+    demos: EpisodeReplay
+    online: EpisodeReplay
+    writer: EpisodeDatasetWriter
+    sync: HubSync | None
+    state: RunState
+    rng: np.random.Generator
+    image_keys: list[str]
+
+    @property
+    def train_log(self) -> Path:
+        return self.cfg.output_dir / "train_log.csv"
+
+    @property
+    def eval_log(self) -> Path:
+        return self.cfg.output_dir / "eval_log.json"
+
+    @property
+    def last_checkpoint(self) -> Path:
+        return self.cfg.output_dir / "checkpoints" / "last"
+
+
+@dataclass
+class CollectedEpisode:
+    """One training episode as it happened: replay rows, dataset rows and what gets logged."""
+
+    episode: Episode
+    """Replay rows; `reward` is what the update sees (with the torque penalty, if any)."""
+    frames: list[dict]
+    """Dataset rows (LeRobot's add_frame format), with the same rewards as the replay."""
+    task_return: float
+    """Sum of the task's sparse reward (no penalty term)."""
+    success: bool
+    success_official: bool
+    violations: int
+    deadline_misses: int
+    model_branch_fraction: float
+    seconds: float
+
+
 def train(cfg: OnlineConfig) -> dict:
     cfg.validate()
     out = cfg.output_dir
@@ -310,13 +384,9 @@ def train(cfg: OnlineConfig) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     config_file = out / "run_config.json"
     if cfg.resume:
-        saved = json.loads(config_file.read_text())
-        if saved != run_config_json(cfg):
-            diff = sorted(
-                k
-                for k in set(saved) | set(run_config_json(cfg))
-                if saved.get(k) != run_config_json(cfg).get(k)
-            )
+        saved, current = json.loads(config_file.read_text()), run_config_json(cfg)
+        if saved != current:
+            diff = sorted(k for k in set(saved) | set(current) if saved.get(k) != current.get(k))
             raise ValueError(
                 f"resume: {out} was run with another config (differs in {diff}); use a new output_dir"
             )
@@ -329,7 +399,7 @@ def train(cfg: OnlineConfig) -> dict:
 
     source = open_source(cfg)  # a robot is created here but connected only after every check below
     try:
-        return _run(cfg, source, rng)
+        return run_training(build_run(cfg, source, rng))
     except BaseException as error:
         if source.is_robot and source.robot.is_connected:
             log.error(
@@ -343,9 +413,52 @@ def train(cfg: OnlineConfig) -> dict:
         source.close()  # a robot always stops (disconnect stops its motion), also on an error
 
 
-def _run(cfg: OnlineConfig, source, rng: np.random.Generator) -> dict:
+def run_training(run: Run) -> dict:
+    """Phase 1 (or the resume), then one iteration per episode until `total_steps`."""
+    cfg, policy = run.cfg, run.policy
+    if cfg.resume:
+        resume(run)
+    else:
+        train_bc(run)
+    state = run.state
+    run.source.start()  # the robot connects only now, after every check and the (long) BC phase
+    if not cfg.resume:
+        record_eval(run)
+    progress = tqdm(total=cfg.total_steps, initial=state.env_step, desc="env steps")
+    next_save = (state.env_step // cfg.save_freq + 1) * cfg.save_freq
+    next_eval = (state.env_step // cfg.eval.freq + 1) * cfg.eval.freq
+    while state.env_step < cfg.total_steps:
+        policy.set_env_step(state.env_step)  # alpha/horizon fixed within an episode (official)
+        collected = collect_episode(run)
+        store_episode(run, collected)
+        progress.update(len(collected.episode))
+        infos = train_after_episode(run, len(collected.episode))
+        log_episode(run, collected, infos)
+        finished = state.env_step >= cfg.total_steps
+        policy.set_env_step(state.env_step)
+        if state.env_step >= next_eval or finished:
+            record_eval(run)
+            next_eval += cfg.eval.freq
+        if state.env_step >= next_save or finished:
+            save_checkpoint(
+                cfg, policy, run.pre, run.post, run.learner, state, run.demos, run.online, run.rng
+            )
+            next_save += cfg.save_freq
+    progress.close()
+    if run.sync is not None:
+        if not run.sync.flush(state.dataset_episodes, timeout=120):
+            log.warning(
+                "the final hub push did not finish; the dataset is complete on disk at %s", run.writer.root
+            )
+        run.sync.close()
+    plot = plot_run(state, run.train_log, cfg.output_dir / "plots" / "success_and_safety.png")
+    return {"state": state, "plot": plot, "policy": policy, "dataset": run.writer.root, "hub_sync": run.sync}
+
+
+def build_run(cfg: OnlineConfig, source: EpisodeSource, rng: np.random.Generator) -> Run:
+    """Check the policy, demos and features against the source; build policy, processors,
+    learner, replays and the online dataset writer. Nothing moves a robot here."""
     out = cfg.output_dir
-    last = out / "checkpoints" / "last"
     env_features = source.features
     pcfg: ModemV2Config = cfg.policy
     pcfg.device = "cpu" if pcfg.device is None else pcfg.device
@@ -360,292 +473,315 @@ def _run(cfg: OnlineConfig, source, rng: np.random.Generator) -> dict:
         )
     pcfg.validate_features()
     image_keys = pcfg.used_image_keys
-    missing_cams = [k for k in image_keys if k not in env_features]
-    if missing_cams:
-        raise ValueError(f"{source.name}: no camera for {missing_cams}; it provides {sorted(env_features)}")
+    missing = [k for k in [*image_keys, *pcfg.state_keys] if k not in env_features]
+    if missing:
+        raise ValueError(f"{source.name}: no observation {missing}; it provides {sorted(env_features)}")
 
-    # --- demos ------------------------------------------------------------------------------
+    demo_episodes, stats = _demos(cfg, source, image_keys)
+    if cfg.resume:
+        policy = ModemV2Policy.from_pretrained(out / "checkpoints" / "last" / "pretrained_model")
+    elif pcfg.pretrained_path is not None:
+        policy = ModemV2Policy.from_pretrained(pcfg.pretrained_path, config=pcfg)
+    else:
+        policy = ModemV2Policy(pcfg, dataset_stats=stats)
+    pre, post = make_modem_v2_pre_post_processors(policy.config, dataset_stats=stats)
+
+    first = demo_episodes[0]
+    shapes = {k: first.images[k].shape[1:] for k in image_keys}
+    state_dim, action_dim = first.state.shape[1], first.action.shape[1]
+    env_state_dim = 0 if first.env_state is None else first.env_state.shape[1]
+    replay_args = dict(
+        horizon=pcfg.horizon,
+        frame_stack=pcfg.frame_stack,
+        alpha=cfg.replay.per_alpha,
+        beta=cfg.replay.per_beta,
+        env_state_dim=env_state_dim,
+    )
+    demos = EpisodeReplay(shapes, state_dim, action_dim, sum(map(len, demo_episodes)), **replay_args)
+    for episode in demo_episodes:
+        demos.add_episode(episode)
+    online = EpisodeReplay(
+        shapes,
+        state_dim,
+        action_dim,
+        cfg.replay.capacity or cfg.total_steps,
+        directory=out / "replay" if cfg.replay.on_disk else None,
+        **replay_args,
+    )
+    dataset_repo = cfg.dataset.repo_id or f"local/{source.name}_online"
+    writer = EpisodeDatasetWriter(
+        Path(cfg.dataset.root) if cfg.dataset.root else out / "online_dataset",
+        dataset_repo,
+        dataset_features(shapes, state_dim, action_dim, env_state_dim=env_state_dim),
+        source.fps,
+        robot_type=source.robot_type,
+    )
+    sync = None
+    if cfg.dataset.push_to_hub:
+        push = lerobot_push(dataset_repo, cfg.dataset.private)
+        sync = HubSync(writer, cfg.dataset.push_every, push, out / ".hub_staging")
+    needs_bc = not cfg.resume and pcfg.pretrained_path is None
+    learner = Learner(policy, phase="bc" if needs_bc else "initial_fit")
+    return Run(
+        cfg, source, policy, pre, post, learner, demos, online, writer, sync, RunState(), rng, image_keys
+    )
+
+
+def _demos(cfg: OnlineConfig, source: EpisodeSource, image_keys: list[str]) -> tuple[list[Episode], dict]:
+    """The run's demos: the given dataset, or (sim, no --demos.repo_id) scripted-expert ones
+    recorded once into the output folder."""
     if cfg.demos.repo_id is None:
         from lerobot_modem.envs.experts import make_expert
 
-        demo_root = out / "demos"
+        demo_root = cfg.output_dir / "demos"
         cfg.demos.repo_id, cfg.demos.root = f"local/{source.name}_demos", str(demo_root)
         if not (demo_root / "meta" / "info.json").exists():  # (robot runs are refused without demos)
             shutil.rmtree(demo_root, ignore_errors=True)
             env = source.env
             record(
                 env, make_expert(source.task), demo_root, cfg.demos.repo_id, image_keys, cfg.demos.num_episodes,
-                seed=cfg.seed * 1000, fps=source.fps, task_description=env.unwrapped.task_description,
+                seed=cfg.seed * DEMO_SEED_STRIDE, fps=source.fps, task_description=env.unwrapped.task_description,
             )  # fmt: skip
-    demo_episodes, stats = load_demo_episodes(
+    episodes, stats = load_demo_episodes(
         cfg.demos.repo_id, cfg.demos.root, image_keys, cfg.demos.num_episodes
     )
-    for key, dim in (
-        (OBS_STATE, demo_episodes[0].state.shape[1]),
-        (ACTION, demo_episodes[0].action.shape[1]),
-    ):
-        if key in env_features and dim != env_features[key].shape[0]:
+    features = source.features
+    first = episodes[0]
+    dims = {OBS_STATE: first.state.shape[1], ACTION: first.action.shape[1]}
+    if first.env_state is not None:
+        dims[OBS_ENV_STATE] = first.env_state.shape[1]
+    for key, dim in dims.items():
+        if key in features and dim != features[key].shape[0]:
             raise ValueError(
                 f"demos {cfg.demos.repo_id}: {key} has {dim} values but {source.name} has "
-                f"{env_features[key].shape[0]}; the demos were recorded for another task or robot"
+                f"{features[key].shape[0]}; the demos were recorded for another task or robot"
             )
+    if OBS_ENV_STATE in cfg.policy.state_keys and first.env_state is None:
+        raise ValueError(
+            f"demos {cfg.demos.repo_id}: no '{OBS_ENV_STATE}', which the policy reads ({source.name} "
+            "gives it); record the demos with the same --env.obs_type"
+        )
+    return episodes, stats
 
-    # --- policy, processors, replay ------------------------------------------------------------
-    horizon, frames = pcfg.horizon, pcfg.frame_stack
-    if cfg.resume:
-        policy = ModemV2Policy.from_pretrained(last / "pretrained_model")
-    elif pcfg.pretrained_path is not None:
-        policy = ModemV2Policy.from_pretrained(pcfg.pretrained_path, config=pcfg)
-    else:
-        policy = ModemV2Policy(pcfg, dataset_stats=stats)
-    pre, post = make_modem_v2_pre_post_processors(policy.config, dataset_stats=stats)
-    shapes = {k: demo_episodes[0].images[k].shape[1:] for k in image_keys}
-    state_dim, action_dim = demo_episodes[0].state.shape[1], demo_episodes[0].action.shape[1]
-    replay_args = dict(
-        horizon=horizon,
-        frame_stack=frames,
-        alpha=cfg.replay.per_alpha,
-        beta=cfg.replay.per_beta,
-        latent_dim=policy.config.latent_dim,
+
+def train_bc(run: Run) -> None:
+    """Phase 1 (unless the policy came from a BC checkpoint), then the learned encoder and actors
+    start as copies of the BC ones and the learner moves to the initial-fit phase."""
+    cfg = run.cfg
+    if run.learner.phase == "bc":
+        steps = (
+            cfg.bc_steps
+            if cfg.bc_steps is not None
+            else 2 * cfg.demos.num_episodes * run.source.episode_length
+        )
+        info: dict = {}
+        for _ in tqdm(range(steps), desc="BC", leave=False):
+            info = update(run, 1.0)
+        log.info("BC done: loss %.4f after %d steps", info.get("bc_loss", math.nan), steps)
+    run.policy.initialize_learned_from_bc()
+    run.learner.set_phase("initial_fit")
+    run.state.phase = "seeding"
+
+
+def resume(run: Run) -> None:
+    """Restore run state, replays, optimisers and RNGs from `checkpoints/last`; episodes that
+    reached the online dataset after that checkpoint are real interaction and go back into the
+    replay and the step count."""
+    cfg, last = run.cfg, run.last_checkpoint
+    training_state = last / "training_state"
+    run.state = state = RunState(**json.loads((training_state / "run_state.json").read_text()))
+    run.online.load_state_dict(dict(np.load(training_state / "replay_online.npz")))
+    run.demos.load_state_dict(dict(np.load(training_state / "replay_demos.npz")))
+    run.learner.load_state_dict(torch.load(training_state / "optimizer.pt", weights_only=False))
+    rng_state = torch.load(training_state / "rng.pt", weights_only=False)
+    torch.set_rng_state(rng_state["torch"])
+    run.rng.bit_generator.state = rng_state["replay"]
+    random.setstate(rng_state["python"])
+    writer = run.writer
+    on_disk = (
+        json.loads((writer.root / "meta" / "info.json").read_text())["total_episodes"] if writer.exists else 0
     )
-    demos = EpisodeReplay(shapes, state_dim, action_dim, sum(map(len, demo_episodes)), **replay_args)
-    for episode in demo_episodes:
-        demos.add_episode(episode)
-    capacity = cfg.replay.capacity or cfg.total_steps
-    online = EpisodeReplay(
-        shapes,
-        state_dim,
-        action_dim,
-        capacity,
-        directory=out / "replay" if cfg.replay.on_disk else None,
-        **replay_args,
+    if on_disk > state.dataset_episodes:
+        extra, _ = load_demo_episodes(
+            writer.repo_id,
+            writer.root,
+            run.image_keys,
+            on_disk - state.dataset_episodes,
+            first=state.dataset_episodes,
+        )
+        for episode in extra:
+            run.online.add_episode(episode)
+            state.env_step += len(episode)
+            state.episodes += 1
+        state.dataset_episodes = on_disk
+    log.info("resumed %s at env step %d (%d episodes)", cfg.output_dir, state.env_step, state.episodes)
+
+
+def collect_episode(run: Run) -> CollectedEpisode:
+    """One exploring episode on the training env (nothing is stored or trained here)."""
+    cfg, policy, keys = run.cfg, run.policy, run.image_keys
+    env = run.source.env
+    obs, info = env.reset(seed=cfg.seed + EPISODE_SEED_STRIDE * (run.state.episodes + 1))
+    policy.reset()
+    rows: dict[str, list] = {
+        "state": [],
+        "env_state": [],
+        "action": [],
+        "reward": [],
+        "torque": [],
+        **{k: [] for k in keys},
+    }
+    frames, solved, branches = [], [], []
+    task = env.unwrapped.task_description
+    done, t0 = False, time.perf_counter()
+    while not done:
+        action = act(policy, obs, run.pre, run.post, explore=True)
+        branches.append(last_branch(policy, explore=True))
+        next_obs, reward, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+        images = observation_images(obs, keys)
+        for key, frame in images.items():
+            rows[key].append(frame)
+        env_state = obs.get("environment_state")
+        frames.append(
+            step_frame(
+                images, obs["agent_pos"], action, reward, done, info, branches[-1], task, env_state=env_state
+            )
+        )
+        rows["state"].append(obs["agent_pos"])
+        rows["env_state"].append(env_state)
+        rows["action"].append(action)
+        rows["reward"].append(reward)
+        rows["torque"].append(info.get("joint_torque_norm"))
+        solved.append(bool(info["is_success"]))
+        obs = next_obs
+    task_return = float(np.sum(rows["reward"]))
+    if "episode_rewards" in info:  # a post-episode check decided the rewards (and success)
+        task_return = apply_episode_rewards(info["episode_rewards"], rows, frames)
+        solved = [r > 0 for r in rows["reward"]]
+    torques = None if any(t is None for t in rows["torque"]) else np.asarray(rows["torque"])
+    rewards = training_rewards(np.asarray(rows["reward"]), torques, run.policy.config.torque_penalty)
+    for frame, r in zip(frames, rewards, strict=True):
+        frame[REWARD] = np.array([r], dtype=np.float32)
+    episode = Episode(
+        images={k: np.stack(rows[k]) for k in keys},
+        state=np.stack(rows["state"]).astype(np.float32),
+        action=np.stack(rows["action"]),
+        reward=rewards,
+        env_state=None if rows["env_state"][0] is None else np.stack(rows["env_state"]).astype(np.float32),
     )
-
-    dataset_repo = cfg.dataset.repo_id or f"local/{source.name}_online"
-    writer = EpisodeDatasetWriter(
-        Path(cfg.dataset.root) if cfg.dataset.root else out / "online_dataset",
-        dataset_repo,
-        dataset_features(shapes, state_dim, action_dim),
-        source.fps,
-        robot_type=source.robot_type,
-    )
-    sync = None
-    if cfg.dataset.push_to_hub:
-        sync = HubSync(
-            writer,
-            cfg.dataset.push_every,
-            lerobot_push(dataset_repo, cfg.dataset.private),
-            out / ".hub_staging",
-        )
-
-    state = RunState()
-    episode_length = source.episode_length
-    bc_steps = cfg.bc_steps if cfg.bc_steps is not None else 2 * cfg.demos.num_episodes * episode_length
-    fit_updates = cfg.initial_fit_updates if cfg.initial_fit_updates is not None else pcfg.seed_steps
-    train_log, eval_log = out / "train_log.csv", out / "eval_log.json"
-
-    def make_optimizer(phase: str):
-        policy.set_phase(phase)
-        params = policy.get_optim_params() if phase == "bc" else [p for p in policy.model.parameters()]
-        return torch.optim.Adam(params, lr=policy.config.optimizer_lr)
-
-    def update(optimizer, fraction: float) -> dict:
-        if policy.objective == "bc":  # phase 1: every demo observation, no windows, no priorities
-            arrays, parts, n_demo = demos.sample_observations(cfg.batch_size, rng), [], cfg.batch_size
-            weights = np.ones(cfg.batch_size, np.float32)
-        else:
-            arrays, parts, weights, n_demo = sample_mixed(demos, online, cfg.batch_size, fraction, rng)
-        batch = pre(replay_batch(arrays, image_keys))
-        batch[PER_WEIGHTS] = torch.from_numpy(weights)
-        if policy.objective == "world_model":
-            batch[BC_LATENTS] = torch.from_numpy(arrays["bc_latent"])
-        policy.train()
-        loss, info = policy.forward(batch)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        grad_norm = torch.nn.utils.clip_grad_norm_(
-            [p for g in optimizer.param_groups for p in g["params"]], policy.config.grad_clip_norm
-        )
-        optimizer.step()
-        policy.update()
-        if policy.objective == "world_model":
-            priorities = policy.last_priorities.cpu().numpy()
-            for buffer, starts, rows in parts:
-                buffer.update_priorities(starts, priorities[rows])
-        state.updates += 1
-        return {
-            **info,
-            "loss": loss.item(),
-            "grad_norm": float(grad_norm),
-            "demo_batch_fraction": n_demo / cfg.batch_size,
-        }
-
-    def record_eval() -> dict:
-        result = {"env_step": state.env_step, "phase": state.phase}
-        result.update(evaluate(eval_env, policy, pre, post, cfg.eval.episodes, cfg.eval.seed))
-        state.evals.append(result)
-        eval_log.write_text(json.dumps(state.evals, indent=1))
-        tqdm.write(
-            f"eval @ {state.env_step}: success {result['success_rate']:.2f}, violations {result['violations_total']}"
-            f" ({result['planner']}, alpha {result['alpha']:.2f})"
-        )
-        return result
-
-    if cfg.resume:
-        saved = json.loads((last / "training_state" / "run_state.json").read_text())
-        state = RunState(**saved)
-        online.load_state_dict(dict(np.load(last / "training_state" / "replay_online.npz")))
-        fill_bc_latents(policy, pre, demos, 0, len(demos))
-        demos.load_state_dict(dict(np.load(last / "training_state" / "replay_demos.npz")))
-        optimizer = make_optimizer("online" if state.env_step >= pcfg.seed_steps else "initial_fit")
-        optimizer.load_state_dict(torch.load(last / "training_state" / "optimizer.pt", weights_only=False))
-        rng_state = torch.load(last / "training_state" / "rng.pt", weights_only=False)
-        torch.set_rng_state(rng_state["torch"])
-        rng.bit_generator.state = rng_state["replay"]
-        random.setstate(rng_state["python"])
-        on_disk = (
-            json.loads((writer.root / "meta" / "info.json").read_text())["total_episodes"]
-            if writer.exists
-            else 0
-        )
-        if on_disk > state.dataset_episodes:
-            # Episodes that reached the dataset after the last checkpoint are real interaction:
-            # nothing is thrown away, they go into the replay and the step count.
-            extra, _ = load_demo_episodes(
-                dataset_repo,
-                writer.root,
-                image_keys,
-                on_disk - state.dataset_episodes,
-                first=state.dataset_episodes,
-            )
-            for episode in extra:
-                online.add_episode(episode)
-                fill_bc_latents(policy, pre, online, len(online) - len(episode), len(online))
-                state.env_step += len(episode)
-                state.episodes += 1
-            state.dataset_episodes = on_disk
-        log.info("resumed %s at env step %d (%d episodes)", out, state.env_step, state.episodes)
-    else:
-        # --- phase 1: BC ---------------------------------------------------------------------
-        if pcfg.pretrained_path is None:
-            optimizer = make_optimizer("bc")
-            for _ in tqdm(range(bc_steps), desc="BC", leave=False):
-                info = update(optimizer, 1.0)
-            log.info("BC done: loss %.4f after %d steps", info["bc_loss"] if bc_steps else math.nan, bc_steps)
-        policy.initialize_learned_from_bc()
-        fill_bc_latents(policy, pre, demos, 0, len(demos))
-        state.phase = "seeding"
-        optimizer = make_optimizer("initial_fit")
-
-    # --- the robot connects only now, after every check and the (long) BC phase ----------------
-    source.start()
-    env, eval_env = source.env, source.eval_env
-    if not cfg.resume:
-        record_eval()
-
-    # --- phases 2-4: seeding, initial fit, online --------------------------------------------
-    progress = tqdm(total=cfg.total_steps, initial=state.env_step, desc="env steps")
-    next_save = (state.env_step // cfg.save_freq + 1) * cfg.save_freq
-    next_eval = (state.env_step // cfg.eval.freq + 1) * cfg.eval.freq
-    while state.env_step < cfg.total_steps:
-        policy.set_env_step(state.env_step)  # alpha/horizon fixed within an episode (official)
-        obs, info = env.reset(seed=cfg.seed + 7919 * (state.episodes + 1))
-        policy.reset()
-        rows: dict[str, list] = {"state": [], "action": [], "reward": [], **{k: [] for k in image_keys}}
-        frames: list[dict] = []
-        task = env.unwrapped.task_description
-        done, ret, t0 = False, 0.0, time.perf_counter()
-        while not done:
-            action = act(policy, obs, pre, post, explore=True)
-            branch = last_branch(policy, explore=True)
-            next_obs, reward, terminated, truncated, info = env.step(action)
-            images = observation_images(obs, image_keys)
-            for key, frame in images.items():
-                rows[key].append(frame)
-            frames.append(
-                step_frame(
-                    images, obs["agent_pos"], action, reward, terminated or truncated, info, branch, task
-                )
-            )
-            rows["state"].append(obs["agent_pos"])
-            rows["action"].append(action)
-            rows["reward"].append(reward)
-            ret += reward
-            done = terminated or truncated
-            obs = next_obs
-        if "episode_rewards" in info:
-            ret = apply_episode_rewards(info["episode_rewards"], rows, frames)
-        length = len(rows["action"])
-        if length > horizon:
-            first_row = len(online)
-            online.add_episode(
-                Episode(
-                    images={k: np.stack(rows[k]) for k in image_keys},
-                    state=np.stack(rows["state"]).astype(np.float32),
-                    action=np.stack(rows["action"]),
-                    reward=np.asarray(rows["reward"], dtype=np.float32),
-                )
-            )
-            fill_bc_latents(policy, pre, online, first_row, len(online))
-        state.dataset_episodes = writer.write_episode(frames)
-        if sync is not None:
-            sync.episode_written(state.dataset_episodes)
-        state.env_step += length
-        state.episodes += 1
-        violations = int(info["safety_episode_violations"])
-        state.train_violations += violations
+    return CollectedEpisode(
+        episode=episode,
+        frames=frames,
+        task_return=task_return,
+        success=bool(info["is_success"]),
+        success_official=official_success(solved),
+        violations=int(info["safety_episode_violations"]),
         # control steps that overran the robot's period (RobotTaskEnv); a simulated task has none
-        misses = int(info.get("episode_deadline_misses", 0))
-        if misses:
-            log.warning(
-                "episode %d: %d of %d control steps missed their deadline", state.episodes, misses, length
-            )
-        progress.update(length)
-        fraction = demo_fraction(
-            state.env_step, cfg.demos.fraction_start, cfg.demos.fraction_end, cfg.demos.fraction_steps
+        deadline_misses=int(info.get("episode_deadline_misses", 0)),
+        model_branch_fraction=float(np.mean([b == "model" for b in branches])),
+        seconds=time.perf_counter() - t0,
+    )
+
+
+def store_episode(run: Run, collected: CollectedEpisode) -> None:
+    """Into the replay (episodes too short for one training window only into the dataset) and
+    the online dataset; the step and violation counts follow."""
+    state, length = run.state, len(collected.episode)
+    if length > run.policy.config.horizon:
+        run.online.add_episode(collected.episode)
+    state.dataset_episodes = run.writer.write_episode(collected.frames)
+    if run.sync is not None:
+        run.sync.episode_written(state.dataset_episodes)
+    state.env_step += length
+    state.episodes += 1
+    state.train_violations += collected.violations
+    if collected.deadline_misses:
+        log.warning(
+            "episode %d: %d of %d control steps missed their deadline",
+            state.episodes,
+            collected.deadline_misses,
+            length,
         )
 
-        infos: dict = {}
-        if state.phase == "seeding" and state.env_step >= pcfg.seed_steps:
-            for _ in tqdm(range(fit_updates), desc="initial fit (frozen BC features)", leave=False):
-                infos = update(optimizer, fraction)
-            optimizer = make_optimizer("online")
-            state.phase = "online"
-        elif state.phase == "online":
-            for _ in range(length):
-                infos = update(optimizer, fraction)
-        append_csv(
-            train_log,
-            {
-                "env_step": state.env_step,
-                "episode": state.episodes,
-                "phase": state.phase,
-                "return": ret,
-                "success": bool(info["is_success"]),
-                "violations": violations,
-                "alpha": policy.plan_settings(explore=True).alpha,
-                "horizon": policy.plan_settings(explore=True).horizon,
-                "demo_fraction": fraction,
-                "updates": state.updates,
-                "episode_seconds": round(time.perf_counter() - t0, 2),
-                "deadline_misses": misses,
-                **{k: round(v, 5) for k, v in infos.items() if isinstance(v, float)},
-            },
+
+def train_after_episode(run: Run, length: int) -> dict:
+    """Seeding: nothing, until the step count reaches seed_steps, then the initial fit on frozen
+    BC features and the switch to online training. Online: `length` updates (UTD 1)."""
+    state, learner, pcfg = run.state, run.learner, run.policy.config
+    fraction = current_demo_fraction(run)
+    infos: dict = {}
+    if state.phase == "seeding" and state.env_step >= pcfg.seed_steps:
+        fit_updates = run.cfg.initial_fit_updates
+        fit_updates = pcfg.seed_steps if fit_updates is None else fit_updates
+        for _ in tqdm(range(fit_updates), desc="initial fit (frozen BC features)", leave=False):
+            infos = update(run, fraction)
+        learner.set_phase("online")  # (the model optimiser and its moments carry over)
+        state.phase = "online"
+    elif state.phase == "online":
+        for _ in range(length):
+            infos = update(run, fraction)
+    return infos
+
+
+def current_demo_fraction(run: Run) -> float:
+    demos = run.cfg.demos
+    return demo_fraction(run.state.env_step, demos.fraction_start, demos.fraction_end, demos.fraction_steps)
+
+
+def update(run: Run, fraction: float) -> dict:
+    """One learner step on a batch: every demo observation in BC (no windows, no priorities),
+    else demo and online windows mixed by `fraction`, with the new priorities written back."""
+    cfg, learner = run.cfg, run.learner
+    if learner.phase == "bc":
+        arrays, parts, weights = run.demos.sample_observations(cfg.batch_size, run.rng), [], None
+        n_demo = cfg.batch_size
+    else:
+        arrays, parts, weights, n_demo = sample_mixed(
+            run.demos, run.online, cfg.batch_size, fraction, run.rng
         )
-        if state.env_step >= next_eval or state.env_step >= cfg.total_steps:
-            policy.set_env_step(state.env_step)
-            record_eval()
-            next_eval += cfg.eval.freq
-        if state.env_step >= next_save or state.env_step >= cfg.total_steps:
-            policy.set_env_step(state.env_step)
-            save_checkpoint(cfg, policy, pre, post, optimizer, state, demos, online, rng)
-            next_save += cfg.save_freq
-    progress.close()
-    if sync is not None:
-        if not sync.flush(state.dataset_episodes, timeout=120):
-            log.warning(
-                "the final hub push did not finish; the dataset is complete on disk at %s", writer.root
-            )
-        sync.close()
-    plot = plot_run(state, train_log, out / "plots" / "success_and_safety.png")
-    return {"state": state, "plot": plot, "policy": policy, "dataset": writer.root, "hub_sync": sync}
+    result = learner.update(run.pre(replay_batch(arrays, run.image_keys)), weights)
+    for buffer, starts, rows in parts:
+        buffer.update_priorities(starts, result.priorities[rows])
+    run.state.updates += 1
+    return {**result.info, "demo_batch_fraction": n_demo / cfg.batch_size}
+
+
+def log_episode(run: Run, collected: CollectedEpisode, infos: dict) -> None:
+    state, policy = run.state, run.policy
+    settings = policy.plan_settings(explore=True)  # (the env step is still the episode's start)
+    append_csv(
+        run.train_log,
+        {
+            "env_step": state.env_step,
+            "episode": state.episodes,
+            "phase": state.phase,
+            "return": collected.task_return,
+            "success": collected.success,
+            "success_official": collected.success_official,
+            "violations": collected.violations,
+            "alpha": settings.alpha,
+            "horizon": settings.horizon,
+            "demo_fraction": current_demo_fraction(run),
+            "model_branch_fraction": round(collected.model_branch_fraction, 3),
+            "updates": state.updates,
+            "episode_seconds": round(collected.seconds, 2),
+            "deadline_misses": collected.deadline_misses,
+            **{k: round(v, 5) for k, v in infos.items() if isinstance(v, float)},
+        },
+    )
+
+
+def record_eval(run: Run) -> dict:
+    state = run.state
+    result = {"env_step": state.env_step, "phase": state.phase}
+    result.update(
+        evaluate(run.source.eval_env, run.policy, run.pre, run.post, run.cfg.eval.episodes, run.cfg.eval.seed)
+    )
+    state.evals.append(result)
+    run.eval_log.write_text(json.dumps(state.evals, indent=1))
+    tqdm.write(
+        f"eval @ {state.env_step}: success {result['success_rate']:.2f} (official {result['success_rate_official']:.2f}), "
+        f"violations {result['violations_total']} ({result['planner']}, alpha {result['alpha']:.2f})"
+    )
+    return result

@@ -30,6 +30,7 @@ class Episode:
     state: np.ndarray  # (T, D) float32
     action: np.ndarray  # (T, A) float32
     reward: np.ndarray  # (T,) float32
+    env_state: np.ndarray | None = None  # (T, E) float32: `observation.environment_state`, if any
 
     def __len__(self) -> int:
         return len(self.action)
@@ -53,7 +54,7 @@ class EpisodeReplay:
         directory: str | Path | None = None,
         alpha: float = 0.6,
         beta: float = 0.4,
-        latent_dim: int | None = None,
+        env_state_dim: int = 0,
     ) -> None:
         if capacity <= 0:
             raise ValueError(f"capacity: expected > 0 steps, got {capacity}")
@@ -66,18 +67,16 @@ class EpisodeReplay:
         }
         self.image_keys = list(image_shapes)
         self.state = self._array("state", (capacity, state_dim), np.float32)
+        # privileged object state (state mode); None when the observations carry none
+        self.env_state = (
+            self._array("env_state", (capacity, env_state_dim), np.float32) if env_state_dim else None
+        )
         self.action = self._array("action", (capacity, action_dim), np.float32)
         self.reward = self._array("reward", (capacity,), np.float32)
-        # Latents of the frozen BC encoder per row (MoDem-V2's BC critic trains on them): stored
-        # once when a row enters the replay instead of re-encoding every window at every update.
-        self.bc_latent = (
-            None if latent_dim is None else self._array("bc_latent", (capacity, latent_dim), np.float32)
-        )
         self.episode_start = np.zeros(capacity, dtype=np.int64)  # first row of each row's episode
         self.priority = np.zeros(capacity, dtype=np.float64)  # 0 = not a valid window start
         self.size = 0
         self.num_episodes = 0
-        self.max_priority = 1.0
 
     def _array(self, name: str, shape: tuple[int, ...], dtype) -> np.ndarray:
         if self.directory is None:
@@ -98,6 +97,14 @@ class EpisodeReplay:
     def num_valid(self) -> int:
         return int(np.count_nonzero(self.priority[: self.size]))
 
+    @property
+    def max_priority(self) -> float:
+        """The priority new windows get: the largest priority stored now (1 in an empty replay),
+        as the official buffer does. Not a running max: one early outlier TD error must not give
+        every later episode a priority no stored window has any more."""
+        stored = self.priority[: self.size]
+        return float(stored.max()) if self.size and stored.max() > 0 else 1.0
+
     def add_episode(self, episode: Episode) -> None:
         """Append an episode; its window starts get the current max priority (new data first)."""
         n = len(episode)
@@ -107,6 +114,12 @@ class EpisodeReplay:
             raise ValueError(f"replay capacity {self.capacity} exceeded ({self.size} + {n} steps)")
         if set(episode.images) != set(self.image_keys):
             raise ValueError(f"episode images: expected keys {self.image_keys}, got {sorted(episode.images)}")
+        if (episode.env_state is None) != (self.env_state is None):
+            raise ValueError(
+                "episode env_state: expected "
+                + ("none" if self.env_state is None else f"(T, {self.env_state.shape[1]}) values")
+                + f", got {None if episode.env_state is None else episode.env_state.shape}"
+            )
         rows = slice(self.size, self.size + n)
         for key, frames in episode.images.items():
             if frames.shape[1:] != self.images[key].shape[1:] or frames.dtype != np.uint8:
@@ -116,6 +129,8 @@ class EpisodeReplay:
                 )
             self.images[key][rows] = frames
         self.state[rows] = episode.state
+        if self.env_state is not None:
+            self.env_state[rows] = episode.env_state
         self.action[rows] = episode.action
         self.reward[rows] = episode.reward.reshape(-1)
         self.episode_start[rows] = self.size
@@ -158,6 +173,8 @@ class EpisodeReplay:
         stack = self.frame_stack_rows(rows)
         out = {f"image:{k}": np.asarray(v[stack]) for k, v in self.images.items()}
         out["state"] = np.asarray(self.state[stack])
+        if self.env_state is not None:
+            out["env_state"] = np.asarray(self.env_state[stack])
         out["action"] = np.asarray(self.action[rows, None])
         out["reward"] = np.asarray(self.reward[rows, None])
         self._release_frame_pages()
@@ -179,11 +196,11 @@ class EpisodeReplay:
         act_rows = starts[:, None] + np.arange(h)[None]
         out = {f"image:{k}": np.asarray(v[obs_rows]) for k, v in self.images.items()}
         out["state"] = np.asarray(self.state[obs_rows])
+        if self.env_state is not None:
+            out["env_state"] = np.asarray(self.env_state[obs_rows])
         out["action"] = np.asarray(self.action[act_rows])
         out["reward"] = np.asarray(self.reward[act_rows])
         out["obs_rows"] = obs_rows
-        if self.bc_latent is not None:
-            out["bc_latent"] = np.asarray(self.bc_latent[starts[:, None] + np.arange(h + 1)[None]])
         return out
 
     def frame_stack_rows(self, rows: np.ndarray) -> np.ndarray:
@@ -197,11 +214,10 @@ class EpisodeReplay:
             raise ValueError("priorities: expected finite values")
         priorities = np.maximum(priorities, 1e-6)  # a sampled window never becomes unsampleable
         self.priority[starts] = priorities
-        self.max_priority = max(self.max_priority, float(priorities.max()))
 
     # ------------------------------------------------------------------ checkpoints
     def flush(self) -> None:
-        arrays = (*self.images.values(), self.state, self.action, self.reward, self.bc_latent)
+        arrays = (*self.images.values(), self.state, self.env_state, self.action, self.reward)
         for arr in arrays:
             if isinstance(arr, np.memmap):
                 arr.flush()
@@ -211,7 +227,6 @@ class EpisodeReplay:
         return {
             "size": np.array(self.size),
             "num_episodes": np.array(self.num_episodes),
-            "max_priority": np.array(self.max_priority),
             "episode_start": self.episode_start[: self.size].copy(),
             "priority": self.priority[: self.size].copy(),
         }
@@ -222,7 +237,6 @@ class EpisodeReplay:
         if size > self.capacity:
             raise ValueError(f"replay state: {size} steps do not fit capacity {self.capacity}")
         self.size, self.num_episodes = size, int(state["num_episodes"])
-        self.max_priority = float(state["max_priority"])
         self.episode_start[:size] = state["episode_start"]
         self.priority[:] = 0.0
         self.priority[:size] = state["priority"]

@@ -76,10 +76,12 @@ DEPTH_UNITS = ("normalized", "m", "mm")
 class ModemV2Config(PreTrainedConfig):
     """MoDem-V2 (Lancaster et al.) policy configuration.
 
-    Inputs come from the dataset/env features that LeRobot fills in `input_features`: one or more
+    Inputs come from the dataset/env features that LeRobot fills in `input_features`: zero or more
     cameras `observation.images.<cam>` (RGB, optionally with a 1-channel depth image
     `observation.images.<cam><depth_suffix>` of the same size, fused into an RGB-D stack) and the
-    proprioception `observation.state` (+ `observation.environment_state` when present).
+    proprioception `observation.state` (+ `observation.environment_state` when present). Without a
+    camera the encoder is the state MLP alone (state mode: privileged object state from the sims'
+    `obs_type=state`, or a robot's own state estimate); every other part is the same.
     """
 
     # --- method -----------------------------------------------------------------------------
@@ -119,6 +121,11 @@ class ModemV2Config(PreTrainedConfig):
     normalized form; normalized input outside [0, 1] is refused as a sign of a unit mismatch."""
     depth_range_m: float = 2.5
     """Depth that maps to 1.0 in the normalized encoding (lerobot_modem.control.depth)."""
+    state_std_floor: float = 0.05
+    """Smallest std the MEAN_STD normalisation of `observation.state` / `environment_state`
+    divides by (in the state's own units: rad, m, rad/s). Ten demos barely move some
+    dimensions (std 1e-3 or 0), which would turn an unseen small change into a huge input;
+    0 = the datasets' std as is."""
 
     # --- architecture (paper Table I) -------------------------------------------------------
     latent_dim: int = 50
@@ -157,6 +164,11 @@ class ModemV2Config(PreTrainedConfig):
     num_samples: int = 510
     """Population N (split evenly over the learned actors in policy-centred sampling)."""
     num_elites: int = 64
+    """Elites of the model branch (top trajectories by the ranking value)."""
+    bc_branch_elites: int | None = None
+    """Samples the BC branch's softmax weights: None = all of them (the paper's Algorithm 1). The
+    official code's top num_elites moved every action along an untrained Q_0's gradient and made
+    the agent at alpha = 0 worse than its BC actor (see planner._bc_branch)."""
     temperature: float = 0.5
     """Inverse softmax temperature over elite values: weights = exp(t * (v - v_max))."""
     iterations: int = 1
@@ -248,11 +260,17 @@ class ModemV2Config(PreTrainedConfig):
             "num_elites",
             f"an int in [1, num_samples={self.num_samples}]",
         )
+        need(
+            self.bc_branch_elites is None or 1 <= self.bc_branch_elites <= self.num_samples,
+            "bc_branch_elites",
+            f"None (all samples) or an int in [1, num_samples={self.num_samples}]",
+        )
         need(self.iterations >= 1, "iterations", "an int >= 1")
         need(self.planner_chunk_rows >= 1, "planner_chunk_rows", "an int >= 1")
         need(self.planner_rescore >= 0, "planner_rescore", "an int >= 0")
         need(self.depth_unit in DEPTH_UNITS, "depth_unit", f"one of {DEPTH_UNITS}")
         need(self.depth_range_m > 0, "depth_range_m", "a float > 0")
+        need(self.state_std_floor >= 0, "state_std_floor", "a float >= 0")
         need(0.0 <= self.momentum < 1.0, "momentum", "a float in [0, 1)")
         need(0.0 < self.policy_fraction < 1.0, "policy_fraction", "a float in (0, 1)")
         need(self.actor_std >= 0.0, "actor_std", "a float >= 0")
@@ -343,10 +361,12 @@ class ModemV2Config(PreTrainedConfig):
             )
         images = {k: f for k, f in features.items() if f.type is FeatureType.VISUAL}
         if not images:
-            raise ValueError(
-                f"input_features: MoDem-V2 is a visual policy and needs at least one '{OBS_IMAGES}.<camera>' "
-                f"image feature; the dataset/env provides {sorted(features)}"
-            )
+            if self.cameras:
+                raise ValueError(
+                    f"cameras: {list(self.cameras)} requested, but the dataset/env has no image feature "
+                    f"({sorted(features)}); drop --policy.cameras to train on the state alone"
+                )
+            return  # state mode: the encoder is the state MLP alone
         available = [k.removeprefix(f"{OBS_IMAGES}.") for k in images]
         for cam in self.camera_names:
             if f"{OBS_IMAGES}.{cam}" not in images:
@@ -379,7 +399,14 @@ class ModemV2Config(PreTrainedConfig):
             raise ValueError(f"input_features: images must be at least 16x16 pixels, got {h}x{w}")
 
     @property
+    def uses_images(self) -> bool:
+        """False in state mode (no camera among the inputs)."""
+        return bool(self.used_image_keys)
+
+    @property
     def image_size(self) -> tuple[int, int]:
+        if not self.uses_images:
+            raise ValueError("image_size: this config has no camera input (state mode)")
         shape = self.input_features[self.used_image_keys[0]].shape
         return int(shape[1]), int(shape[2])
 

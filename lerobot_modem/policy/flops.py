@@ -16,9 +16,9 @@ def _mlp(rows: int, dims: list[int]) -> int:
 
 def encoder_flops(cfg: ModemV2Config, batch: int = 1) -> int:
     """One encoder (BC or learned) on `batch` observations."""
-    size = cfg.image_size[0]
     total = 0
     for cam in cfg.camera_names:
+        size = cfg.image_size[0]
         c_in = sum(cfg.input_features[k].shape[0] for k in cfg.camera_keys(cam)) * cfg.frame_stack
         s = size
         specs = [(7, 2), (5, 2)] + [(3, 2)] * (cfg.max_conv_layers - 2)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 import logging
 from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -29,13 +30,19 @@ from lerobot_modem.policy.planner import PlanInfo, PlannerState, PlanSettings, p
 from lerobot_modem.policy.schedules import agency_alpha, planning_horizon
 from lerobot_modem.policy.world_model import WorldModel
 
-# Optional batch keys the online engine sets after preprocessing: PER importance weights (B,),
-# and the frozen BC encoder's latents of the window's observations (B, H+1, latent), cached per
-# replay row (the BC encoder never changes after BC, so they need not be recomputed).
-PER_WEIGHTS = "modem_v2.per_weights"
-BC_LATENTS = "modem_v2.bc_latents"
-
 _DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
+
+
+@dataclass
+class LossOutput:
+    """What one training objective evaluation gives (`ModemV2Policy.losses`)."""
+
+    loss: Tensor
+    """Scalar to backpropagate: the model loss (+ the actor losses when the actors train)."""
+    info: dict[str, float]
+    """Loss terms for logging."""
+    priorities: Tensor | None = None
+    """(B,) PER priorities of the batch's windows (world-model objective; None for BC)."""
 
 
 class ModemV2Policy(PreTrainedPolicy):
@@ -129,6 +136,13 @@ class ModemV2Policy(PreTrainedPolicy):
         return self.select_action(batch, **kwargs)[:, None]
 
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
+        """LeRobot's training entry point: the objective's loss and its logged terms."""
+        out = self.losses(batch)
+        return out.loss, out.info
+
+    def losses(self, batch: dict[str, Tensor], per_weights: Tensor | None = None) -> LossOutput:
+        """The current objective on a preprocessed batch. `per_weights` (B,): PER importance
+        weights of the batch's windows (world-model objective; the online engine's replay)."""
         cfg = self.config
         self._check_observation(batch, time_dim=True)
         action = batch[ACTION]
@@ -136,14 +150,14 @@ class ModemV2Policy(PreTrainedPolicy):
             raise ValueError(
                 f"batch['{ACTION}']: expected (B, T, {self.model.action_dim}) action windows, got {tuple(action.shape)}"
             )
-        pad = (
-            cfg.random_shift_pad if cfg.random_shift_pad is not None else default_shift_pad(cfg.image_size[0])
-        )
+        pad = cfg.random_shift_pad
+        if pad is None:
+            pad = default_shift_pad(cfg.image_size[0]) if cfg.uses_images else 0
         if self.objective == "bc":
             images = augment(self._stack_window(batch, 0), pad, self.training)
             valid = ~batch.get(f"{ACTION}_is_pad", torch.zeros_like(action[..., 0], dtype=torch.bool))[:, 0]
             loss = bc_loss(self.model, images, self._state(batch, 0), action[:, 0], valid.float())
-            return loss, {"bc_loss": loss.item()}
+            return LossOutput(loss, {"bc_loss": loss.item()})
 
         reward = batch.get(REWARD)
         if not isinstance(reward, Tensor) or reward.ndim != 2:
@@ -161,32 +175,13 @@ class ModemV2Policy(PreTrainedPolicy):
                 # Window index cfg.frame_stack - 1 + t + 1 is the observation after action t.
                 valid = valid & ~obs_pad[:, cfg.frame_stack : cfg.frame_stack + horizon]
         seq = Sequence(images, state, action.transpose(0, 1), reward.transpose(0, 1), valid.transpose(0, 1))
-        bc_latents = batch.get(BC_LATENTS)
-        if bc_latents is not None:
-            bc_latents = bc_latents.transpose(0, 1)
+        # The BC critic's latents come from the same random-shifted frames as the learned ones
+        # (official): cached un-augmented latents would let Q_0 memorise a thousand fixed inputs.
         loss, info = world_model_loss(
-            self.model,
-            self.model_target,
-            seq,
-            batch.get(PER_WEIGHTS),
-            self.train_encoder,
-            self.train_actors,
-            bc_latents=bc_latents,
+            self.model, self.model_target, seq, per_weights, self.train_encoder, self.train_actors
         )
-        self._last_priority = info.pop("priority")
-        return loss, {k: v.item() for k, v in info.items()}
-
-    @torch.no_grad()
-    def bc_latents(self, batch: dict[str, Tensor]) -> Tensor:
-        """z_bc of the last frame stack of each window (B, T >= frame_stack, ...) -> (B, latent),
-        unaugmented (what the engine caches per replay row)."""
-        t = batch[OBS_STATE].shape[1] - self.config.frame_stack
-        return self.model.encode(self._stack_window(batch, t), self._state(batch, t), which="bc")
-
-    @property
-    def last_priorities(self) -> Tensor:
-        """Per-sample PER priorities of the last world-model `forward` (B,)."""
-        return self._last_priority
+        priorities = info.pop("priority")
+        return LossOutput(loss, {k: v.item() for k, v in info.items()}, priorities)
 
     @torch.no_grad()
     def update(self) -> None:
@@ -236,8 +231,8 @@ class ModemV2Policy(PreTrainedPolicy):
             raise ValueError(
                 f"observation: missing {missing}; the policy needs {needed}, got {sorted(batch)}"
             )
-        h, w = cfg.image_size
         for key in cfg.used_image_keys:
+            h, w = cfg.image_size
             x = batch[key]
             expected_ndim = 5 if time_dim else 4
             channels = cfg.input_features[key].shape[0]

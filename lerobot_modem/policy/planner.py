@@ -193,13 +193,20 @@ def _sanitize(values: Tensor, actions: Tensor) -> Tensor:
     return torch.where(ok, values, torch.full_like(values, _INVALID_VALUE))
 
 
-def _select(values: Tensor, first: Tensor, settings: PlanSettings, model: WorldModel, generator) -> Tensor:
+def _select(
+    values: Tensor,
+    first: Tensor,
+    settings: PlanSettings,
+    model: WorldModel,
+    generator,
+    num_elites: int | None = None,
+) -> Tensor:
     """Elites -> softmax weights -> sampled elite + noise (explore) or weighted mean (deterministic).
 
-    values: (b, N) float32; first: (b, N, A) first actions."""
+    values: (b, N) float32; first: (b, N, A) first actions; `num_elites` (default: the config's)."""
     cfg = model.cfg
     values = _sanitize(values, first)
-    k = min(cfg.num_elites, values.shape[1])
+    k = min(cfg.num_elites if num_elites is None else num_elites, values.shape[1])
     elite_v, elite_i = values.topk(k, dim=1)
     elite_a = first.gather(1, elite_i[..., None].expand(-1, -1, first.shape[-1])).float()
     w = torch.softmax(cfg.temperature * (elite_v - elite_v[:, :1]), dim=1)
@@ -223,7 +230,14 @@ def _invalidate(out: Tensor, invalid_rows: Tensor) -> Tensor:
 
 
 def _bc_branch(model: WorldModel, z_bc: Tensor, settings: PlanSettings, generator, info: PlanInfo) -> Tensor:
-    """N one-step actions around pi_0(z_bc), scored by min(Q_0^1, Q_0^2)(z_bc, a)."""
+    """N one-step actions around pi_0(z_bc), scored by min(Q_0^1, Q_0^2)(z_bc, a), weighted by
+    softmax over `bc_branch_elites` of them (default: all, as the paper's Algorithm 1).
+
+    Why not the official top-64: with an early, unsure Q_0 a hard top-12.5% moves every action
+    ~1.6 sigma along grad_a Q_0, which made the BC policy worse and less safe (measured on the
+    64 px planar push: BC actor 0.27 success / 0 violations, this branch with top-64 0.00 / 8,
+    with all samples 0.20 / 0). Over all samples, an unsure (flat) Q_0 gives ~uniform weights,
+    i.e. pi_0's own action; a Q_0 that has learned differences moves the action by them."""
     cfg = model.cfg
     b, n = z_bc.shape[0], cfg.num_samples
     mu = model.pi(z_bc[None], slice(0, 1))[0][:, None].expand(b, n, -1)
@@ -232,7 +246,8 @@ def _bc_branch(model: WorldModel, z_bc: Tensor, settings: PlanSettings, generato
     q = model.q(z, samples.reshape(1, b * n, -1).expand(2, -1, -1), heads=slice(0, 2)).float()
     values = q.min(0).values.reshape(b, n)
     info.candidates, info.values["bc"] = samples.float(), values
-    return _select(values, samples, settings, model, generator)
+    k = n if cfg.bc_branch_elites is None else cfg.bc_branch_elites
+    return _select(values, samples, settings, model, generator, k)
 
 
 def _terminal_estimates(

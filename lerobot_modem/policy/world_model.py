@@ -37,15 +37,16 @@ _SMALL_Q_ROWS = 256
 
 
 class Encoder(nn.Module):
-    """h(o, s): per-camera conv stacks over frame-stacked RGB(-D) + proprioception, fused by sum."""
+    """h(o, s): per-camera conv stacks over frame-stacked RGB(-D) + proprioception, fused by sum
+    (state mode: no camera, the state MLP and the fusion MLP alone)."""
 
     def __init__(self, cfg: ModemV2Config) -> None:
         super().__init__()
         self.cameras = cfg.camera_names
-        height, _ = cfg.image_size
         self.convs = nn.ModuleDict()
         self.heads = nn.ModuleDict()
         for cam in self.cameras:
+            height, _ = cfg.image_size
             channels = sum(cfg.input_features[k].shape[0] for k in cfg.camera_keys(cam)) * cfg.frame_stack
             net, flat = conv_stack(channels, cfg.num_channels, height, cfg.max_conv_layers)
             self.convs[cam] = net

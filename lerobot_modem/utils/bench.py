@@ -87,19 +87,18 @@ def world_model_policy(
     return policy
 
 
-def update_step(policy, data: dict[str, torch.Tensor], warmup: bool = True) -> Callable[[], None]:
-    """One full update (forward, backward, grad-norm clip, Adam step, EMA `update()`) of `policy`
-    on the batch `data`, as a function; called once here unless `warmup` is False."""
-    params = [p for p in policy.parameters() if p.requires_grad]
-    optimizer = torch.optim.Adam(params, lr=3e-4)
+def update_step(
+    policy, data: dict[str, torch.Tensor], per_weights=None, warmup: bool = True
+) -> Callable[[], object]:
+    """The online engine's update as a function: one `Learner.update` (forward, backward, each
+    optimiser's grad-norm clip and Adam step, EMA `update()`) of `policy` on the batch `data`,
+    returning its `UpdateResult`; called once here unless `warmup` is False."""
+    from lerobot_modem.online.learner import Learner
 
-    def step() -> None:
-        loss, _ = policy.forward(dict(data))
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(params, 10.0)
-        optimizer.step()
-        policy.update()
+    learner = Learner(policy, phase="online")
+
+    def step():
+        return learner.update(dict(data), per_weights)
 
     if warmup:
         step()

@@ -123,3 +123,39 @@ def test_policy_for_another_action_size_is_refused(tmp_path):
     cfg.policy.output_features = {"action": PolicyFeature(FeatureType.ACTION, (5,))}
     with pytest.raises(ValueError, match="action size 5 != env action size 3"):
         train(cfg)
+
+
+def test_state_mode_runs_every_phase_without_pixels(tmp_path):
+    """obs_type=state: proprioception + the privileged object state, no camera anywhere (demos,
+    replay, online dataset, planner, evaluation)."""
+    from lerobot.datasets import LeRobotDataset
+
+    out = tmp_path / "run"
+    cfg = tiny(out, total=150)
+    cfg.env = ModemPlanarPushEnvConfig(obs_type="state")
+    result = train(cfg)
+    assert [r["phase"] for r in read_log(out)] == ["seeding", "online", "online"]
+    policy = result["policy"]
+    assert policy.config.camera_names == [] and "observation.environment_state" in policy.config.state_keys
+    online = LeRobotDataset("local/modem_planar_push_online", root=result["dataset"])
+    assert "observation.environment_state" in online.meta.features
+    assert not [k for k in online.meta.features if k.startswith("observation.images")]
+    assert online.meta.total_episodes == 3
+    evals = json.loads((out / "eval_log.json").read_text())
+    assert {"success_rate", "success_rate_official"} <= set(evals[-1])
+
+
+def test_torque_penalty_reaches_the_replay_and_the_dataset(tmp_path):
+    """--policy.method=modem_v1_torque_penalty: the update's rewards are r - c * ||tau||."""
+    from lerobot.datasets import LeRobotDataset
+
+    out = tmp_path / "run"
+    cfg = tiny(out, total=100)
+    cfg.policy = tiny_online_policy(seed_steps=100, method="modem_v1_torque_penalty", torque_penalty=0.01)
+    result = train(cfg)
+    online = LeRobotDataset("local/modem_planar_push_online", root=result["dataset"])
+    rewards = np.asarray(online.hf_dataset.with_format(None)["next.reward"]).reshape(-1)
+    success = np.asarray(online.hf_dataset.with_format(None)["next.success"]).reshape(-1)
+    assert (rewards[~success] < 0).all()  # holding the arm up takes torque: every step pays
+    replay_rewards = np.fromfile(out / "replay" / "reward.bin", dtype=np.float32)[:100]
+    np.testing.assert_allclose(replay_rewards, rewards)  # what the update samples

@@ -79,6 +79,19 @@ def test_new_episodes_get_the_max_priority():
     assert r.priority[30:33].tolist() == [5.0, 5.0, 5.0] and r.priority[33:36].tolist() == [0, 0, 0]
 
 
+def test_max_priority_is_the_current_max_not_a_running_one():
+    """A TD-error spike that later shrinks must not keep giving new data its old priority
+    (the official buffer takes the max of the priorities stored now)."""
+    r = make()
+    r.update_priorities(np.array([0]), np.array([50.0]))
+    r.update_priorities(np.array([0, 1]), np.array([0.5, 2.0]))
+    r.add_episode(episode(6, 300))
+    assert r.priority[30:33].tolist() == [2.0, 2.0, 2.0]
+    restored = make()
+    restored.load_state_dict(r.state_dict())
+    assert restored.max_priority == 2.0
+
+
 def test_uniform_sampling_ignores_priorities():
     r = make()
     r.update_priorities(np.array([0]), np.array([1e6]))

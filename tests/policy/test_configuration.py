@@ -118,9 +118,17 @@ def test_missing_state_is_an_error():
         cfg.validate_features()
 
 
-def test_no_camera_is_an_error():
+def test_no_camera_is_the_state_mode():
     cfg = tiny_config(features=dict(cameras=()))
-    with pytest.raises(ValueError, match="image feature"):
+    cfg.validate_features()
+    assert cfg.camera_names == [] and not cfg.uses_images
+    with pytest.raises(ValueError, match="no camera input"):
+        _ = cfg.image_size
+
+
+def test_cameras_requested_without_images_is_an_error():
+    cfg = tiny_config(features=dict(cameras=()), cameras=["left"])
+    with pytest.raises(ValueError, match="cameras: \\['left'\\] requested, but the dataset/env has no image"):
         cfg.validate_features()
 
 

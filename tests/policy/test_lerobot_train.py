@@ -16,20 +16,31 @@ pytestmark = pytest.mark.slow
 BIN = Path(sys.executable).parent
 
 
-def write_dataset(root: Path, repo_id: str = "local/modem_train_test", reward: bool = True, size: int = 32):
+def write_dataset(
+    root: Path,
+    repo_id: str = "local/modem_train_test",
+    reward: bool = True,
+    size: int = 32,
+    cameras: tuple[str, ...] = ("left", "right"),
+    env_state_dim: int = 0,
+):
     from lerobot.datasets import LeRobotDataset
 
     features = {
-        "observation.images.left": {
+        f"observation.images.{cam}": {
             "dtype": "image",
             "shape": (size, size, 3),
             "names": ["height", "width", "channels"],
-        },
-        "observation.images.right": {
-            "dtype": "image",
-            "shape": (size, size, 3),
-            "names": ["height", "width", "channels"],
-        },
+        }
+        for cam in cameras
+    }
+    if env_state_dim:
+        features["observation.environment_state"] = {
+            "dtype": "float32",
+            "shape": (env_state_dim,),
+            "names": None,
+        }
+    features |= {
         "observation.state": {"dtype": "float32", "shape": (6,), "names": [f"q{i}" for i in range(6)]},
         "action": {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
         "next.done": {"dtype": "bool", "shape": (1,), "names": None},
@@ -44,8 +55,10 @@ def write_dataset(root: Path, repo_id: str = "local/modem_train_test", reward: b
         length = 12
         for t in range(length):
             frame = {
-                "observation.images.left": rng.integers(0, 255, (size, size, 3), dtype=np.uint8),
-                "observation.images.right": rng.integers(0, 255, (size, size, 3), dtype=np.uint8),
+                **{
+                    f"observation.images.{cam}": rng.integers(0, 255, (size, size, 3), dtype=np.uint8)
+                    for cam in cameras
+                },
                 "observation.state": rng.standard_normal(6).astype(np.float32),
                 "action": rng.uniform(-1, 1, 3).astype(np.float32),
                 "next.done": np.array([t == length - 1]),
@@ -53,6 +66,11 @@ def write_dataset(root: Path, repo_id: str = "local/modem_train_test", reward: b
             }
             if reward:
                 frame["next.reward"] = np.array([float(t > 8)], dtype=np.float32)
+            if env_state_dim:
+                # one constant dim (a fixed goal): its std is 0, which the normalisation must survive
+                env_state = rng.standard_normal(env_state_dim).astype(np.float32)
+                env_state[-1] = 0.5
+                frame["observation.environment_state"] = env_state
             ds.add_frame(frame)
         ds.save_episode()
     ds.finalize()
@@ -108,3 +126,20 @@ def test_lerobot_train_world_model_without_reward_fails_clearly(tmp_path):
     proc = train(tmp_path, repo_id, root, "--policy.training_objective=world_model")
     assert proc.returncode != 0
     assert "needs a 'next.reward' feature" in proc.stdout + proc.stderr
+
+
+@pytest.mark.parametrize("objective", ["bc", "world_model"])
+def test_lerobot_train_on_a_state_only_dataset(tmp_path, objective):
+    """The state mode: no camera, proprioception + the privileged object state."""
+    root = tmp_path / "ds"
+    repo_id = write_dataset(root, repo_id="local/state_only", cameras=(), env_state_dim=5)
+    proc = train(tmp_path, repo_id, root, f"--policy.training_objective={objective}")
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    policy = ModemV2Policy.from_pretrained(tmp_path / "out" / "checkpoints" / "last" / "pretrained_model")
+    assert policy.config.camera_names == [] and policy.config.state_keys == [
+        "observation.state",
+        "observation.environment_state",
+    ]
+    obs = {"observation.state": torch.randn(1, 6), "observation.environment_state": torch.randn(1, 5)}
+    action = policy.select_action(obs)
+    assert action.shape == (1, 3) and torch.isfinite(action).all()

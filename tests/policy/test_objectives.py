@@ -67,7 +67,8 @@ def test_world_model_loss_trains_only_the_unfrozen_parts():
     policy = make()
     policy.set_phase("online")
     policy.train()
-    loss, info = policy.forward(training_batch(policy.config))
+    out = policy.losses(training_batch(policy.config))
+    loss, info = out.loss, out.info
     loss.backward()
     m = policy.model
     assert all(p.grad is None for p in m.encoder_bc.parameters())
@@ -77,7 +78,7 @@ def test_world_model_loss_trains_only_the_unfrozen_parts():
         m.dynamics[0].weight.grad.abs().sum() > 0 and m.q2.weight.grad[:2].abs().sum() > 0
     )  # BC critic learns
     assert {"consistency_loss", "reward_loss", "value_loss", "pi_loss"} <= set(info)
-    assert policy.last_priorities.shape == (4,) and (policy.last_priorities >= 0).all()
+    assert out.priorities.shape == (4,) and (out.priorities >= 0).all()
 
 
 def test_initial_fit_keeps_learned_encoder_and_actors_frozen():
@@ -93,8 +94,6 @@ def test_initial_fit_keeps_learned_encoder_and_actors_frozen():
 
 
 def test_per_weights_scale_the_model_loss():
-    from lerobot_modem.policy.modeling_modem_v2 import PER_WEIGHTS
-
     policy = make()
     policy.set_phase("initial_fit")
     batch = training_batch(policy.config)
@@ -102,7 +101,7 @@ def test_per_weights_scale_the_model_loss():
     torch.manual_seed(0)
     base, _ = policy.forward(dict(batch))
     torch.manual_seed(0)
-    doubled, _ = policy.forward({**batch, PER_WEIGHTS: torch.full((4,), 2.0)})
+    doubled = policy.losses(dict(batch), per_weights=torch.full((4,), 2.0)).loss
     assert torch.allclose(doubled, 2 * base)
 
 
@@ -149,25 +148,30 @@ def test_ema_update_every_second_step():
     assert torch.allclose(policy.model_target.reward[0].weight, expected)
 
 
-def test_cached_bc_latents_give_the_same_loss():
-    from lerobot_modem.policy.modeling_modem_v2 import BC_LATENTS
-
-    policy = make()
+def test_the_bc_critic_trains_on_the_random_shifted_observations(monkeypatch):
+    """Q_0's latents come from the same augmented frames as the learned critics' (official), not
+    from a cache of un-augmented ones, which Q_0 could memorise row by row."""
+    policy = make(random_shift_pad=4)
     policy.set_phase("online")
-    policy.eval()  # no augmentation: the cache holds unaugmented latents
+    policy.train()
     batch = training_batch(policy.config)
+    seen: dict[str, list] = {"bc": [], "learned": []}
+    encode = type(policy.model).encode
+
+    def spy(model, images, state, which, dtype=None):
+        if model is policy.model:
+            seen[which].append({k: v.detach().clone() for k, v in images.items()})
+        return encode(model, images, state, which, dtype)
+
+    monkeypatch.setattr(type(policy.model), "encode", spy)
+    torch.manual_seed(0)
+    policy.losses(dict(batch))
     h = policy.config.horizon
-    z = [
-        policy.model.encode(policy._stack_window(batch, t), policy._state(batch, t), "bc")
-        for t in range(h + 1)
-    ]
-    window = {k: v[:, -policy.config.frame_stack :] for k, v in batch.items() if k.startswith("observation")}
-    assert torch.allclose(policy.bc_latents(window), z[-1])
-    torch.manual_seed(0)
-    direct, _ = policy.forward(dict(batch))
-    torch.manual_seed(0)
-    cached, _ = policy.forward({**batch, BC_LATENTS: torch.stack(z, 1).detach()})
-    assert torch.allclose(direct, cached)
+    assert len(seen["bc"]) == h + 1 and len(seen["learned"]) == 1
+    raw = policy._stack_window(batch, 0)
+    for cam, x in seen["bc"][0].items():
+        assert torch.equal(x, seen["learned"][0][cam])  # the frames the learned encoder saw at t = 0
+        assert not torch.equal(x, raw[cam])  # ... which are shifted, not the raw stack
 
 
 def _reference_world_model_loss(model, target, seq, weights, bc_latents):

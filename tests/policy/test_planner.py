@@ -41,6 +41,24 @@ def test_alpha_zero_never_calls_the_dynamics():
     assert not info.used_model.any() and torch.isfinite(action).all()
 
 
+@pytest.mark.parametrize("elites, shifted", [(None, False), (6, True)])
+def test_bc_branch_at_alpha_zero_stays_with_pi0_while_q0_is_unsure(elites, shifted):
+    """At alpha = 0 the agent must not be worse than its BC actor. Q_0 here barely varies
+    (slope 1e-3 along a_0, an untrained critic's noise): weighting every sample keeps the
+    deterministic action at pi_0's; the official hard top-k (here 6 of 30) still moves it
+    ~1.6 sigma along that gradient, however small it is."""
+    policy = make(num_samples=300, num_elites=6, bc_branch_elites=elites, actor_std=0.1)
+    model = policy.model
+    model.q = lambda z, a, heads=slice(None), detach_params=False: 1e-3 * a[..., 0]
+    images, state = inputs(policy, batch=4)
+    g = torch.Generator().manual_seed(0)
+    settings = PlanSettings(alpha=0.0, horizon=1, deterministic=True)
+    action, _, info = plan(model, images, state, settings, generator=g)
+    pi0 = model.pi(model.encode(images, state, "bc")[None], slice(0, 1))[0]
+    shift = (action - pi0)[:, 0]
+    assert (shift.abs() > 0.1).all() if shifted else (shift.abs() < 0.03).all(), shift
+
+
 def test_alpha_one_never_takes_the_bc_branch():
     policy = make()
     policy.model.encoder_bc = Raise()

@@ -1,0 +1,89 @@
+"""The learner: separate optimisers and clips for the world model and the actors, moments kept
+from the initial fit into online training, the PER round trip."""
+
+import numpy as np
+import pytest
+import torch
+
+from lerobot_modem.online.learner import Learner
+from lerobot_modem.policy import ModemV2Policy
+from tests.policy.conftest import tiny_config, training_batch
+
+
+def make_policy(**kw) -> ModemV2Policy:
+    torch.manual_seed(0)
+    policy = ModemV2Policy(tiny_config(training_objective="world_model", **kw))
+    policy.initialize_learned_from_bc()
+    with torch.no_grad():  # non-zero critics, so the actor losses have a gradient
+        for m in (policy.model, policy.model_target):
+            m.q3.weight.normal_()
+    return policy
+
+
+def test_model_optimiser_and_its_moments_carry_over_from_the_initial_fit_to_online():
+    policy = make_policy()
+    learner = Learner(policy, phase="initial_fit")
+    batch = training_batch(policy.config)
+    for _ in range(3):
+        learner.update(dict(batch))
+    optimizer = learner.model_optimizer
+    dynamics = policy.model.dynamics[0].weight
+    moment = optimizer.state[dynamics]["exp_avg"].clone()
+    assert optimizer.state[dynamics]["step"] == 3
+    learner.set_phase("online")
+    assert learner.model_optimizer is optimizer
+    assert torch.equal(optimizer.state[dynamics]["exp_avg"], moment)
+    learner.update(dict(batch))
+    assert optimizer.state[dynamics]["step"] == 4
+    # the learned encoder, frozen during the initial fit, starts its own moments now
+    encoder_weight = next(policy.model.encoder.parameters())
+    assert optimizer.state[encoder_weight]["step"] == 1
+
+
+def test_the_world_model_and_the_actors_are_clipped_separately():
+    """A spike in the actor gradients must not shrink the model's step (with one clip over
+    both, a 1e9 actor spike scales the model's gradient below Adam's epsilon)."""
+    steps = {}
+    for spike in (1.0, 1e9):
+        policy = make_policy(grad_clip_norm=1.0)
+        learner = Learner(policy, phase="online")
+        for layer in (policy.model.pi1, policy.model.pi2, policy.model.pi3):
+            layer.weight.register_hook(lambda g, s=spike: g * s)
+        before = policy.model.dynamics[0].weight.detach().clone()
+        result = learner.update(dict(training_batch(policy.config)))
+        steps[spike] = policy.model.dynamics[0].weight.detach() - before
+        assert result.info["pi_grad_norm"] > 0 and result.info["grad_norm"] > 0
+    assert steps[1.0].abs().max() > 0 and torch.equal(steps[1e9], steps[1.0])
+
+
+def test_actor_optimiser_moves_only_the_learned_actors():
+    policy = make_policy()
+    learner = Learner(policy, phase="online")
+    bc_actor = policy.model.pi1.weight[0].detach().clone()
+    learned = policy.model.pi1.weight[1].detach().clone()
+    learner.update(dict(training_batch(policy.config)))
+    assert torch.equal(policy.model.pi1.weight[0], bc_actor)
+    assert not torch.equal(policy.model.pi1.weight[1], learned)
+
+
+def test_update_returns_priorities_and_applies_per_weights():
+    policy = make_policy()
+    learner = Learner(policy, phase="initial_fit")
+    result = learner.update(dict(training_batch(policy.config)), np.full(4, 0.5, np.float32))
+    assert result.priorities.shape == (4,) and (result.priorities >= 0).all()
+    assert {"loss", "grad_norm", "model_loss"} <= set(result.info)
+
+
+def test_checkpoint_round_trip():
+    policy = make_policy()
+    learner = Learner(policy, phase="online")
+    learner.update(dict(training_batch(policy.config)))
+    restored = Learner(make_policy(), phase="initial_fit")
+    restored.load_state_dict(learner.state_dict())
+    assert restored.phase == "online"
+    assert (
+        restored.model_optimizer.state_dict()["state"].keys()
+        == learner.model_optimizer.state_dict()["state"].keys()
+    )
+    with pytest.raises(ValueError, match="not a MoDem-V2 learner checkpoint"):
+        restored.load_state_dict({"state": {}, "param_groups": []})  # a bare torch optimiser's
