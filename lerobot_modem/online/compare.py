@@ -223,7 +223,7 @@ SCALES: dict[str, Scale] = {
     for s in (
         Scale(
             name="tiny",
-            description="tests and smoke checks: planar push at 32 px, toy widths, 150 env steps (~1 min)",
+            description="tests and smoke checks: planar push at 32 px, toy widths, 150 env steps (seconds per run)",
             task="modem_planar_push", obs_type="pixels", image_size=32,
             total_steps=150, bc_steps=5, initial_fit_updates=4, batch_size=8,
             eval_freq=150, eval_episodes=2, demo_fraction_steps=150, num_demos=2,
@@ -671,16 +671,21 @@ def run_status(run_dir: Path, scale: Scale) -> str:
     """One of "finished" (skip), "resume" (continue from checkpoints/last) or "fresh" (start over).
 
     A run is finished when train() returned (done.json) and its last evaluation is at or past the
-    scale's total_steps; a run finished under a larger or smaller total_steps is extended (the
-    engine allows that), while one finished under other numbers is refused, so results.csv never
-    mixes configurations. An unfinished run continues from its last checkpoint; without one there
-    is nothing to continue and it starts over."""
+    scale's total_steps. A run finished under a smaller total_steps is extended (the engine allows
+    that); one finished under a larger total_steps or other numbers is refused, so results.csv
+    never mixes configurations. An unfinished run continues from its last checkpoint; without one
+    there is nothing to continue and it starts over."""
     if not run_dir.exists():
         return "fresh"
     done = run_dir / DONE_FILE
     if done.exists():
-        saved = json.loads(done.read_text()).get("scale_config", {})
-        saved = {k: v for k, v in saved.items() if k not in _NOT_IN_FINGERPRINT}
+        saved_scale = json.loads(done.read_text()).get("scale_config", {})
+        if int(saved_scale.get("total_steps", 0)) > scale.total_steps:
+            raise CompareError(
+                f"{run_dir} was run to {saved_scale['total_steps']} env steps, more than the "
+                f"{scale.total_steps} of scale {scale.name!r}; use a new --output-dir"
+            )
+        saved = {k: v for k, v in saved_scale.items() if k not in _NOT_IN_FINGERPRINT}
         current = scale.fingerprint()
         if saved != current:
             differs = sorted(k for k in set(saved) | set(current) if saved.get(k) != current.get(k))

@@ -177,6 +177,7 @@ def evaluate(env: gym.Env, policy: ModemV2Policy, pre, post, episodes: int, seed
     was_training = policy.training
     policy.eval()
     successes, official, violations, returns = [], [], [], []
+    kinds = {"torque": 0, "contact": 0, "velocity": 0}  # steps flagged by each monitor (sim)
     for i in range(episodes):
         obs, info = env.reset(seed=seed + i)
         policy.reset()
@@ -192,6 +193,8 @@ def evaluate(env: gym.Env, policy: ModemV2Policy, pre, post, episodes: int, seed
         successes.append(bool(info["is_success"]))
         official.append(official_success(solved))
         violations.append(int(info["safety_episode_violations"]))
+        for kind in kinds:
+            kinds[kind] += int(info.get(f"safety_episode_{kind}_violations", 0))
         returns.append(ret)
     policy.train(was_training)
     settings = policy.plan_settings(explore=False)
@@ -200,6 +203,7 @@ def evaluate(env: gym.Env, policy: ModemV2Policy, pre, post, episodes: int, seed
         "success_rate_official": float(np.mean(official)),
         "violations_total": int(np.sum(violations)),
         "violations_per_episode": violations,
+        "violations_by_kind": kinds,
         "return_mean": float(np.mean(returns)),
         "mode": "deterministic",
         "alpha": settings.alpha if settings.mode == "plan" else 0.0,
@@ -432,18 +436,20 @@ def run_training(run: Run) -> dict:
         collected = collect_episode(run)
         store_episode(run, collected)
         progress.update(len(collected.episode))
+        phase = state.phase
         infos = train_after_episode(run, len(collected.episode))
         log_episode(run, collected, infos)
         finished = state.env_step >= cfg.total_steps
+        fitted = phase == "seeding" and state.phase == "online"  # (the agent before any online update)
         policy.set_env_step(state.env_step)
         if state.env_step >= next_eval or finished:
             record_eval(run)
             next_eval += cfg.eval.freq
-        if state.env_step >= next_save or finished:
+        if state.env_step >= next_save or finished or fitted:
             save_checkpoint(
                 cfg, policy, run.pre, run.post, run.learner, state, run.demos, run.online, run.rng
             )
-            next_save += cfg.save_freq
+            next_save = (state.env_step // cfg.save_freq + 1) * cfg.save_freq
     progress.close()
     if run.sync is not None:
         if not run.sync.flush(state.dataset_episodes, timeout=120):

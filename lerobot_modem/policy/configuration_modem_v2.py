@@ -169,6 +169,10 @@ class ModemV2Config(PreTrainedConfig):
     """Samples the BC branch's softmax weights: None = all of them (the paper's Algorithm 1). The
     official code's top num_elites moved every action along an untrained Q_0's gradient and made
     the agent at alpha = 0 worse than its BC actor (see planner._bc_branch)."""
+    bc_branch_min_ess: float = 0.9
+    """Trust region of the BC branch: the softmax temperature is lowered, per observation, until
+    the weights' effective sample size is at least this fraction of the samples, so an early,
+    overconfident Q_0 cannot move the action far from pi_0 (0 = the plain temperature)."""
     temperature: float = 0.5
     """Inverse softmax temperature over elite values: weights = exp(t * (v - v_max))."""
     iterations: int = 1
@@ -265,6 +269,7 @@ class ModemV2Config(PreTrainedConfig):
             "bc_branch_elites",
             f"None (all samples) or an int in [1, num_samples={self.num_samples}]",
         )
+        need(0.0 <= self.bc_branch_min_ess <= 1.0, "bc_branch_min_ess", "a float in [0, 1]")
         need(self.iterations >= 1, "iterations", "an int >= 1")
         need(self.planner_chunk_rows >= 1, "planner_chunk_rows", "an int >= 1")
         need(self.planner_rescore >= 0, "planner_rescore", "an int >= 0")

@@ -200,16 +200,22 @@ def _select(
     model: WorldModel,
     generator,
     num_elites: int | None = None,
+    min_ess: float = 0.0,
 ) -> Tensor:
     """Elites -> softmax weights -> sampled elite + noise (explore) or weighted mean (deterministic).
 
-    values: (b, N) float32; first: (b, N, A) first actions; `num_elites` (default: the config's)."""
+    values: (b, N) float32; first: (b, N, A) first actions; `num_elites` (default: the config's);
+    `min_ess` > 0: per row, the temperature is lowered until the weights' effective sample size
+    is at least that fraction of the elites (see `trust_region_temperature`)."""
     cfg = model.cfg
     values = _sanitize(values, first)
     k = min(cfg.num_elites if num_elites is None else num_elites, values.shape[1])
     elite_v, elite_i = values.topk(k, dim=1)
     elite_a = first.gather(1, elite_i[..., None].expand(-1, -1, first.shape[-1])).float()
-    w = torch.softmax(cfg.temperature * (elite_v - elite_v[:, :1]), dim=1)
+    temperature = cfg.temperature
+    if min_ess > 0.0:
+        temperature = trust_region_temperature(elite_v, cfg.temperature, min_ess)
+    w = torch.softmax(temperature * (elite_v - elite_v[:, :1]), dim=1)
     mean = (w[..., None] * elite_a).sum(1)
     invalid_rows = (elite_v[:, 0] <= _INVALID_VALUE) | ~torch.isfinite(mean).all(-1)
     if settings.deterministic:
@@ -222,6 +228,32 @@ def _select(
         out = out + std * torch.randn(out_rows, first.shape[-1], device=first.device, generator=generator)
     # Rows with no valid candidate are handed to the NaN fallback of plan().
     return _invalidate(out.clamp(-1.0, 1.0), invalid_rows)
+
+
+def effective_sample_size(w: Tensor) -> Tensor:
+    """(sum w)^2 / sum w^2 over the last dim: N for uniform weights, 1 for a single winner."""
+    return w.sum(-1) ** 2 / (w**2).sum(-1).clamp_min(1e-30)
+
+
+def trust_region_temperature(values: Tensor, temperature: float, min_ess: float, steps: int = 30) -> Tensor:
+    """(b, 1) inverse temperatures: per row, `temperature`, or the largest smaller one whose
+    softmax weights over `values` (b, N) keep an effective sample size >= min_ess * N.
+
+    A trust region for the BC branch: the weighted samples stay close to pi_0's own
+    distribution (for Gaussian samples and a linear Q, ESS / N = exp(-shift^2 / sigma^2), so
+    min_ess = 0.9 bounds the mean's shift by 0.32 sigma per direction), however sharp the action
+    dependence of an early Q_0 is; where Q_0 is flat the full temperature applies. Found by
+    bisection (the ESS falls monotonically as the inverse temperature grows)."""
+    n = values.shape[-1]
+    centred = values - values.max(dim=-1, keepdim=True).values
+    lo = torch.zeros(values.shape[0], 1, device=values.device, dtype=values.dtype)
+    hi = torch.full_like(lo, temperature)
+    ok = effective_sample_size(torch.softmax(hi * centred, dim=-1)) >= min_ess * n
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        good = (effective_sample_size(torch.softmax(mid * centred, dim=-1)) >= min_ess * n)[:, None]
+        lo, hi = torch.where(good, mid, lo), torch.where(good, hi, mid)
+    return torch.where(ok[:, None], torch.full_like(lo, temperature), lo)
 
 
 def _invalidate(out: Tensor, invalid_rows: Tensor) -> Tensor:
@@ -247,7 +279,7 @@ def _bc_branch(model: WorldModel, z_bc: Tensor, settings: PlanSettings, generato
     values = q.min(0).values.reshape(b, n)
     info.candidates, info.values["bc"] = samples.float(), values
     k = n if cfg.bc_branch_elites is None else cfg.bc_branch_elites
-    return _select(values, samples, settings, model, generator, k)
+    return _select(values, samples, settings, model, generator, k, cfg.bc_branch_min_ess)
 
 
 def _terminal_estimates(

@@ -266,21 +266,34 @@ def test_one_seed_table_and_a_log_without_the_official_criterion(tmp_path):
 def test_named_scales_and_their_run_configs(tmp_path):
     assert {"tiny", "cpu_state", "cpu_pixels64", "safety_incline"} <= set(SCALES)
     assert SCALES["cpu_state"].obs_type == "state" and SCALES["safety_incline"].task == "modem_incline_push"
-    cfg = compare.online_config(SCALES["cpu_pixels64"], "modem_v2", 2, tmp_path / "run", resume=False)
-    assert (cfg.seed, cfg.total_steps, cfg.eval.freq, cfg.eval.episodes, cfg.save_freq) == (
+    scale = SCALES["cpu_pixels64"]
+    cfg = compare.online_config(scale, "modem_v2", 2, tmp_path / "run", resume=False)
+    assert (cfg.seed, cfg.total_steps, cfg.bc_steps, cfg.batch_size) == (
         2,
-        8000,
-        2000,
-        30,
-        2000,
+        scale.total_steps,
+        scale.bc_steps,
+        scale.batch_size,
     )
-    assert (cfg.env.type, cfg.env.image_size, cfg.env.obs_type) == ("modem_planar_push", 64, "pixels")
-    assert (cfg.policy.method, cfg.policy.seed_steps, cfg.policy.num_samples) == ("modem_v2", 1000, 255)
-    assert cfg.replay.on_disk and cfg.output_dir == tmp_path / "run"
+    assert (cfg.eval.freq, cfg.eval.episodes, cfg.save_freq) == (
+        scale.eval_freq,
+        scale.eval_episodes,
+        scale.eval_freq,
+    )
+    assert (cfg.demos.num_episodes, cfg.demos.fraction_steps) == (scale.num_demos, scale.demo_fraction_steps)
+    assert (cfg.env.type, cfg.env.image_size, cfg.env.obs_type) == (
+        "modem_planar_push",
+        scale.image_size,
+        "pixels",
+    )
+    assert cfg.policy.method == "modem_v2" and cfg.policy.device == "cpu"
+    for name, value in scale.policy_overrides.items():
+        assert getattr(cfg.policy, name) == value
+    assert cfg.replay.on_disk and cfg.output_dir == tmp_path / "run" and not cfg.resume
 
 
 def test_scale_ensemble_size_applies_to_the_ensemble_methods_only():
     scale = SCALES["cpu_pixels64"]
+    assert scale.ensemble_size == 4  # CPU_REALTIME's
     assert scale.policy_config("modem_v2").ensemble_size == 4
     assert scale.policy_config("ensemble").ensemble_size == 4
     assert scale.policy_config("modem_v1").ensemble_size == 2  # one learned pair: the method itself
@@ -318,6 +331,9 @@ def test_run_status(tmp_path):
     other = Scale(**{**TINY.as_dict(), "batch_size": 16})
     with pytest.raises(CompareError, match="another configuration.*batch_size"):
         compare.run_status(run, other)
+    shorter = Scale(**{**TINY.as_dict(), "total_steps": 100})
+    with pytest.raises(CompareError, match="run to 150 env steps, more than the 100 of scale 'tiny'"):
+        compare.run_status(run, shorter)
 
 
 class FakeEngine:
@@ -394,7 +410,11 @@ def test_list_scales(capsys):
     listing = capsys.readouterr().out
     for name in SCALES:
         assert name in listing
-    assert "modem_incline_push (pixels 64px), 3000 steps, eval every 1000 x 10 episodes" in listing
+    incline = SCALES["safety_incline"]
+    assert (
+        f"modem_incline_push (pixels {incline.image_size}px), {incline.total_steps} steps, "
+        f"eval every {incline.eval_freq} x {incline.eval_episodes} episodes"
+    ) in listing
 
 
 # ---------------------------------------------------------------------------------------------

@@ -59,6 +59,34 @@ def test_bc_branch_at_alpha_zero_stays_with_pi0_while_q0_is_unsure(elites, shift
     assert (shift.abs() > 0.1).all() if shifted else (shift.abs() < 0.03).all(), shift
 
 
+def test_trust_region_keeps_the_weights_effective_sample_size():
+    from lerobot_modem.policy.planner import effective_sample_size, trust_region_temperature
+
+    values = torch.randn(3, 255, generator=torch.Generator().manual_seed(0)) * torch.tensor(
+        [[1e-3], [1.0], [30.0]]
+    )
+    t = trust_region_temperature(values, 0.5, 0.9)
+    assert t[0].item() == 0.5  # a flat Q keeps the configured temperature
+    ess = effective_sample_size(torch.softmax(t * (values - values.max(-1, keepdim=True).values), -1))
+    assert (ess[1:] / 255 - 0.9).abs().max() < 1e-3 and (t[1:] < 0.5).all()
+
+
+@pytest.mark.parametrize("min_ess, bounded", [(0.9, True), (0.0, False)])
+def test_bc_branch_trust_region_bounds_the_shift_from_pi0(min_ess, bounded):
+    """A sharp Q_0 (slope 30 along a_0, an overconfident early critic): with the trust region
+    the deterministic action moves at most ~0.32 sigma from pi_0 (ESS/N >= 0.9), without it
+    about 1.5 sigma."""
+    policy = make(num_samples=510, actor_std=0.1, bc_branch_min_ess=min_ess)
+    model = policy.model
+    model.q = lambda z, a, heads=slice(None), detach_params=False: 30.0 * a[..., 0]
+    images, state = inputs(policy, batch=4)
+    settings = PlanSettings(alpha=0.0, horizon=1, deterministic=True)
+    action, _, _ = plan(model, images, state, settings, generator=torch.Generator().manual_seed(0))
+    pi0 = model.pi(model.encode(images, state, "bc")[None], slice(0, 1))[0]
+    shift = (action - pi0)[:, 0]
+    assert (shift < 0.04).all() if bounded else (shift > 0.08).all(), shift
+
+
 def test_alpha_one_never_takes_the_bc_branch():
     policy = make()
     policy.model.encoder_bc = Raise()

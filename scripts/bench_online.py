@@ -1,0 +1,198 @@
+"""Online-engine throughput: env steps per second of the whole training loop, in one run.
+
+One online env step costs its share of everything the engine does per episode: planning the
+action, the env step (physics + rendering), writing the episode to the online dataset, and one
+model update (UTD 1). Measured on the simulated planar push with the quickstart's settings
+(64 px, one camera, 2 stacked frames, CPU preset K=4 N=255, batch 64, UTD 1) and in the state
+mode (privileged object state, no camera). Each measurement runs in its own process: a short
+real run (1 seeding episode, a few initial-fit updates, then `--episodes` online episodes), timed
+from the end of the first online episode to the end of the last (so BC, the initial fit and the
+kernels' first build are not counted), with the time split by part.
+
+`--baseline <commit>` runs the same measurement on that commit's engine (a git worktree of it,
+with this checkout's venv) in the same run, so the speedup compares two codes on one machine.
+
+    python scripts/bench_online.py                            # pixels (64 px) and state
+    python scripts/bench_online.py --baseline 05cdd1a         # ... and the old engine beside it
+    python scripts/bench_online.py --smoke                    # tiny sizes: checks the script only
+
+Ends with key=value lines: online_steps_per_s_64, online_steps_per_s_state (and with a
+baseline: baseline_online_steps_per_s_64, speedup_online_64), plus the split in ms per step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+REPO = Path(__file__).resolve().parents[1]
+EPISODE_LENGTH = 50
+PARTS = ("plan", "env", "update", "dataset")
+
+
+def worker(obs: str, episodes: int, smoke: bool, out_dir: Path) -> dict:
+    """One timed run of the engine importable from sys.path (this checkout or a baseline's)."""
+
+    import lerobot_modem  # noqa: F401
+    from lerobot_modem.envs import ModemPlanarPushEnvConfig
+    from lerobot_modem.envs.base import ModemFrankaEnv
+    from lerobot_modem.online import engine
+    from lerobot_modem.online.config import DemoConfig, EvalConfig, OnlineConfig
+    from lerobot_modem.online.dataset_sync import EpisodeDatasetWriter
+    from lerobot_modem.policy import ModemV2Config
+    from lerobot_modem.policy.presets import CPU_REALTIME
+
+    spent: dict[str, float] = defaultdict(float)
+
+    def timed(owner, name: str, part: str) -> None:
+        original = getattr(owner, name)
+
+        def wrapper(*args, **kwargs):
+            start = time.perf_counter()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                spent[part] += time.perf_counter() - start
+
+        setattr(owner, name, wrapper)
+
+    timed(engine, "act", "plan")
+    timed(ModemFrankaEnv, "step", "env")
+    timed(EpisodeDatasetWriter, "write_episode", "dataset")
+    try:  # the learner exists from this engine on; an older engine updates in a closure
+        from lerobot_modem.online.learner import Learner
+
+        timed(Learner, "update", "update")
+    except ImportError:
+        pass
+    marks: list[tuple[float, dict[str, float]]] = []
+    append_csv = engine.append_csv
+
+    def mark(path, row):
+        append_csv(path, row)
+        if row["phase"] == "online":
+            marks.append((time.perf_counter(), dict(spent)))
+
+    engine.append_csv = mark
+    sizes = (
+        dict(mlp_dim=32, latent_dim=16, num_samples=20, num_elites=4, ensemble_size=3)
+        if smoke
+        else CPU_REALTIME
+    )
+    seed_steps = EPISODE_LENGTH
+    cfg = OnlineConfig(
+        env=ModemPlanarPushEnvConfig(image_size=32 if smoke else 64, obs_type=obs),
+        policy=ModemV2Config(
+            device="cpu",
+            push_to_hub=False,
+            seed_steps=seed_steps,
+            agency_ramp_steps=episodes * EPISODE_LENGTH,
+            horizon_ramp_steps=1,  # plan at the full horizon H = 5 from the first online step
+            **sizes,
+        ),
+        demos=DemoConfig(num_episodes=2),
+        eval=EvalConfig(freq=10**9, episodes=1),
+        output_dir=out_dir,
+        total_steps=seed_steps + (episodes + 1) * EPISODE_LENGTH,
+        bc_steps=5,
+        initial_fit_updates=5,
+        batch_size=8 if smoke else 64,
+        save_freq=10**9,
+    )
+    engine.train(cfg)
+    (t0, s0), (t1, s1) = marks[0], marks[-1]
+    steps = (len(marks) - 1) * EPISODE_LENGTH
+    split = {part: (s1.get(part, 0.0) - s0.get(part, 0.0)) / steps * 1e3 for part in PARTS}
+    if "update" not in s1:  # older engine: the update is what the other parts leave
+        split["update"] = (t1 - t0) / steps * 1e3 - sum(v for k, v in split.items() if k != "update")
+    code = str(Path(lerobot_modem.__file__).resolve().parents[1])
+    return {"steps_per_s": steps / (t1 - t0), "ms_per_step": split, "steps": steps, "code": code}
+
+
+def measure(obs: str, episodes: int, smoke: bool, code_root: Path) -> dict:
+    """`worker` in a fresh process on the engine under `code_root`."""
+    with tempfile.TemporaryDirectory(prefix="bench_online_") as tmp:
+        env = {**os.environ, "PYTHONPATH": str(code_root), "TQDM_DISABLE": "1"}
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", obs, "--episodes", str(episodes)]
+        cmd += ["--out", str(Path(tmp) / "run")] + (["--smoke"] if smoke else [])
+        proc = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=tmp)
+        lines = [line for line in proc.stdout.splitlines() if line.startswith("RESULT ")]
+        if proc.returncode != 0 or not lines:
+            raise RuntimeError(f"bench_online worker ({obs}, {code_root}) failed:\n{proc.stderr[-3000:]}")
+        result = json.loads(lines[-1].removeprefix("RESULT "))
+        if Path(result["code"]) != code_root.resolve():
+            raise RuntimeError(f"bench_online: measured the code at {result['code']}, not {code_root}")
+        return result
+
+
+def baseline_checkout(commit: str, target: Path) -> Path:
+    subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(target), commit], check=True)
+    return target
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--episodes", type=int, default=6, help="timed online episodes per measurement")
+    parser.add_argument("--obs", default="pixels,state", help="comma-separated: pixels, state")
+    parser.add_argument("--baseline", default=None, help="a commit whose engine is measured beside this one")
+    parser.add_argument("--smoke", action="store_true")
+    parser.add_argument("--worker", default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--out", default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.worker:
+        result = worker(args.worker, args.episodes, args.smoke, Path(args.out))
+        print("RESULT " + json.dumps(result), flush=True)
+        return
+
+    from lerobot_modem.utils.bench import print_keys
+
+    observations = [o.strip() for o in args.obs.split(",") if o.strip()]
+    unknown = sorted(set(observations) - {"pixels", "state"})
+    if unknown:
+        parser.error(f"--obs: unknown {unknown}; expected pixels and/or state")
+    episodes = 2 if args.smoke else args.episodes
+    keys: dict[str, float] = {}
+    results = {}
+    for obs in observations:
+        results[obs] = measure(obs, episodes, args.smoke, REPO)
+    if args.baseline and "pixels" in observations:
+        with tempfile.TemporaryDirectory(prefix="bench_online_baseline_") as tmp:
+            root = baseline_checkout(args.baseline, Path(tmp) / "code")
+            try:
+                results["pixels_baseline"] = measure("pixels", episodes, args.smoke, root)
+            finally:
+                subprocess.run(
+                    ["git", "-C", str(REPO), "worktree", "remove", "--force", str(root)], check=False
+                )
+    print(f"{'':<22}{'steps/s':>9}" + "".join(f"{p + ' ms':>12}" for p in PARTS))
+    for name, r in results.items():
+        split = r["ms_per_step"]
+        print(f"{name:<22}{r['steps_per_s']:>9.2f}" + "".join(f"{split[p]:>12.1f}" for p in PARTS))
+    suffix = {"pixels": "64", "state": "state", "pixels_baseline": "64"}
+    for name, r in results.items():
+        prefix = "baseline_" if name.endswith("_baseline") else ""
+        keys[f"{prefix}online_steps_per_s_{suffix[name]}"] = round(r["steps_per_s"], 3)
+        for part in PARTS:
+            keys[f"{prefix}online_{part}_ms_per_step_{suffix[name]}"] = round(r["ms_per_step"][part], 2)
+    if "pixels_baseline" in results:
+        keys["speedup_online_64"] = round(
+            results["pixels"]["steps_per_s"] / results["pixels_baseline"]["steps_per_s"], 3
+        )
+        keys["baseline_commit"] = args.baseline
+    print_keys(keys)
+
+
+if __name__ == "__main__":
+    main()
