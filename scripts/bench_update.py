@@ -3,9 +3,9 @@
 One update = world-model forward over H=5 subtrajectories (+ actor losses), backward, grad-norm
 clip, Adam step and the EMA `update()`, at batch 256, for 64 px and 224 px images. Setup shared
 by all three (TD-MPC takes a single camera): one RGB camera, 23-D proprioception, 6-D action.
-Ours stacks 2 frames (the paper's default) and gets the frozen BC encoder's latents from the
-replay cache, as the online engine feeds it (the BC encoder never changes after BC, so its
-latents are computed once per stored frame, not at every update). Ends with key=value lines.
+Ours stacks 2 frames (the paper's default) and runs the frozen BC encoder on the same
+random-shifted frames as the learned encoder (the BC critic's input, as the official code), and
+times the engine's own update (`Learner.update`). Ends with key=value lines.
 
     python scripts/bench_update.py                 # full run (several minutes at 224 px)
     python scripts/bench_update.py --sizes 64      # one size

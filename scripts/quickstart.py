@@ -23,12 +23,22 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 import lerobot_modem  # noqa: E402,F401
-from lerobot_modem.envs import ModemPlanarPushEnvConfig  # noqa: E402
+from lerobot_modem.envs import (  # noqa: E402
+    ModemBinPickEnvConfig,
+    ModemInclinePushEnvConfig,
+    ModemPlanarPushEnvConfig,
+)
 from lerobot_modem.online.config import DemoConfig, EvalConfig, OnlineConfig, ReplayConfig  # noqa: E402
 from lerobot_modem.online.engine import train  # noqa: E402
 from lerobot_modem.policy import ModemV2Config  # noqa: E402
 from lerobot_modem.policy.presets import CPU_REALTIME  # noqa: E402
 from lerobot_modem.utils.bench import print_keys  # noqa: E402
+
+TASKS = {
+    "planar_push": ModemPlanarPushEnvConfig,
+    "incline_push": ModemInclinePushEnvConfig,
+    "bin_pick": ModemBinPickEnvConfig,
+}
 
 
 def main() -> None:
@@ -49,6 +59,7 @@ def main() -> None:
         "first hour on the robot would: the model is far from ready to take over)",
     )
     parser.add_argument("--image-size", type=int, default=64)
+    parser.add_argument("--task", default="incline_push", choices=sorted(TASKS), help="the simulated task")
     args = parser.parse_args()
 
     start = time.time()
@@ -56,7 +67,7 @@ def main() -> None:
     shutil.rmtree(out, ignore_errors=True)  # the quickstart always starts fresh
     total = args.seed_steps + args.online_steps
     cfg = OnlineConfig(
-        env=ModemPlanarPushEnvConfig(image_size=args.image_size),
+        env=TASKS[args.task](image_size=args.image_size),
         policy=ModemV2Config(
             device="cpu",
             push_to_hub=False,
@@ -80,7 +91,7 @@ def main() -> None:
     bc, final = evals[0], evals[-1]
     minutes = (time.time() - start) / 60
     print(
-        "\nMoDem-V2 quickstart: planar push, deterministic evaluation "
+        f"\nMoDem-V2 quickstart: {args.task.replace('_', ' ')} at {args.image_size} px, deterministic evaluation "
         f"({args.eval_episodes} episodes, success = solved at the last step)"
     )
     print(f"{'':<24}{'success':>10}{'safety violations':>20}")

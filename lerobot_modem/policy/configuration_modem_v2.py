@@ -149,6 +149,13 @@ class ModemV2Config(PreTrainedConfig):
     consistency_coef: float = 2.0
     reward_coef: float = 0.5
     value_coef: float = 0.1
+    actor_bc_weight: float = 2.5
+    """Weight of the learned actors' pull towards the replay's actions, times (1 - alpha): with
+    agency transfer the actors leave the data's actions only as fast as the planner takes over
+    (alpha = 1 after seeding without agency transfer, so the v1 baselines train the paper's
+    loss). The Q term is scaled by its batch mean |Q|, so 2.5 keeps an actor within about 0.1
+    of the data where the critic's action slope is half its value (objectives.actor_loss).
+    0 = the paper's actor loss."""
     loss_clamp: float = 1e4
     """Each per-sample loss term is clamped here before weighting (official)."""
     optimizer_lr: float = 3e-4
@@ -169,6 +176,11 @@ class ModemV2Config(PreTrainedConfig):
     """Samples the BC branch's softmax weights: None = all of them (the paper's Algorithm 1). The
     official code's top num_elites moved every action along an untrained Q_0's gradient and made
     the agent at alpha = 0 worse than its BC actor (see planner._bc_branch)."""
+    model_branch_min_ess: float = 0.0
+    """0 = the paper's model branch (top num_elites trajectories, softmax, sampled elite). > 0:
+    a soft selection over every trajectory within the same trust region as the BC branch,
+    around the learned actors' mean action, so the planner refines the actors' proposal instead
+    of moving ~1.6 sigma along the critics' gradient at every step."""
     bc_branch_min_ess: float = 0.9
     """Trust region of the BC branch: the softmax temperature is lowered, per observation, until
     the weights' effective sample size is at least this fraction of the samples, so an early,
@@ -270,12 +282,14 @@ class ModemV2Config(PreTrainedConfig):
             f"None (all samples) or an int in [1, num_samples={self.num_samples}]",
         )
         need(0.0 <= self.bc_branch_min_ess <= 1.0, "bc_branch_min_ess", "a float in [0, 1]")
+        need(0.0 <= self.model_branch_min_ess <= 1.0, "model_branch_min_ess", "a float in [0, 1]")
         need(self.iterations >= 1, "iterations", "an int >= 1")
         need(self.planner_chunk_rows >= 1, "planner_chunk_rows", "an int >= 1")
         need(self.planner_rescore >= 0, "planner_rescore", "an int >= 0")
         need(self.depth_unit in DEPTH_UNITS, "depth_unit", f"one of {DEPTH_UNITS}")
         need(self.depth_range_m > 0, "depth_range_m", "a float > 0")
         need(self.state_std_floor >= 0, "state_std_floor", "a float >= 0")
+        need(self.actor_bc_weight >= 0, "actor_bc_weight", "a float >= 0")
         need(0.0 <= self.momentum < 1.0, "momentum", "a float in [0, 1)")
         need(0.0 < self.policy_fraction < 1.0, "policy_fraction", "a float in (0, 1)")
         need(self.actor_std >= 0.0, "actor_std", "a float >= 0")

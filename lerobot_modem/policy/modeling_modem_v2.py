@@ -177,8 +177,15 @@ class ModemV2Policy(PreTrainedPolicy):
         seq = Sequence(images, state, action.transpose(0, 1), reward.transpose(0, 1), valid.transpose(0, 1))
         # The BC critic's latents come from the same random-shifted frames as the learned ones
         # (official): cached un-augmented latents would let Q_0 memorise a thousand fixed inputs.
+        alpha = agency_alpha(int(self.env_step), cfg.seed_steps, cfg.agency_ramp_steps, cfg.agency_transfer)
         loss, info = world_model_loss(
-            self.model, self.model_target, seq, per_weights, self.train_encoder, self.train_actors
+            self.model,
+            self.model_target,
+            seq,
+            per_weights,
+            self.train_encoder,
+            self.train_actors,
+            actor_bc_weight=cfg.actor_bc_weight * (1.0 - alpha),
         )
         priorities = info.pop("priority")
         return LossOutput(loss, {k: v.item() for k, v in info.items()}, priorities)

@@ -101,10 +101,12 @@ def world_model_loss(
     train_encoder: bool,
     train_actors: bool,
     bc_latents: Tensor | None = None,
+    actor_bc_weight: float = 0.0,
 ) -> tuple[Tensor, dict[str, Tensor]]:
     """The MoDem-V2 model objective (+ actor losses). Returns (loss, info with per-sample
     'priority' for PER). `bc_latents` (H+1, B, L): the frozen BC encoder's latents of the
-    window, when cached by the caller (else computed here, from the augmented frames)."""
+    window, when the caller has them (else computed here, from the augmented frames).
+    `actor_bc_weight`: weight of the actors' pull towards the batch's actions (`actor_loss`)."""
     cfg = model.cfg
     k, horizon, b = cfg.ensemble_size, seq.action.shape[0], seq.action.shape[1]
 
@@ -170,18 +172,33 @@ def world_model_loss(
     }
     loss = model_loss
     if train_actors:
-        pi = actor_loss(model, z_roll.detach())
+        pi = actor_loss(model, z_roll.detach(), seq.action, seq.valid, actor_bc_weight)
         info["pi_loss"] = pi.detach()
         loss = loss + pi
     return loss, info
 
 
-def actor_loss(model: WorldModel, zs: Tensor) -> Tensor:
-    """Sum over learned actors i of sum_t rho^t * -mean_B min_k Q_i^k(z_t, pi_i(z_t, sigma)).
+def actor_loss(
+    model: WorldModel,
+    zs: Tensor,
+    actions: Tensor | None = None,
+    valid: Tensor | None = None,
+    bc_weight: float = 0.0,
+) -> Tensor:
+    """Sum over learned actors i of sum_t rho^t * -mean_B min_k Q_i^k(z_t, pi_i(z_t, sigma)), with
+    `bc_weight` > 0: + bc_weight * mean_B ||pi_i(z_t) - a_t||^2 over the steps with a batch
+    action a_t (the window's actions; padded steps excluded), Q scaled by its batch mean |Q|.
 
-    zs: (T, B, L) detached latents. The critics' weights enter as constants, and member i of the
-    actor ensemble only ever meets member i of the critic ensemble, so no gradient flows from
-    critic j into actor i != j, and none into the BC actor."""
+    zs: (T, B, L) detached latents; actions (H, B, A), valid (H, B). The critics' weights enter
+    as constants, and member i of the actor ensemble only ever meets member i of the critic
+    ensemble, so no gradient flows from critic j into actor i != j, and none into the BC actor.
+
+    Why the pull (0 = the paper's loss): a critic fitted on ten demos and the noisy BC policy's
+    data extrapolates freely off those actions, and an unregularised actor follows it to the
+    action bounds within a thousand updates (measured on the incline push: every learned actor
+    at y = -1 in every state, the model branch then 0.00 success and violent), long before the
+    planner's own data could correct the critic. With the Q term scaled by mean |Q| (as TD3+BC),
+    the weight is a ratio that does not depend on the reward scale."""
     cfg = model.cfg
     kl, t, b = cfg.num_learned, zs.shape[0], zs.shape[1]
     z = zs.reshape(1, t * b, -1).expand(kl, -1, -1)
@@ -194,4 +211,14 @@ def actor_loss(model: WorldModel, zs: Tensor) -> Tensor:
     )
     q = q.reshape(kl, 2, t, b).min(1).values  # (Kl, T, B)
     rho = cfg.rho ** torch.arange(t, device=zs.device, dtype=q.dtype)
-    return -(rho[None, :, None] * q).mean(-1).sum()
+    if bc_weight <= 0.0 or actions is None:
+        return -(rho[None, :, None] * q).mean(-1).sum()
+    scale = q.detach().abs().mean((1, 2), keepdim=True).clamp_min(1e-3)  # per actor
+    h = actions.shape[0]
+    mu = model.pi(z[:, : h * b], slice(1, None)).reshape(kl, h, b, -1)  # noise-free proposals
+    mask = (valid if valid is not None else torch.ones_like(actions[..., 0], dtype=torch.bool)).to(q.dtype)
+    pull = ((mu - actions[None]) ** 2).sum(-1) * mask[None]  # (Kl, H, B)
+    pull = pull.sum(-1) / mask.sum(-1).clamp_min(1.0)[None]  # (Kl, H)
+    objective = -(rho[None, :, None] * q / scale).mean(-1)  # (Kl, T)
+    objective[:, :h] = objective[:, :h] + bc_weight * rho[None, :h] * pull
+    return objective.sum()

@@ -14,9 +14,11 @@ info). It reads the networks of `model` but changes nothing; all randomness come
 * model, gaussian (MoDem v1): 95% N(mean, std^2) samples (mean warm-started from the previous
           step's shifted mean, std starting at prior_std) + 5% pi_1 rollouts, MPPI with momentum.
 
-Both planning branches keep the top elites, weight them by softmax(temperature * (v - v_max));
-while exploring they sample one elite and add noise with the elites' std (>= exploration_std);
-in deterministic mode they return the weighted elite mean. Non-finite values never win and a
+Both planning branches keep the top elites (the BC branch: every sample), weight them by
+softmax(temperature * (v - v_max)) (the BC branch within a trust region around pi_0); while
+exploring they sample one elite (the model branch adds noise with the elites' std, >=
+exploration_std); in deterministic mode they return the weighted elite mean (the BC branch:
+pi_0 plus the weights' shift of the samples' mean). Non-finite values never win and a
 non-finite action is replaced by the BC actor's action (counted in `info.nan_fallbacks`).
 
 Precision: `planning_copy` makes a bf16 model to plan with; given the float32 model as `reference`,
@@ -201,12 +203,19 @@ def _select(
     generator,
     num_elites: int | None = None,
     min_ess: float = 0.0,
+    centre: Tensor | None = None,
+    final_noise: bool = True,
 ) -> Tensor:
     """Elites -> softmax weights -> sampled elite + noise (explore) or weighted mean (deterministic).
 
     values: (b, N) float32; first: (b, N, A) first actions; `num_elites` (default: the config's);
     `min_ess` > 0: per row, the temperature is lowered until the weights' effective sample size
-    is at least that fraction of the elites (see `trust_region_temperature`)."""
+    is at least that fraction of the elites (see `trust_region_temperature`). `centre` (b, A):
+    the action the samples were drawn around; the deterministic action is then centre + the
+    weighted mean's shift from the samples' plain mean, so equal values give exactly `centre`
+    (the plain mean of N noisy samples is off by ~std / sqrt(N) in a random direction every
+    step, a jitter that measurably cost a closed-loop BC policy success). `final_noise`: while
+    exploring, add noise with the elites' std (>= exploration_std) to the sampled elite."""
     cfg = model.cfg
     values = _sanitize(values, first)
     k = min(cfg.num_elites if num_elites is None else num_elites, values.shape[1])
@@ -219,13 +228,14 @@ def _select(
     mean = (w[..., None] * elite_a).sum(1)
     invalid_rows = (elite_v[:, 0] <= _INVALID_VALUE) | ~torch.isfinite(mean).all(-1)
     if settings.deterministic:
-        out = mean
+        out = mean if centre is None else centre.float() + mean - first.float().mean(1)
     else:
         pick = torch.multinomial(w, 1, generator=generator).squeeze(1)
         out = elite_a[torch.arange(out_rows := elite_a.shape[0], device=first.device), pick]
-        std = ((w[..., None] * (elite_a - mean[:, None]) ** 2).sum(1)).sqrt()
-        std = std.clamp(cfg.exploration_std, cfg.prior_std)
-        out = out + std * torch.randn(out_rows, first.shape[-1], device=first.device, generator=generator)
+        if final_noise:
+            std = ((w[..., None] * (elite_a - mean[:, None]) ** 2).sum(1)).sqrt()
+            std = std.clamp(cfg.exploration_std, cfg.prior_std)
+            out = out + std * torch.randn(out_rows, first.shape[-1], device=first.device, generator=generator)
     # Rows with no valid candidate are handed to the NaN fallback of plan().
     return _invalidate(out.clamp(-1.0, 1.0), invalid_rows)
 
@@ -272,14 +282,20 @@ def _bc_branch(model: WorldModel, z_bc: Tensor, settings: PlanSettings, generato
     i.e. pi_0's own action; a Q_0 that has learned differences moves the action by them."""
     cfg = model.cfg
     b, n = z_bc.shape[0], cfg.num_samples
-    mu = model.pi(z_bc[None], slice(0, 1))[0][:, None].expand(b, n, -1)
-    samples = truncated_noise_action(mu, cfg.actor_std, cfg.noise_clip, generator)
+    pi0 = model.pi(z_bc[None], slice(0, 1))[0]
+    samples = truncated_noise_action(pi0[:, None].expand(b, n, -1), cfg.actor_std, cfg.noise_clip, generator)
     z = z_bc[:, None].expand(b, n, -1).reshape(1, b * n, -1).expand(2, -1, -1)
     q = model.q(z, samples.reshape(1, b * n, -1).expand(2, -1, -1), heads=slice(0, 2)).float()
     values = q.min(0).values.reshape(b, n)
     info.candidates, info.values["bc"] = samples.float(), values
     k = n if cfg.bc_branch_elites is None else cfg.bc_branch_elites
-    return _select(values, samples, settings, model, generator, k, cfg.bc_branch_min_ess)
+    # While exploring, the picked sample is pi_0 + the actor's noise, the seeding policy's own
+    # distribution: the model branch's final noise on top would explore more violently than
+    # seeding did (measured on the incline push: no success and ~20 violations per training
+    # episode with it, vs 3 of 19 successes and ~13 violations while seeding).
+    return _select(
+        values, samples, settings, model, generator, k, cfg.bc_branch_min_ess, centre=pi0, final_noise=False
+    )
 
 
 def _terminal_estimates(
@@ -353,6 +369,10 @@ def _policy_branch(
         values = _rescore_boundary(*rescore, values, noise, settings.horizon, info)
     first = first.reshape(kl, b, n, a_dim).permute(1, 0, 2, 3).reshape(b, kl * n, a_dim)
     info.candidates, info.values["model"] = first.float(), values
+    if cfg.model_branch_min_ess > 0:
+        # soft selection within a trust region around the learned actors' own (noise-free) mean
+        centre = model.pi(z[None].expand(kl, -1, -1), slice(1, None)).float().mean(0)
+        return _select(values, first, settings, model, generator, kl * n, cfg.model_branch_min_ess, centre)
     return _select(values, first, settings, model, generator)
 
 

@@ -266,3 +266,43 @@ def test_world_model_loss_equals_the_step_by_step_objective(method):
         assert (p_grad is None) == (ref is None)
         if ref is not None:
             assert torch.allclose(p_grad, ref, rtol=1e-4, atol=1e-6)
+
+
+def test_actor_pull_towards_the_batch_actions():
+    """With a critic that prefers a_0 = +1 everywhere, the paper's actor loss drives the actors
+    to the bound; the pull keeps their step towards the batch's actions."""
+    policy = make()
+    model = policy.model
+    model.q = lambda z, a, heads=slice(None), detach_params=False: 10.0 + 5.0 * a[..., 0]
+    zs, actions = torch.randn(3, 6, 8), torch.full((2, 6, 4), -0.5)
+
+    def grad_on_first_action(weight):
+        model.zero_grad()
+        actor_loss(model, zs, actions, None, weight).backward()
+        return model.pi3.bias.grad[1:, 0, 0]  # d loss / d (pre-tanh) a_0 of each learned actor
+
+    assert (grad_on_first_action(0.0) < 0).all()  # descent raises a_0 towards +1
+    assert (grad_on_first_action(1000.0) > 0).all()  # ... the pull wins and lowers it to -0.5
+
+
+def test_the_pull_fades_with_the_agency_schedule():
+    """Weight actor_bc_weight * (1 - alpha): full at alpha = 0, none for the v1 presets (alpha = 1
+    after seeding), so they train the paper's loss."""
+    from unittest import mock
+
+    from lerobot_modem.policy import objectives
+
+    seen = []
+    real = objectives.world_model_loss
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs["actor_bc_weight"])
+        return real(*args, **kwargs)
+
+    for method, step, expected in (("modem_v2", 0, 2.5), ("modem_v2", 10**9, 0.0), ("modem_v1", 10**9, 0.0)):
+        policy = make(method=method, actor_bc_weight=2.5, seed_steps=10, agency_ramp_steps=100)
+        policy.set_phase("online")
+        policy.set_env_step(step)
+        with mock.patch("lerobot_modem.policy.modeling_modem_v2.world_model_loss", spy):
+            policy.losses(training_batch(policy.config))
+        assert seen[-1] == pytest.approx(expected), method

@@ -87,6 +87,18 @@ def test_bc_branch_trust_region_bounds_the_shift_from_pi0(min_ess, bounded):
     assert (shift < 0.04).all() if bounded else (shift > 0.08).all(), shift
 
 
+def test_exploring_bc_branch_explores_like_the_seeding_policy():
+    """At alpha = 0 the exploring action is one of the samples pi_0 + actor noise (std 0.1),
+    not that plus the model branch's final noise (which would make it ~0.14)."""
+    policy = make(actor_std=0.1, exploration_std=0.1)
+    images, state = inputs(policy, batch=256)
+    settings = PlanSettings(alpha=0.0, horizon=1, deterministic=False)
+    action, _, _ = plan(policy.model, images, state, settings, generator=torch.Generator().manual_seed(0))
+    pi0 = policy.model.pi(policy.model.encode(images, state, "bc")[None], slice(0, 1))[0]
+    spread = (action - pi0).std().item()
+    assert 0.085 < spread < 0.11, spread
+
+
 def test_alpha_one_never_takes_the_bc_branch():
     policy = make()
     policy.model.encoder_bc = Raise()
