@@ -29,6 +29,10 @@ class ReplayConfig:
     """Keep frames in memory-mapped files under the run directory (only touched pages in RAM)."""
     per_alpha: float = 0.6
     per_beta: float = 0.4
+    bc_feature_cache: str = "auto"
+    """Cache the frozen BC encoder's camera features of every stored frame under every random
+    shift, so the BC critic's latents cost no conv pass at an update (the same values): "on",
+    "off", or "auto" (on while the cache stays within 4 GiB, e.g. 64 px runs; off at 224 px)."""
 
 
 @dataclass
@@ -180,6 +184,10 @@ class OnlineConfig:
                 raise ValueError(f"{name}: expected > 0, got {getattr(self, name)}")
         if self.eval.freq <= 0 or self.eval.episodes <= 0:
             raise ValueError("eval: expected freq > 0 and episodes > 0")
+        if self.replay.bc_feature_cache not in ("auto", "on", "off"):
+            raise ValueError(
+                f"replay.bc_feature_cache: expected auto, on or off, got {self.replay.bc_feature_cache!r}"
+            )
         if self.dataset.push_every <= 0:
             raise ValueError(f"dataset.push_every: expected > 0 episodes, got {self.dataset.push_every}")
         if self.demos.num_episodes <= 0:

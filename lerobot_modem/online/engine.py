@@ -496,21 +496,24 @@ def build_run(cfg: OnlineConfig, source: EpisodeSource, rng: np.random.Generator
     shapes = {k: first.images[k].shape[1:] for k in image_keys}
     state_dim, action_dim = first.state.shape[1], first.action.shape[1]
     env_state_dim = 0 if first.env_state is None else first.env_state.shape[1]
+    capacity = cfg.replay.capacity or cfg.total_steps
+    demo_rows = sum(map(len, demo_episodes))
     replay_args = dict(
         horizon=pcfg.horizon,
         frame_stack=pcfg.frame_stack,
         alpha=cfg.replay.per_alpha,
         beta=cfg.replay.per_beta,
         env_state_dim=env_state_dim,
+        bc_feature_shape=bc_feature_cache_shape(cfg, policy, capacity + demo_rows),
     )
-    demos = EpisodeReplay(shapes, state_dim, action_dim, sum(map(len, demo_episodes)), **replay_args)
+    demos = EpisodeReplay(shapes, state_dim, action_dim, demo_rows, **replay_args)
     for episode in demo_episodes:
         demos.add_episode(episode)
     online = EpisodeReplay(
         shapes,
         state_dim,
         action_dim,
-        cfg.replay.capacity or cfg.total_steps,
+        capacity,
         directory=out / "replay" if cfg.replay.on_disk else None,
         **replay_args,
     )
@@ -570,6 +573,47 @@ def _demos(cfg: OnlineConfig, source: EpisodeSource, image_keys: list[str]) -> t
     return episodes, stats
 
 
+# Largest BC feature cache `--replay.bc_feature_cache=auto` keeps (demo + online rows).
+BC_FEATURE_CACHE_AUTO_BYTES = 4 << 30
+
+
+def bc_feature_cache_shape(
+    cfg: OnlineConfig, policy: ModemV2Policy, rows: int
+) -> tuple[int, int, int] | None:
+    """(cams, shifts, latent) of the replay's BC feature cache, or None to run the BC encoder
+    at every update instead. The cache stores, per row, the frozen BC encoder's camera parts
+    under each of the (2 pad + 1)^2 shifts the augmentation can draw: the BC critic's latents
+    at an update are then exactly those of its random-shifted frames, for S conv passes per
+    stored row instead of H + 1 per sampled window at every update (at 64 px, UTD 1, batch
+    64: 49 vs 384 frame stacks per env step). `auto` keeps it within 4 GiB."""
+    mode = cfg.replay.bc_feature_cache
+    if mode == "off" or not policy.config.uses_images:
+        return None
+    shape = policy.bc_feature_shape()
+    size = rows * int(np.prod(shape)) * 4
+    if mode == "auto" and size > BC_FEATURE_CACHE_AUTO_BYTES:
+        log.info("BC feature cache off: %.1f GiB for %d rows (auto keeps <= 4 GiB)", size / 2**30, rows)
+        return None
+    return shape
+
+
+def fill_bc_features(run: Run, replay: EpisodeReplay, start: int, stop: int, chunk: int = 64) -> None:
+    """Cache the frozen BC encoder's camera parts of rows [start, stop) (no-op without a cache)."""
+    if replay.bc_features is None:
+        return
+    for first in range(start, stop, chunk):
+        rows = np.arange(first, min(first + chunk, stop))
+        stack = replay.frame_stack_rows(rows)
+        arrays = {f"image:{k}": np.asarray(v[stack]) for k, v in replay.images.items()}
+        arrays["state"] = np.asarray(replay.state[stack])
+        if replay.env_state is not None:
+            arrays["env_state"] = np.asarray(replay.env_state[stack])
+        arrays["action"] = np.zeros((len(rows), 1, replay.action.shape[1]), np.float32)
+        arrays["reward"] = np.zeros((len(rows), 1), np.float32)
+        batch = run.pre(replay_batch(arrays, run.image_keys))
+        replay.bc_features[rows] = run.policy.bc_camera_features(batch).float().cpu().numpy()
+
+
 def train_bc(run: Run) -> None:
     """Phase 1 (unless the policy came from a BC checkpoint), then the learned encoder and actors
     start as copies of the BC ones and the learner moves to the initial-fit phase."""
@@ -587,6 +631,7 @@ def train_bc(run: Run) -> None:
     run.policy.initialize_learned_from_bc()
     run.learner.set_phase("initial_fit")
     run.state.phase = "seeding"
+    fill_bc_features(run, run.demos, 0, len(run.demos))
 
 
 def resume(run: Run) -> None:
@@ -598,6 +643,7 @@ def resume(run: Run) -> None:
     run.state = state = RunState(**json.loads((training_state / "run_state.json").read_text()))
     run.online.load_state_dict(dict(np.load(training_state / "replay_online.npz")))
     run.demos.load_state_dict(dict(np.load(training_state / "replay_demos.npz")))
+    fill_bc_features(run, run.demos, 0, len(run.demos))
     run.learner.load_state_dict(torch.load(training_state / "optimizer.pt", weights_only=False))
     rng_state = torch.load(training_state / "rng.pt", weights_only=False)
     torch.set_rng_state(rng_state["torch"])
@@ -617,6 +663,7 @@ def resume(run: Run) -> None:
         )
         for episode in extra:
             run.online.add_episode(episode)
+            fill_bc_features(run, run.online, len(run.online) - len(episode), len(run.online))
             state.env_step += len(episode)
             state.episodes += 1
         state.dataset_episodes = on_disk
@@ -696,6 +743,7 @@ def store_episode(run: Run, collected: CollectedEpisode) -> None:
     state, length = run.state, len(collected.episode)
     if length > run.policy.config.horizon:
         run.online.add_episode(collected.episode)
+        fill_bc_features(run, run.online, len(run.online) - length, len(run.online))
     state.dataset_episodes = run.writer.write_episode(collected.frames)
     if run.sync is not None:
         run.sync.episode_written(state.dataset_episodes)
@@ -746,7 +794,8 @@ def update(run: Run, fraction: float) -> dict:
         arrays, parts, weights, n_demo = sample_mixed(
             run.demos, run.online, cfg.batch_size, fraction, run.rng
         )
-    result = learner.update(run.pre(replay_batch(arrays, run.image_keys)), weights)
+    batch = run.pre(replay_batch(arrays, run.image_keys))
+    result = learner.update(batch, weights, arrays.get("bc_features"))
     for buffer, starts, rows in parts:
         buffer.update_priorities(starts, result.priorities[rows])
     run.state.updates += 1

@@ -68,12 +68,20 @@ class Learner:
             self.model_optimizer = torch.optim.Adam(self.model_params, lr=self.lr)
             self.actor_optimizer = torch.optim.Adam(self.actor_params, lr=self.lr)
 
-    def update(self, batch: dict[str, Tensor], per_weights: np.ndarray | None = None) -> UpdateResult:
-        """One gradient step of the phase's objective, then the EMA targets (`policy.update`)."""
+    def update(
+        self,
+        batch: dict[str, Tensor],
+        per_weights: np.ndarray | None = None,
+        bc_features: np.ndarray | None = None,
+    ) -> UpdateResult:
+        """One gradient step of the phase's objective, then the EMA targets (`policy.update`).
+        `bc_features`: the replay's cached BC camera parts of the batch's windows (see
+        `ModemV2Policy.losses`)."""
         policy = self.policy
         policy.train()
         weights = None if per_weights is None else torch.as_tensor(per_weights, dtype=torch.float32)
-        out = policy.losses(batch, per_weights=weights)
+        features = None if bc_features is None else torch.from_numpy(np.asarray(bc_features))
+        out = policy.losses(batch, per_weights=weights, bc_features=features)
         groups = self._groups()
         for optimizer, _ in groups:
             optimizer.zero_grad(set_to_none=True)

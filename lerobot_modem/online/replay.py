@@ -55,6 +55,7 @@ class EpisodeReplay:
         alpha: float = 0.6,
         beta: float = 0.4,
         env_state_dim: int = 0,
+        bc_feature_shape: tuple[int, ...] | None = None,
     ) -> None:
         if capacity <= 0:
             raise ValueError(f"capacity: expected > 0 steps, got {capacity}")
@@ -73,6 +74,13 @@ class EpisodeReplay:
         )
         self.action = self._array("action", (capacity, action_dim), np.float32)
         self.reward = self._array("reward", (capacity,), np.float32)
+        # The frozen BC encoder's camera parts of every row's frame stack under every random
+        # shift (ModemV2Policy.bc_camera_features), filled by the engine when a row is stored.
+        self.bc_features = (
+            None
+            if bc_feature_shape is None
+            else self._array("bc_features", (capacity, *bc_feature_shape), np.float32)
+        )
         self.episode_start = np.zeros(capacity, dtype=np.int64)  # first row of each row's episode
         self.priority = np.zeros(capacity, dtype=np.float64)  # 0 = not a valid window start
         self.size = 0
@@ -83,12 +91,15 @@ class EpisodeReplay:
             return np.zeros(shape, dtype=dtype)
         self.directory.mkdir(parents=True, exist_ok=True)
         path = self.directory / f"{name}.bin"
-        mode = (
-            "r+"
-            if path.exists() and path.stat().st_size == int(np.prod(shape)) * np.dtype(dtype).itemsize
-            else "w+"
-        )
-        return np.memmap(path, dtype=dtype, mode=mode, shape=shape)
+        if not path.exists():
+            return np.memmap(path, dtype=dtype, mode="w+", shape=shape)
+        # An existing file (a resumed run) keeps its rows; a run extended to more steps grows it
+        # (rows are contiguous from the start, so growing at the end keeps every stored row).
+        size = int(np.prod(shape)) * np.dtype(dtype).itemsize
+        if path.stat().st_size != size:
+            with path.open("r+b") as f:
+                f.truncate(size)
+        return np.memmap(path, dtype=dtype, mode="r+", shape=shape)
 
     def __len__(self) -> int:
         return self.size
@@ -201,6 +212,8 @@ class EpisodeReplay:
         out["action"] = np.asarray(self.action[act_rows])
         out["reward"] = np.asarray(self.reward[act_rows])
         out["obs_rows"] = obs_rows
+        if self.bc_features is not None:
+            out["bc_features"] = np.asarray(self.bc_features[starts[:, None] + np.arange(h + 1)[None]])
         return out
 
     def frame_stack_rows(self, rows: np.ndarray) -> np.ndarray:
@@ -217,7 +230,14 @@ class EpisodeReplay:
 
     # ------------------------------------------------------------------ checkpoints
     def flush(self) -> None:
-        arrays = (*self.images.values(), self.state, self.env_state, self.action, self.reward)
+        arrays = (
+            *self.images.values(),
+            self.state,
+            self.env_state,
+            self.action,
+            self.reward,
+            self.bc_features,
+        )
         for arr in arrays:
             if isinstance(arr, np.memmap):
                 arr.flush()

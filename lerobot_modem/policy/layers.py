@@ -192,14 +192,42 @@ def random_shift_steps(images: Tensor, pad: int, generator: torch.Generator | No
     same values), each in its own buffer: a window's T smaller allocations are served from pages
     the allocator already holds, where one buffer for the whole window (over glibc's 32 MiB mmap
     threshold at 64 px, batch 256) is faulted in afresh at every update."""
+    return random_shift_steps_with_offsets(images, pad, generator)[0]
+
+
+def random_shift_steps_with_offsets(
+    images: Tensor, pad: int, generator: torch.Generator | None = None
+) -> tuple[list[Tensor], Tensor]:
+    """`random_shift_steps`, and the shift index `shift_index(dy, dx, pad)` of every image,
+    (T, ...) in the images' lead layout (all zeros-shift centre when pad <= 0)."""
+    lead = images.shape[:-3]
     if pad <= 0:
-        return list(images.unbind(0))
+        return list(images.unbind(0)), torch.zeros(lead, dtype=torch.long, device=images.device)
     dy, dx = _shift_offsets(images, pad, generator)
     per_step = len(dy) // len(images)
-    return [
+    steps = [
         _shift_rows(x, pad, dy[t * per_step : (t + 1) * per_step], dx[t * per_step : (t + 1) * per_step])
         for t, x in enumerate(images.unbind(0))
     ]
+    return steps, shift_index(dy, dx, pad).view(lead)
+
+
+def shift_index(dy: Tensor, dx: Tensor, pad: int) -> Tensor:
+    """The index of the integer shift (dy, dx) in `all_shifts(pad)`: dy * (2 pad + 1) + dx."""
+    return dy * (2 * pad + 1) + dx
+
+
+def all_shifts(pad: int) -> tuple[Tensor, Tensor]:
+    """Every integer shift (dy, dx) of `random_shift` with this pad, in `shift_index` order."""
+    grid = torch.arange(2 * pad + 1)
+    return grid.repeat_interleave(2 * pad + 1), grid.repeat(2 * pad + 1)
+
+
+def shift_all(images: Tensor, pad: int, dy: int, dx: int) -> Tensor:
+    """(N, C, H, W) under one integer shift (dy, dx) of `random_shift` (the same crop it makes)."""
+    n = len(images)
+    full = torch.full((n,), 0, dtype=torch.long, device=images.device)
+    return _shift_rows(images, pad, full + dy, full + dx)
 
 
 def _shift_offsets(images: Tensor, pad: int, generator: torch.Generator | None) -> tuple[Tensor, Tensor]:

@@ -25,7 +25,13 @@ from torch import Tensor
 
 from lerobot_modem.policy.configuration_modem_v2 import ModemV2Config
 from lerobot_modem.policy.layers import default_shift_pad
-from lerobot_modem.policy.objectives import Sequence, augment, augment_steps, bc_loss, world_model_loss
+from lerobot_modem.policy.objectives import (
+    Sequence,
+    augment,
+    augment_steps_with_shifts,
+    bc_loss,
+    world_model_loss,
+)
 from lerobot_modem.policy.planner import PlanInfo, PlannerState, PlanSettings, plan, planning_copy
 from lerobot_modem.policy.schedules import agency_alpha, planning_horizon
 from lerobot_modem.policy.world_model import WorldModel
@@ -140,9 +146,15 @@ class ModemV2Policy(PreTrainedPolicy):
         out = self.losses(batch)
         return out.loss, out.info
 
-    def losses(self, batch: dict[str, Tensor], per_weights: Tensor | None = None) -> LossOutput:
+    def losses(
+        self, batch: dict[str, Tensor], per_weights: Tensor | None = None, bc_features: Tensor | None = None
+    ) -> LossOutput:
         """The current objective on a preprocessed batch. `per_weights` (B,): PER importance
-        weights of the batch's windows (world-model objective; the online engine's replay)."""
+        weights of the batch's windows (world-model objective; the online engine's replay).
+        `bc_features` (B, H+1, cams, S, latent): the frozen BC encoder's camera parts of the
+        window's observations under every shift (`bc_camera_features`, cached by the replay);
+        the BC critic's latents are then read for the very crops this update draws instead of
+        running the BC encoder on them (the same values, without its H+1 conv passes)."""
         cfg = self.config
         self._check_observation(batch, time_dim=True)
         action = batch[ACTION]
@@ -150,9 +162,7 @@ class ModemV2Policy(PreTrainedPolicy):
             raise ValueError(
                 f"batch['{ACTION}']: expected (B, T, {self.model.action_dim}) action windows, got {tuple(action.shape)}"
             )
-        pad = cfg.random_shift_pad
-        if pad is None:
-            pad = default_shift_pad(cfg.image_size[0]) if cfg.uses_images else 0
+        pad = self.shift_pad
         if self.objective == "bc":
             images = augment(self._stack_window(batch, 0), pad, self.training)
             valid = ~batch.get(f"{ACTION}_is_pad", torch.zeros_like(action[..., 0], dtype=torch.bool))[:, 0]
@@ -166,8 +176,21 @@ class ModemV2Policy(PreTrainedPolicy):
                 f"got {type(reward).__name__}. Does the dataset have a '{REWARD}' feature?"
             )
         horizon = cfg.horizon
-        images = augment_steps(self._stack_all_windows(batch, horizon + 1), pad, self.training)
+        images, shifts = augment_steps_with_shifts(
+            self._stack_all_windows(batch, horizon + 1), pad, self.training
+        )
         state = torch.stack([self._state(batch, t) for t in range(horizon + 1)], 0)
+        bc_latents = None
+        if bc_features is not None:
+            cams = [shifts[cam] for cam in cfg.camera_names]  # each (T, B)
+            bc_latents = torch.stack(
+                [
+                    self.model.bc_latents_from_features(
+                        bc_features[:, t], torch.stack([c[t] for c in cams]), state[t]
+                    )
+                    for t in range(horizon + 1)
+                ]
+            )
         valid = ~batch.get(f"{ACTION}_is_pad", torch.zeros_like(action[..., 0], dtype=torch.bool))
         for key in self.config.used_image_keys + [OBS_STATE]:
             obs_pad = batch.get(f"{key}_is_pad")
@@ -185,10 +208,33 @@ class ModemV2Policy(PreTrainedPolicy):
             per_weights,
             self.train_encoder,
             self.train_actors,
+            bc_latents=bc_latents,
             actor_bc_weight=cfg.actor_bc_weight * (1.0 - alpha),
         )
         priorities = info.pop("priority")
         return LossOutput(loss, {k: v.item() for k, v in info.items()}, priorities)
+
+    @property
+    def shift_pad(self) -> int:
+        """Random-shift pad of the augmentation (0 in state mode)."""
+        cfg = self.config
+        if cfg.random_shift_pad is not None:
+            return cfg.random_shift_pad
+        return default_shift_pad(cfg.image_size[0]) if cfg.uses_images else 0
+
+    @torch.no_grad()
+    def bc_camera_features(self, batch: dict[str, Tensor]) -> Tensor:
+        """The frozen BC encoder's camera parts of the last frame stack of each preprocessed
+        window (B, T >= frame_stack, ...) under every random shift: (B, cams, S, latent), what
+        `losses(bc_features=...)` reads (the engine caches them per replay row)."""
+        key = self.config.used_image_keys[0]
+        t = batch[key].shape[1] - self.config.frame_stack
+        return self.model.bc_camera_features(self._stack_window(batch, t), self.shift_pad)
+
+    def bc_feature_shape(self) -> tuple[int, int, int]:
+        """(cams, S, latent) of `bc_camera_features` per observation."""
+        cfg = self.config
+        return len(cfg.camera_names), (2 * self.shift_pad + 1) ** 2, cfg.latent_dim
 
     @torch.no_grad()
     def update(self) -> None:

@@ -24,7 +24,7 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 from torch import Tensor
 
-from lerobot_modem.policy.layers import random_shift, random_shift_steps
+from lerobot_modem.policy.layers import random_shift, random_shift_steps_with_offsets, shift_index
 from lerobot_modem.policy.world_model import WorldModel
 
 
@@ -57,9 +57,24 @@ def augment(images: dict[str, Tensor], pad: int, enabled: bool) -> dict[str, Ten
 def augment_steps(images: dict[str, Tensor], pad: int, enabled: bool) -> dict[str, list[Tensor]]:
     """`augment` of a window's frame stacks (T, B, F*C, H, W) -> T batches (B, F*C, H, W) per
     camera (the same shifts and values as `augment`, each step in its own buffer)."""
+    return augment_steps_with_shifts(images, pad, enabled)[0]
+
+
+def augment_steps_with_shifts(
+    images: dict[str, Tensor], pad: int, enabled: bool
+) -> tuple[dict[str, list[Tensor]], dict[str, Tensor]]:
+    """`augment_steps`, and per camera the (T, B) `layers.shift_index` of every crop (the
+    zero shift where nothing is augmented), to look up cached features of the same crops."""
     if not enabled or pad <= 0:
-        return {cam: list(x.unbind(0)) for cam, x in images.items()}
-    return {cam: random_shift_steps(x, pad) for cam, x in images.items()}
+        centre = shift_index(torch.tensor(max(pad, 0)), torch.tensor(max(pad, 0)), max(pad, 0))
+        return (
+            {cam: list(x.unbind(0)) for cam, x in images.items()},
+            {cam: torch.full(x.shape[:2], int(centre), dtype=torch.long) for cam, x in images.items()},
+        )
+    out, shifts = {}, {}
+    for cam, x in images.items():
+        out[cam], shifts[cam] = random_shift_steps_with_offsets(x, pad)
+    return out, shifts
 
 
 def bc_loss(

@@ -23,12 +23,14 @@ from lerobot_modem.policy.configuration_modem_v2 import ModemV2Config
 from lerobot_modem.policy.layers import (
     EnsembleLayerNorm,
     EnsembleLinear,
+    all_shifts,
     conv_forward,
     conv_stack,
     elu,
     mlp,
     mlp_forward,
     orthogonal_init,
+    shift_all,
     truncated_noise_action,
 )
 
@@ -62,9 +64,20 @@ class Encoder(nn.Module):
 
     def forward(self, images: dict[str, Tensor], state: Tensor) -> Tensor:
         """images[cam]: (N, F*C, H, W) in [0, 1]; state: (N, D) normalised -> z: (N, latent)."""
-        x = mlp_forward(self.state, state)
+        x = self.state_feature(state)
         for cam in self.cameras:
-            x = x + self.heads[cam](conv_forward(self.convs[cam], images[cam]))
+            x = x + self.camera_feature(cam, images[cam])
+        return self.fuse_features(x)
+
+    # The fusion is a sum, so z = fuse(state part + sum of the cameras' parts): a frozen
+    # encoder's camera parts can be computed once per stored frame (see WorldModel.bc_camera_features).
+    def camera_feature(self, cam: str, images: Tensor) -> Tensor:
+        return self.heads[cam](conv_forward(self.convs[cam], images))
+
+    def state_feature(self, state: Tensor) -> Tensor:
+        return mlp_forward(self.state, state)
+
+    def fuse_features(self, x: Tensor) -> Tensor:
         return mlp_forward(self.fuse, x)
 
 
@@ -97,6 +110,32 @@ class WorldModel(nn.Module):
         encoders float32)."""
         encoder = self.encoder_bc if which == "bc" else self.encoder
         return encoder(images, state).to(self.dtype if dtype is None else dtype)
+
+    @torch.no_grad()
+    def bc_camera_features(self, images: dict[str, Tensor], pad: int) -> Tensor:
+        """The frozen BC encoder's camera parts of un-augmented frame stacks under every shift
+        the random-shift augmentation can draw: images[cam] (N, F*C, H, W) -> (N, cams, S, latent),
+        S = (2 pad + 1)^2 in `layers.shift_index` order. With the state part, one `fuse_features`
+        gives exactly the latent `encode(random_shift(images), state, "bc")` computes."""
+        dy, dx = all_shifts(max(pad, 0))
+        per_cam = []
+        for cam in self.encoder_bc.cameras:
+            x = images[cam]
+            shifted = (
+                [x] if pad <= 0 else [shift_all(x, pad, int(a), int(b)) for a, b in zip(dy, dx, strict=True)]
+            )
+            per_cam.append(torch.stack([self.encoder_bc.camera_feature(cam, v) for v in shifted], 1))
+        return torch.stack(per_cam, 1)
+
+    @torch.no_grad()
+    def bc_latents_from_features(self, features: Tensor, shifts: Tensor, state: Tensor) -> Tensor:
+        """z_bc from cached camera parts: features (N, cams, S, latent), shifts (cams, N) shift
+        indices, state (N, D) -> (N, latent)."""
+        x = self.encoder_bc.state_feature(state)
+        rows = torch.arange(len(x), device=x.device)
+        for c in range(features.shape[1]):
+            x = x + features[rows, c, shifts[c]]
+        return self.encoder_bc.fuse_features(x)
 
     # --- d, R ----------------------------------------------------------------------------------
     def next(self, z: Tensor, a: Tensor) -> tuple[Tensor, Tensor]:

@@ -159,3 +159,26 @@ def test_torque_penalty_reaches_the_replay_and_the_dataset(tmp_path):
     assert (rewards[~success] < 0).all()  # holding the arm up takes torque: every step pays
     replay_rewards = np.fromfile(out / "replay" / "reward.bin", dtype=np.float32)[:100]
     np.testing.assert_allclose(replay_rewards, rewards)  # what the update samples
+
+
+def test_replay_caches_the_bc_encoders_features_of_every_stored_row(run):
+    """Each stored row holds the frozen BC encoder's camera parts under every shift: what the
+    BC critic's latents are read from at an update (they must equal a fresh computation)."""
+    import torch
+
+    from lerobot_modem.policy.layers import all_shifts
+
+    out, result = run
+    policy = result["policy"]
+    cams, shifts, latent = policy.bc_feature_shape()
+    assert shifts == len(all_shifts(policy.shift_pad)[0]) > 1
+    size = int(np.load(out / "checkpoints" / "last" / "training_state" / "replay_online.npz")["size"])
+    cached = np.memmap(out / "replay" / "bc_features.bin", dtype=np.float32, mode="r")
+    cached = cached.reshape(-1, cams, shifts, latent)[:size]
+    frames = np.memmap(out / "replay" / "images_0.bin", dtype=np.uint8, mode="r").reshape(-1, 32, 32, 3)
+    rows = np.array([0, 1, 77, size - 1])
+    starts = np.array([r - r % 50 for r in rows])
+    stack = np.stack([np.maximum(rows - 1, starts), rows], 1)  # frame stack 2, first frame repeated
+    images = torch.from_numpy(frames[stack]).permute(0, 1, 4, 2, 3).float() / 255
+    fresh = policy.bc_camera_features({"observation.images.right": images})
+    np.testing.assert_allclose(cached[rows], fresh.numpy(), rtol=1e-4, atol=1e-5)

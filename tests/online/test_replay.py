@@ -125,3 +125,18 @@ def test_disk_backed_replay_resumes_from_its_state(tmp_path):
     assert np.array_equal(
         reopened.images["observation.images.cam"][:30], r.images["observation.images.cam"][:30]
     )
+
+
+def test_a_resumed_run_extended_to_more_steps_keeps_its_stored_rows(tmp_path):
+    """A larger capacity on resume (--total_steps raised) grows the files, never clears them."""
+    r = make(tmp_path)
+    r.flush()
+    saved = r.state_dict()
+    bigger = EpisodeReplay({"observation.images.cam": (4, 4, 3)}, 2, 2, 300, H, F, directory=tmp_path)
+    bigger.load_state_dict(saved)
+    assert np.array_equal(bigger.state[:30], r.state[:30])
+    assert np.array_equal(
+        bigger.images["observation.images.cam"][:30], r.images["observation.images.cam"][:30]
+    )
+    bigger.add_episode(episode(10, 250))
+    assert len(bigger) == 40

@@ -306,3 +306,28 @@ def test_the_pull_fades_with_the_agency_schedule():
         with mock.patch("lerobot_modem.policy.modeling_modem_v2.world_model_loss", spy):
             policy.losses(training_batch(policy.config))
         assert seen[-1] == pytest.approx(expected), method
+
+
+@pytest.mark.parametrize("cameras", [("left",), ("left", "right")])
+def test_cached_bc_camera_features_give_the_bc_latents_of_the_drawn_crops(cameras):
+    """The replay's cache of the frozen BC encoder's camera parts under every shift gives the
+    same loss as running the BC encoder on this update's random-shifted frames."""
+    policy = make(features=dict(cameras=cameras), random_shift_pad=2)
+    policy.set_phase("online")
+    policy.train()
+    batch = training_batch(policy.config)
+    h, f = policy.config.horizon, policy.config.frame_stack
+    windows = [
+        {k: v[:, t : t + f] for k, v in batch.items() if k.startswith("observation")} for t in range(h + 1)
+    ]
+    features = torch.stack([policy.bc_camera_features(w) for w in windows], 1)  # (B, H+1, cams, S, L)
+    assert features.shape[2:4] == (len(cameras), 25)
+    torch.manual_seed(0)
+    direct = policy.losses(dict(batch))
+    torch.manual_seed(0)
+    cached = policy.losses(dict(batch), bc_features=features)
+    assert torch.allclose(direct.loss, cached.loss, rtol=1e-5, atol=1e-6)
+    assert direct.info["value_loss"] == pytest.approx(cached.info["value_loss"], rel=1e-5)
+    torch.manual_seed(0)  # the features of other crops (shifts reversed) change the BC critic's loss
+    wrong = policy.losses(dict(batch), bc_features=features.flip(3))
+    assert abs(wrong.info["value_loss"] - direct.info["value_loss"]) > 1e-6
