@@ -90,15 +90,34 @@ def world_model_policy(
 def update_step(
     policy, data: dict[str, torch.Tensor], per_weights=None, warmup: bool = True
 ) -> Callable[[], object]:
-    """The online engine's update as a function: one `Learner.update` (forward, backward, each
-    optimiser's grad-norm clip and Adam step, EMA `update()`) of `policy` on the batch `data`,
-    returning its `UpdateResult`; called once here unless `warmup` is False."""
+    """The training update as a function, called once here unless `warmup` is False.
+
+    For our policies it is the online engine's own update: one `Learner.update` (forward,
+    backward, each optimiser's grad-norm clip and Adam step, EMA `update()`), returning its
+    `UpdateResult`. Any other LeRobot policy (the TD-MPC baseline) gets `lerobot-train`'s
+    update: its config's optimiser preset (lr, grad-norm clip), forward, backward, step and the
+    policy's own `update()` where it has one."""
     from lerobot_modem.online.learner import Learner
+    from lerobot_modem.policy import ModemV2Policy
 
-    learner = Learner(policy, phase="online")
+    if isinstance(policy, ModemV2Policy):
+        learner = Learner(policy, phase="online")
 
-    def step():
-        return learner.update(dict(data), per_weights)
+        def step():
+            return learner.update(dict(data), per_weights)
+    else:
+        preset = policy.config.get_optimizer_preset()
+        params = [p for p in policy.parameters() if p.requires_grad]
+        optimizer = preset.build(params)
+
+        def step():
+            loss, _ = policy.forward(dict(data))
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(params, preset.grad_clip_norm)
+            optimizer.step()
+            if hasattr(policy, "update"):
+                policy.update()
 
     if warmup:
         step()
