@@ -59,7 +59,7 @@ def main() -> None:
         "first hour on the robot would: the model is far from ready to take over)",
     )
     parser.add_argument("--image-size", type=int, default=64)
-    parser.add_argument("--task", default="incline_push", choices=sorted(TASKS), help="the simulated task")
+    parser.add_argument("--task", default="planar_push", choices=sorted(TASKS), help="the simulated task")
     args = parser.parse_args()
 
     start = time.time()

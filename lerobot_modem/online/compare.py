@@ -217,6 +217,10 @@ class Scale:
 
 
 _CPU_PLANNER = {k: v for k, v in CPU_REALTIME.items() if k != "ensemble_size"}
+# Seeding noise of the CPU scales: at the official actor_std 0.1 the BC actor's seeding episodes
+# on the planar push never succeed (0.00 vs 0.46 deterministic, 50 episodes) and on the incline
+# push raise ~14 safety violations each; at 0.03 it keeps 0.26 on the planar push.
+_SEED_STD = 0.03
 
 SCALES: dict[str, Scale] = {
     s.name: s
@@ -242,7 +246,7 @@ SCALES: dict[str, Scale] = {
             eval_freq=1000, eval_episodes=30, demo_fraction_steps=6000, num_demos=10,
             policy_overrides=dict(
                 seed_steps=1000, agency_ramp_steps=5000, horizon_ramp_steps=6000, mlp_dim=256,
-                encoder_dim=128, **_CPU_PLANNER,
+                encoder_dim=128, seed_std=_SEED_STD, **_CPU_PLANNER,
             ),
             ensemble_size=int(CPU_REALTIME["ensemble_size"]),
         ),
@@ -253,7 +257,8 @@ SCALES: dict[str, Scale] = {
             total_steps=8000, bc_steps=4000, initial_fit_updates=250, batch_size=64,
             eval_freq=2000, eval_episodes=30, demo_fraction_steps=8000, num_demos=10,
             policy_overrides=dict(
-                seed_steps=1000, agency_ramp_steps=7000, horizon_ramp_steps=8000, **_CPU_PLANNER,
+                seed_steps=1000, agency_ramp_steps=7000, horizon_ramp_steps=8000, seed_std=_SEED_STD,
+                **_CPU_PLANNER,
             ),
             ensemble_size=int(CPU_REALTIME["ensemble_size"]),
         ),
@@ -264,7 +269,8 @@ SCALES: dict[str, Scale] = {
             total_steps=3000, bc_steps=4000, initial_fit_updates=125, batch_size=64,
             eval_freq=1000, eval_episodes=10, demo_fraction_steps=3000, num_demos=10,
             policy_overrides=dict(
-                seed_steps=500, agency_ramp_steps=2500, horizon_ramp_steps=3000, **_CPU_PLANNER,
+                seed_steps=500, agency_ramp_steps=2500, horizon_ramp_steps=3000, seed_std=_SEED_STD,
+                **_CPU_PLANNER,
             ),
             ensemble_size=int(CPU_REALTIME["ensemble_size"]),
             default_methods=("modem_v2", "modem_v1", "modem_v1_torque_penalty"),

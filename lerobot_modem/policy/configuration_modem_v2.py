@@ -198,6 +198,11 @@ class ModemV2Config(PreTrainedConfig):
     actor_std: float = 0.1
     """Std of the actors' truncated-normal action noise (rollouts, TD targets, seeding)."""
     noise_clip: float = 0.3
+    seed_std: float | None = None
+    """Std of the BC actor's action noise when it acts alone while exploring (seeding, and the
+    `bc` method in training); None = actor_std (the official code). Contact-sensitive tasks want
+    less: measured on the planar push (state, 50 seeded episodes), the BC actor's success is 0.46
+    deterministic, 0.26 at std 0.03 and 0.00 at 0.1, so seeding at 0.1 collects no reward."""
     exploration_std: float = 0.1
     """Lower clamp of the final exploration noise added to the planned action while training."""
     planner_dtype: str = "float32"
@@ -293,6 +298,7 @@ class ModemV2Config(PreTrainedConfig):
         need(0.0 <= self.momentum < 1.0, "momentum", "a float in [0, 1)")
         need(0.0 < self.policy_fraction < 1.0, "policy_fraction", "a float in (0, 1)")
         need(self.actor_std >= 0.0, "actor_std", "a float >= 0")
+        need(self.seed_std is None or self.seed_std >= 0.0, "seed_std", "None or a float >= 0")
         need(self.exploration_std >= 0.0, "exploration_std", "a float >= 0")
         need(self.target_update_every >= 1, "target_update_every", "an int >= 1")
         need(0.0 < self.target_tau <= 1.0, "target_tau", "a float in (0, 1]")

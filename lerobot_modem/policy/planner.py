@@ -151,7 +151,8 @@ def plan(
         rows = ~use_model
         z_bc = model.encode(*_rows(images, state, rows), which="bc")
         if settings.mode == "actor" or not cfg.use_planner:
-            std = 0.0 if settings.deterministic else cfg.actor_std
+            seed_std = cfg.actor_std if cfg.seed_std is None else cfg.seed_std
+            std = 0.0 if settings.deterministic else seed_std
             action[rows] = model.pi(z_bc[None], slice(0, 1), std, generator)[0].float()
         else:
             action[rows] = _bc_branch(model, z_bc, settings, generator, info)

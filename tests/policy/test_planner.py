@@ -293,6 +293,19 @@ def test_seeding_and_bc_method_act_with_the_bc_actor():
         assert torch.allclose(action, bc)
 
 
+@pytest.mark.parametrize("seed_std, expected", [(None, 0.1), (0.03, 0.03), (0.0, 0.0)])
+def test_seeding_noise_is_seed_std_defaulting_to_the_actor_std(seed_std, expected):
+    """The seeding policy (BC actor alone, exploring) adds noise of std seed_std around pi_0;
+    None keeps the official actor_std."""
+    policy = make(actor_std=0.1, seed_std=seed_std)
+    images, state = inputs(policy, batch=512)
+    settings = PlanSettings(alpha=0.0, horizon=1, deterministic=False, mode="actor")
+    action, _, _ = plan(policy.model, images, state, settings, generator=torch.Generator().manual_seed(0))
+    pi0 = policy.model.pi(policy.model.encode(images, state, "bc")[None], slice(0, 1))[0]
+    spread = (action - pi0).std().item()
+    assert abs(spread - expected) <= 0.1 * expected + 1e-6, spread
+
+
 def test_policy_refreshes_its_bf16_copy_when_weights_change(policy):
     policy.config.planner_dtype = "bfloat16"
     first = policy._planning_model()
