@@ -217,10 +217,15 @@ class Scale:
 
 
 _CPU_PLANNER = {k: v for k, v in CPU_REALTIME.items() if k != "ensemble_size"}
-# Seeding noise of the CPU scales: at the official actor_std 0.1 the BC actor's seeding episodes
+# The BC policy's exploration noise of the CPU scales (seeding and the BC branch's samples):
+# at the official actor_std 0.1 the BC actor's seeding episodes
 # on the planar push never succeed (0.00 vs 0.46 deterministic, 50 episodes) and on the incline
 # push raise ~14 safety violations each; at 0.03 it keeps 0.26 on the planar push.
-_SEED_STD = 0.03
+_BC_NOISE_STD = 0.03
+# The model branch's trust region (0 = the paper's top-k): on the planar push (state, after 3000
+# env steps, 50 episodes) the model branch alone scored 0.06 without it and 0.56 with ESS >= 0.9.
+_MODEL_BRANCH_MIN_ESS = 0.9
+_CPU_EXPLORATION = dict(**_CPU_EXPLORATION)
 
 SCALES: dict[str, Scale] = {
     s.name: s
@@ -240,13 +245,13 @@ SCALES: dict[str, Scale] = {
         ),
         Scale(
             name="cpu_state",
-            description="planar push from proprioception + object state, CPU_REALTIME planner, 6k steps",
+            description="planar push from proprioception + object state, CPU_REALTIME planner, 4k steps",
             task="modem_planar_push", obs_type="state", image_size=64,
-            total_steps=6000, bc_steps=4000, initial_fit_updates=250, batch_size=128,
-            eval_freq=1000, eval_episodes=30, demo_fraction_steps=6000, num_demos=10,
+            total_steps=4000, bc_steps=4000, initial_fit_updates=250, batch_size=128,
+            eval_freq=1000, eval_episodes=30, demo_fraction_steps=4000, num_demos=10,
             policy_overrides=dict(
-                seed_steps=1000, agency_ramp_steps=5000, horizon_ramp_steps=6000, mlp_dim=256,
-                encoder_dim=128, seed_std=_SEED_STD, **_CPU_PLANNER,
+                seed_steps=1000, agency_ramp_steps=3000, horizon_ramp_steps=4000, mlp_dim=256,
+                encoder_dim=128, **_CPU_EXPLORATION, **_CPU_PLANNER,
             ),
             ensemble_size=int(CPU_REALTIME["ensemble_size"]),
         ),
@@ -257,7 +262,7 @@ SCALES: dict[str, Scale] = {
             total_steps=8000, bc_steps=4000, initial_fit_updates=250, batch_size=64,
             eval_freq=2000, eval_episodes=30, demo_fraction_steps=8000, num_demos=10,
             policy_overrides=dict(
-                seed_steps=1000, agency_ramp_steps=7000, horizon_ramp_steps=8000, seed_std=_SEED_STD,
+                seed_steps=1000, agency_ramp_steps=7000, horizon_ramp_steps=8000, **_CPU_EXPLORATION,
                 **_CPU_PLANNER,
             ),
             ensemble_size=int(CPU_REALTIME["ensemble_size"]),
@@ -269,7 +274,7 @@ SCALES: dict[str, Scale] = {
             total_steps=3000, bc_steps=4000, initial_fit_updates=125, batch_size=64,
             eval_freq=1000, eval_episodes=10, demo_fraction_steps=3000, num_demos=10,
             policy_overrides=dict(
-                seed_steps=500, agency_ramp_steps=2500, horizon_ramp_steps=3000, seed_std=_SEED_STD,
+                seed_steps=500, agency_ramp_steps=2500, horizon_ramp_steps=3000, **_CPU_EXPLORATION,
                 **_CPU_PLANNER,
             ),
             ensemble_size=int(CPU_REALTIME["ensemble_size"]),

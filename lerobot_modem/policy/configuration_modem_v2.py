@@ -180,7 +180,9 @@ class ModemV2Config(PreTrainedConfig):
     """0 = the paper's model branch (top num_elites trajectories, softmax, sampled elite). > 0:
     a soft selection over every trajectory within the same trust region as the BC branch,
     around the learned actors' mean action, so the planner refines the actors' proposal instead
-    of moving ~1.6 sigma along the critics' gradient at every step."""
+    of moving ~1.6 sigma along the critics' gradient at every step. Measured on the planar push
+    (state, checkpoint after 3000 env steps, 50 seeded episodes): model branch alone 0.06
+    success at 0, 0.56 at 0.9 (BC actor 0.52); the CPU comparison scales use 0.9."""
     bc_branch_min_ess: float = 0.9
     """Trust region of the BC branch: the softmax temperature is lowered, per observation, until
     the weights' effective sample size is at least this fraction of the samples, so an early,
@@ -198,11 +200,14 @@ class ModemV2Config(PreTrainedConfig):
     actor_std: float = 0.1
     """Std of the actors' truncated-normal action noise (rollouts, TD targets, seeding)."""
     noise_clip: float = 0.3
-    seed_std: float | None = None
-    """Std of the BC actor's action noise when it acts alone while exploring (seeding, and the
-    `bc` method in training); None = actor_std (the official code). Contact-sensitive tasks want
-    less: measured on the planar push (state, 50 seeded episodes), the BC actor's success is 0.46
-    deterministic, 0.26 at std 0.03 and 0.00 at 0.1, so seeding at 0.1 collects no reward."""
+    bc_noise_std: float | None = None
+    """Std of the BC policy's exploration around pi_0: the noise of the BC actor acting alone
+    while exploring (seeding, the `bc` method in training) and of the BC branch's N samples
+    (so its exploring action, one weighted sample, explores like seeding, and its deterministic
+    shift from pi_0 scales with it). None = actor_std (the official code). Contact-sensitive
+    tasks want less: on the planar push (state, 50 seeded episodes) the BC actor's success is
+    0.46 deterministic, 0.26 with noise std 0.03 and 0.00 with 0.1, so seeding at 0.1 collects no
+    reward; on the incline push std 0.1 raises ~14 safety violations per episode."""
     exploration_std: float = 0.1
     """Lower clamp of the final exploration noise added to the planned action while training."""
     planner_dtype: str = "float32"
@@ -298,7 +303,7 @@ class ModemV2Config(PreTrainedConfig):
         need(0.0 <= self.momentum < 1.0, "momentum", "a float in [0, 1)")
         need(0.0 < self.policy_fraction < 1.0, "policy_fraction", "a float in (0, 1)")
         need(self.actor_std >= 0.0, "actor_std", "a float >= 0")
-        need(self.seed_std is None or self.seed_std >= 0.0, "seed_std", "None or a float >= 0")
+        need(self.bc_noise_std is None or self.bc_noise_std >= 0.0, "bc_noise_std", "None or a float >= 0")
         need(self.exploration_std >= 0.0, "exploration_std", "a float >= 0")
         need(self.target_update_every >= 1, "target_update_every", "an int >= 1")
         need(0.0 < self.target_tau <= 1.0, "target_tau", "a float in (0, 1]")

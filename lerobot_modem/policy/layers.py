@@ -168,6 +168,12 @@ def conv_forward(net: nn.Sequential, x: Tensor) -> Tensor:
 
 
 def _conv_rows(net: nn.Sequential, x: Tensor) -> Tensor:
+    # oneDNN's CPU convolutions run on channels-last (NHWC) data; an NCHW input is reordered
+    # inside every call. Handing it NHWC once is the same math (the Flatten at the end restores
+    # the row-major order) and measured 1.65x faster on a no-grad pass of 320 stacks at 64 px,
+    # 1.6x at 224 px, 1.15-1.2x with backward (2-core AVX2 CPU, 1 thread).
+    if x.dim() == 4:
+        x = x.contiguous(memory_format=torch.channels_last)
     for layer in net:
         x = F.relu_(x) if isinstance(layer, nn.ReLU) else layer(x)
     return x

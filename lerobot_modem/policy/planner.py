@@ -151,8 +151,7 @@ def plan(
         rows = ~use_model
         z_bc = model.encode(*_rows(images, state, rows), which="bc")
         if settings.mode == "actor" or not cfg.use_planner:
-            seed_std = cfg.actor_std if cfg.seed_std is None else cfg.seed_std
-            std = 0.0 if settings.deterministic else seed_std
+            std = 0.0 if settings.deterministic else bc_noise_std(cfg)
             action[rows] = model.pi(z_bc[None], slice(0, 1), std, generator)[0].float()
         else:
             action[rows] = _bc_branch(model, z_bc, settings, generator, info)
@@ -272,6 +271,11 @@ def _invalidate(out: Tensor, invalid_rows: Tensor) -> Tensor:
     return torch.where(invalid_rows[:, None], torch.full_like(out, float("nan")), out)
 
 
+def bc_noise_std(cfg) -> float:
+    """Std of the BC policy's exploration around pi_0 (seeding, BC branch samples)."""
+    return cfg.actor_std if cfg.bc_noise_std is None else cfg.bc_noise_std
+
+
 def _bc_branch(model: WorldModel, z_bc: Tensor, settings: PlanSettings, generator, info: PlanInfo) -> Tensor:
     """N one-step actions around pi_0(z_bc), scored by min(Q_0^1, Q_0^2)(z_bc, a), weighted by
     softmax over `bc_branch_elites` of them (default: all, as the paper's Algorithm 1).
@@ -284,13 +288,15 @@ def _bc_branch(model: WorldModel, z_bc: Tensor, settings: PlanSettings, generato
     cfg = model.cfg
     b, n = z_bc.shape[0], cfg.num_samples
     pi0 = model.pi(z_bc[None], slice(0, 1))[0]
-    samples = truncated_noise_action(pi0[:, None].expand(b, n, -1), cfg.actor_std, cfg.noise_clip, generator)
+    samples = truncated_noise_action(
+        pi0[:, None].expand(b, n, -1), bc_noise_std(cfg), cfg.noise_clip, generator
+    )
     z = z_bc[:, None].expand(b, n, -1).reshape(1, b * n, -1).expand(2, -1, -1)
     q = model.q(z, samples.reshape(1, b * n, -1).expand(2, -1, -1), heads=slice(0, 2)).float()
     values = q.min(0).values.reshape(b, n)
     info.candidates, info.values["bc"] = samples.float(), values
     k = n if cfg.bc_branch_elites is None else cfg.bc_branch_elites
-    # While exploring, the picked sample is pi_0 + the actor's noise, the seeding policy's own
+    # While exploring, the picked sample is pi_0 + the BC noise, the seeding policy's own
     # distribution: the model branch's final noise on top would explore more violently than
     # seeding did (measured on the incline push: no success and ~20 violations per training
     # episode with it, vs 3 of 19 successes and ~13 violations while seeding).

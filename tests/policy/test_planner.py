@@ -87,6 +87,19 @@ def test_bc_branch_trust_region_bounds_the_shift_from_pi0(min_ess, bounded):
     assert (shift < 0.04).all() if bounded else (shift > 0.08).all(), shift
 
 
+@pytest.mark.parametrize("deterministic", [False, True])
+def test_bc_branch_samples_around_pi0_with_the_bc_noise_std(deterministic):
+    """The BC branch's samples (and so its exploring action, and the scale of its deterministic
+    shift from pi_0) have the BC policy's noise std, not the learned actors'."""
+    policy = make(actor_std=0.1, bc_noise_std=0.02, num_samples=400)
+    images, state = inputs(policy, batch=2)
+    settings = PlanSettings(alpha=0.0, horizon=1, deterministic=deterministic)
+    _, _, info = plan(policy.model, images, state, settings, generator=torch.Generator().manual_seed(0))
+    pi0 = policy.model.pi(policy.model.encode(images, state, "bc")[None], slice(0, 1))[0]
+    spread = (info.candidates - pi0[:, None]).std().item()
+    assert 0.018 < spread < 0.022, spread
+
+
 def test_exploring_bc_branch_explores_like_the_seeding_policy():
     """At alpha = 0 the exploring action is one of the samples pi_0 + actor noise (std 0.1),
     not that plus the model branch's final noise (which would make it ~0.14)."""
@@ -293,11 +306,11 @@ def test_seeding_and_bc_method_act_with_the_bc_actor():
         assert torch.allclose(action, bc)
 
 
-@pytest.mark.parametrize("seed_std, expected", [(None, 0.1), (0.03, 0.03), (0.0, 0.0)])
-def test_seeding_noise_is_seed_std_defaulting_to_the_actor_std(seed_std, expected):
-    """The seeding policy (BC actor alone, exploring) adds noise of std seed_std around pi_0;
+@pytest.mark.parametrize("bc_noise_std, expected", [(None, 0.1), (0.03, 0.03), (0.0, 0.0)])
+def test_seeding_noise_is_bc_noise_std_defaulting_to_the_actor_std(bc_noise_std, expected):
+    """The seeding policy (BC actor alone, exploring) adds noise of std bc_noise_std around pi_0;
     None keeps the official actor_std."""
-    policy = make(actor_std=0.1, seed_std=seed_std)
+    policy = make(actor_std=0.1, bc_noise_std=bc_noise_std)
     images, state = inputs(policy, batch=512)
     settings = PlanSettings(alpha=0.0, horizon=1, deterministic=False, mode="actor")
     action, _, _ = plan(policy.model, images, state, settings, generator=torch.Generator().manual_seed(0))
