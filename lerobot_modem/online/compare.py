@@ -217,15 +217,15 @@ class Scale:
 
 
 _CPU_PLANNER = {k: v for k, v in CPU_REALTIME.items() if k != "ensemble_size"}
-# The BC policy's exploration noise of the CPU scales (seeding and the BC branch's samples):
-# at the official actor_std 0.1 the BC actor's seeding episodes
-# on the planar push never succeed (0.00 vs 0.46 deterministic, 50 episodes) and on the incline
-# push raise ~14 safety violations each; at 0.03 it keeps 0.26 on the planar push.
+# The BC policy's exploration noise of the CPU scales (seeding and the BC branch's samples): at
+# the official actor_std 0.1 the BC actor's seeding episodes on the planar push never succeed
+# (0.00 vs 0.46 deterministic, 50 episodes) and on the incline push raise ~14 safety violations
+# each; at 0.03 it keeps 0.26 on the planar push.
 _BC_NOISE_STD = 0.03
 # The model branch's trust region (0 = the paper's top-k): on the planar push (state, after 3000
 # env steps, 50 episodes) the model branch alone scored 0.06 without it and 0.56 with ESS >= 0.9.
 _MODEL_BRANCH_MIN_ESS = 0.9
-_CPU_EXPLORATION = dict(**_CPU_EXPLORATION)
+_CPU_EXPLORATION = dict(bc_noise_std=_BC_NOISE_STD, model_branch_min_ess=_MODEL_BRANCH_MIN_ESS)
 
 SCALES: dict[str, Scale] = {
     s.name: s
