@@ -760,16 +760,16 @@ class ComparisonOutputs:
 
 
 def write_outputs(
-    scale: Scale, methods: Sequence[str], seeds: Sequence[int], output_dir: Path, command: str
+    scale: Scale, runs: Sequence[tuple[str, int]], output_dir: Path, command: str
 ) -> tuple[Path, Path, Path, Path]:
-    """results.csv, curves.csv, results.md and comparison.png from the runs' own files."""
+    """results.csv, curves.csv, results.md and comparison.png of the (method, seed) `runs`,
+    from the runs' own files."""
     rows, curves, logs_by_method = [], [], {}
-    for method in methods:
-        for seed in seeds:
-            logs = read_run_logs(run_dir_of(output_dir, method, seed))
-            rows.append(result_row(scale, method, seed, logs))
-            curves.extend(curve_rows(method, seed, logs))
-            logs_by_method.setdefault(method, []).append(logs)
+    for method, seed in runs:
+        logs = read_run_logs(run_dir_of(output_dir, method, seed))
+        rows.append(result_row(scale, method, seed, logs))
+        curves.extend(curve_rows(method, seed, logs))
+        logs_by_method.setdefault(method, []).append(logs)
     results_csv = write_csv(output_dir / "results.csv", RESULT_COLUMNS, rows)
     curves_csv = write_csv(output_dir / "curves.csv", CURVE_COLUMNS, curves)
     markdown = output_dir / "results.md"
@@ -789,12 +789,29 @@ def run_comparison(
     for method in methods:  # a bad method/scale combination fails here, before hours of training
         scale.policy_config(method)
     statuses = {}
-    total = len(methods) * len(seeds)
-    for i, (method, seed) in enumerate(((m, s) for m in methods for s in seeds), start=1):
+    runs = [(m, s) for m in methods for s in seeds]
+    for i, (method, seed) in enumerate(runs, start=1):
         run_dir = run_dir_of(output_dir, method, seed)
-        print(f"[{i}/{total}] {method} seed {seed}: {run_status(run_dir, scale)} ({run_dir})", flush=True)
+        print(f"[{i}/{len(runs)}] {method} seed {seed}: {run_status(run_dir, scale)} ({run_dir})", flush=True)
         statuses[(method, seed)] = execute_run(scale, method, seed, run_dir)
-    return ComparisonOutputs(*write_outputs(scale, methods, seeds, output_dir, command), statuses)
+    return ComparisonOutputs(*write_outputs(scale, runs, output_dir, command), statuses)
+
+
+def report_finished(
+    scale: Scale, methods: Sequence[str], seeds: Sequence[int], output_dir: Path, command: str
+) -> ComparisonOutputs:
+    """The outputs of the (method, seed) runs that have finished, training nothing: a table of a
+    comparison still in progress (or of one stopped for good), which says what it leaves out."""
+    statuses = {(m, s): run_status(run_dir_of(output_dir, m, s), scale) for m in methods for s in seeds}
+    runs = [run for run, status in statuses.items() if status == "finished"]
+    left_out = [f"{m} seed {s} ({status})" for (m, s), status in statuses.items() if status != "finished"]
+    if left_out:
+        print(f"not finished, left out of the report: {', '.join(left_out)}", flush=True)
+    if not runs:
+        raise CompareError(
+            f"no finished run under {output_dir} among methods {list(methods)} x seeds {list(seeds)}"
+        )
+    return ComparisonOutputs(*write_outputs(scale, runs, output_dir, command), statuses)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -854,6 +871,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seeds", default="1,2,3", help="comma-separated seeds (default 1,2,3)")
     parser.add_argument("--output-dir", type=Path, help="default: outputs/compare/<scale>")
     parser.add_argument("--list-scales", action="store_true", help="print the named scales and exit")
+    parser.add_argument(
+        "--report-only",
+        action="store_true",
+        help="train nothing: write the outputs of the runs among methods x seeds that have finished",
+    )
     return parser
 
 
@@ -874,7 +896,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     output_dir = args.output_dir or Path("outputs/compare") / scale.name
     command = shlex.join([PROGRAM, *args_list])
     try:
-        outputs = run_comparison(scale, methods, seeds, output_dir, command)
+        report = report_finished if args.report_only else run_comparison
+        outputs = report(scale, methods, seeds, output_dir, command)
     except CompareError as error:
         print(f"{PROGRAM}: error: {error}", file=sys.stderr)
         raise SystemExit(1) from None

@@ -208,7 +208,7 @@ def test_outputs_from_the_runs_files(synthetic_comparison):
     out = synthetic_comparison
     command = "lerobot-modem-compare --scale tiny --methods modem_v2,bc --seeds 1,2"
     results_csv, curves_csv, markdown, plot = compare.write_outputs(
-        TINY, ["modem_v2", "bc"], [1, 2], out, command
+        TINY, [("modem_v2", 1), ("modem_v2", 2), ("bc", 1), ("bc", 2)], out, command
     )
 
     rows = read_csv(results_csv)
@@ -249,7 +249,7 @@ def test_one_seed_table_and_a_log_without_the_official_criterion(tmp_path):
     out = tmp_path / "cmp"
     evals = [{k: v for k, v in evaluation(150, 0.5, 1).items()}]
     write_run(compare.run_dir_of(out, "modem_v2", 3), evals, [1, 0, 2], done=done_marker(minutes=0.25))
-    results_csv, _, markdown, _ = compare.write_outputs(TINY, ["modem_v2"], [3], out, "cmd")
+    results_csv, _, markdown, _ = compare.write_outputs(TINY, [("modem_v2", 3)], out, "cmd")
     (row,) = read_csv(results_csv)
     assert row["success_official"] == "" and row["success_after_bc"] == ""  # no step-0 eval in this log
     assert (
@@ -372,6 +372,53 @@ def test_runs_are_skipped_continued_or_restarted(tmp_path, monkeypatch):
     fake.calls.clear()
     outputs = compare.run_comparison(TINY, ["modem_v2", "bc"], [1, 2], out, "cmd")
     assert fake.calls == [] and set(outputs.statuses.values()) == {"finished"}
+
+
+def test_report_only_tables_the_finished_runs_and_trains_nothing(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(compare.engine, "train", pytest.fail)
+    out = tmp_path / "cmp"
+    for seed in (1, 2):
+        write_run(compare.run_dir_of(out, "modem_v2", seed), [evaluation(0, 0.2, 0), evaluation(150, 0.6, 0)], [0, 1],
+                  done=done_marker(minutes=1.0))  # fmt: skip
+    write_run(
+        compare.run_dir_of(out, "bc", 1), [evaluation(0, 0.2, 0), evaluation(100, 0.2, 0)], [0]
+    )  # stopped
+    argv = [
+        "--scale",
+        "tiny",
+        "--methods",
+        "modem_v2,bc",
+        "--seeds",
+        "1,2",
+        "--output-dir",
+        str(out),
+        "--report-only",
+    ]
+    compare.main(argv)
+    rows = read_csv(out / "results.csv")
+    assert [(r["method"], r["seed"]) for r in rows] == [("modem_v2", "1"), ("modem_v2", "2")]
+    printed = capsys.readouterr().out
+    assert "left out of the report: bc seed 1 (resume), bc seed 2 (fresh)" in printed
+
+
+def test_report_only_without_a_finished_run_is_one_error_line(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(compare.engine, "train", pytest.fail)
+    argv = [
+        "--scale",
+        "tiny",
+        "--methods",
+        "bc",
+        "--seeds",
+        "1",
+        "--output-dir",
+        str(tmp_path),
+        "--report-only",
+    ]
+    with pytest.raises(SystemExit) as exit_info:
+        compare.main(argv)
+    assert exit_info.value.code == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no finished run" in err and "Traceback" not in err
 
 
 # ---------------------------------------------------------------------------------------------
