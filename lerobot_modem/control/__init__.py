@@ -1,4 +1,4 @@
-"""Cartesian control layer shared by the sim envs and the real Franka (PRODUCT.md layout).
+"""Cartesian control layer shared by the sim envs and the real Franka (README, Layout).
 
 Normalised action space per task, workspace clip, per-step limits, EMA smoothing, Franka limits.
 The sim adds its own IK on top (lerobot_modem.envs); the real arm takes these targets via franky.

@@ -1,7 +1,7 @@
 """The normalised Cartesian action space of a task and the pure functions that map it to EE targets.
 
 Policy actions are *absolute* end-effector targets normalised to [-1, 1] (official MoDem-V2 intent,
-modemv2_official.md §3): xyz over the task's workspace box, yaw as (cos, sin) decoded with atan2,
+docs/official_code.md#simulated-tasks): xyz over the task's workspace box, yaw as (cos, sin) decoded with atan2,
 optionally a gripper value binarised at 0 and hand joint targets normalised over their ranges.
 Roll and pitch are fixed (the hand points down). The same functions serve the simulator and the real
 Franka so that one action means one target on both.

@@ -3,7 +3,7 @@
 LeRobot carries camera frames as uint8 HWC (its env preprocessing asserts uint8 and divides by
 255), so depth travels as a 1-channel uint8 image that is *linear in metres*:
 `metres = value / 255 * DEPTH_RANGE_M`. One constant for sim and real keeps the units identical
-(TASKS.md: depth is metric in both). 2.5 m covers every fixed camera's view of the workspace
+(docs/tasks.md#depth: depth is metric in both). 2.5 m covers every fixed camera's view of the workspace
 (the top camera is 1.4 m above the table) at about 1 cm per step.
 """
 

@@ -1,7 +1,7 @@
 """Franka Emika Panda limits (manufacturer datasheet), shared by the simulator and the real arm.
 
 The safety monitor of the sim envs and the real robot class check against these same numbers, so a
-"violation" means the same thing on both sides (TASKS.md, "Safety violations").
+"violation" means the same thing on both sides (docs/tasks.md#safety-violations).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """ActionPipeline: normalised action -> safe, smoothed EE command (shared by sim and real Franka).
 
-Order as in the official env step (modemv2_official.md §3): unnormalise and clip to the workspace,
+Order as in the official env step (docs/official_code.md#env-step-order): unnormalise and clip to the workspace,
 limit the displacement relative to the *measured* EE pose, then low-pass against the previous
 command. The simulator then runs its IK; the real arm sends the command to franky.
 """

@@ -1,6 +1,6 @@
 """Per-task action spaces (world frame: robot base at (0, 0, 0.823), table top at z = 0.824).
 
-Numbers follow the official envs (modemv2_official.md §3). One deliberate difference: our EE point
+Numbers follow the official envs (docs/official_code.md#simulated-tasks). One deliberate difference: our EE point
 is the Panda-hand TCP between the fingertip pads, while the official Robotiq site sits higher, so
 the lower z bounds are moved down to let the fingertips reach the objects (planar push 0.865 ->
 0.84, bin pick 0.90 -> 0.85). Yaw is the flange yaw (franka_limits.HAND_MOUNT_YAW); the bin-pick

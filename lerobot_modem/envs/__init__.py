@@ -1,4 +1,4 @@
-"""MuJoCo MoDem-V2 Franka tasks as gymnasium envs and LeRobot env types (PRODUCT.md layout).
+"""MuJoCo MoDem-V2 Franka tasks as gymnasium envs and LeRobot env types (docs/tasks.md).
 
 Importing this package registers the gymnasium ids `lerobot_modem/<task>-v0` and the LeRobot env
 types `modem_<task>` (`--env.type=modem_planar_push`, `modem_incline_push`, `modem_bin_pick`,

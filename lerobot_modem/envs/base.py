@@ -1,4 +1,4 @@
-"""Base gymnasium env for the MoDem-V2 Franka tasks (TASKS.md).
+"""Base gymnasium env for the MoDem-V2 Franka tasks (docs/tasks.md).
 
 One control step (12.5 Hz) = action pipeline (lerobot_modem.control) -> damped-least-squares IK ->
 per-step joint clip -> 40 physics substeps of 2 ms. Within the step the joint target is ramped
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # mujoco reads it once, at import (assets_render.md §4)
+os.environ.setdefault("MUJOCO_GL", "egl")  # mujoco reads it once, at import (docs/tasks.md#rendering)
 
 import math
 import time
@@ -221,7 +221,7 @@ class ModemFrankaEnv(gym.Env):
 
     @abstractmethod
     def _is_solved(self) -> bool:
-        """Task success right now (TASKS.md)."""
+        """Task success right now (docs/tasks.md)."""
 
     # ----------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:

@@ -1,9 +1,10 @@
-"""Bin pick (official `FrankaBinPick-v0`, modemv2_official.md §3.3).
+"""Bin pick (official `FrankaBinPick-v0`, docs/official_code.md#bin-pick).
 
 Pick a 6" x 2" x 2" block lying anywhere in a bin and lift it about 25 cm; 6-D action (xyz, yaw as
 cos/sin, gripper), left + right cameras, 100 steps, solved when the block is within 7.5 cm of
-(0.5, 0, 1.1). The official env also adds hidden roll/pitch noise to every action (§1.7); our hand
-keeps roll and pitch fixed, so that noise is not reproduced.
+(0.5, 0, 1.1). The official env also adds hidden roll/pitch noise to every action
+(docs/official_code.md#hidden-action-noise); our hand keeps roll and pitch fixed, so that noise is
+not reproduced.
 """
 
 from __future__ import annotations

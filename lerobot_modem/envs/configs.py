@@ -1,10 +1,10 @@
 """LeRobot `EnvConfig` registrations: `--env.type=modem_<task>` for lerobot-eval / lerobot-train.
 
-Observation keys follow LeRobot (lerobot_api.md §8): `pixels/<cam>` -> `observation.images.<cam>`
-(VISUAL, HWC uint8), `agent_pos` -> `observation.state`, and in the state modes
-`environment_state` -> `observation.environment_state`. With depth on, `pixels/<cam>_depth`
-(uint8, linear in metres, see control.depth) -> `observation.images.<cam>_depth`, the key the
-MoDem-V2 policy fuses with `<cam>` into an RGB-D stack.
+Observation keys follow LeRobot (`lerobot.envs.utils.preprocess_observation`): `pixels/<cam>` ->
+`observation.images.<cam>` (VISUAL, HWC uint8), `agent_pos` -> `observation.state`, and in the
+state modes `environment_state` -> `observation.environment_state`. With depth on,
+`pixels/<cam>_depth` (uint8, linear in metres, see control.depth) -> `observation.images.<cam>_depth`,
+the key the MoDem-V2 policy fuses with `<cam>` into an RGB-D stack.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ class ModemEnvConfig(EnvConfig):
         image_size: square image side (64/96 for CPU, 224 for paper fidelity).
         depth: also render depth, as `observation.images.<cam>_depth` (1 channel).
         render_size: side of the frames returned by render() (eval videos).
-        episode_length: control steps per episode (TimeLimit); 0 = the task's (TASKS.md).
+        episode_length: control steps per episode (TimeLimit); 0 = the task's (docs/tasks.md).
         torque_penalty: weight of the -||tau|| reward term (paper appendix baseline); 0 = off.
         fault_on_violation: end the episode at the first safety violation (Franka reflex).
         orientation_noise_std: hidden roll/pitch noise per step (rad), as the official pick and

@@ -1,4 +1,4 @@
-"""In-hand reorient with the 10-DoF hand (official `FrankaBinReorient-v0`, modemv2_official.md §3.4).
+"""In-hand reorient with the 10-DoF hand (official `FrankaBinReorient-v0`, docs/official_code.md#in-hand-reorient).
 
 A bottle lies on its side in the bin; stand it upright (cap up), then leave the hand in the
 official end pose, lifted clear. 15-D action (xyz, yaw as cos/sin, 10 hand joint targets), left +

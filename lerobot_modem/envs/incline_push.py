@@ -1,4 +1,4 @@
-"""Incline push (official `FrankaBinPush-v0`, modemv2_official.md §3.2).
+"""Incline push (official `FrankaBinPush-v0`, docs/official_code.md#incline-push).
 
 Push a tethered capsule up a bin tilted 0.4 rad to the goal at its top wall; 3-D action (xyz, the
 hand keeps a fixed orientation), top camera, 50 steps, solved when the capsule is within 5 cm of

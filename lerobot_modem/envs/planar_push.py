@@ -1,4 +1,4 @@
-"""Planar push (official `FrankaPlanarPush-v0`, modemv2_official.md §3.1).
+"""Planar push (official `FrankaPlanarPush-v0`, docs/official_code.md#planar-push).
 
 Push a 12 x 4 x 4.2 cm block across the table to a fixed goal 35-40 cm away; 5-D action (xyz +
 yaw as cos/sin), right camera, 50 steps, solved when the block is within 5 cm of the goal.

@@ -6,7 +6,7 @@ import gymnasium as gym
 
 GYM_NAMESPACE = "lerobot_modem"
 
-# task key -> (entry point, episode length in control steps); lengths as TASKS.md
+# task key -> (entry point, episode length in control steps); lengths as docs/tasks.md
 ENV_ENTRY_POINTS: dict[str, tuple[str, int]] = {
     "planar_push": ("lerobot_modem.envs.planar_push:PlanarPushEnv", 50),
     "incline_push": ("lerobot_modem.envs.incline_push:InclinePushEnv", 50),

@@ -1,4 +1,5 @@
-"""Safety-violation monitor (TASKS.md "Safety violations"; the official code has none, §3.5).
+"""Safety-violation monitor (docs/tasks.md#safety-violations; the official code has none,
+docs/official_code.md#no-safety-monitor).
 
 Evaluated at every physics substep, counted once per control step:
 - joint torque: the torque the position controller *demands*, kp*(target - q) - kv*qd plus the

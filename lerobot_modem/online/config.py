@@ -79,14 +79,14 @@ class ControlConfig:
     fps: float = 12.5
     """Control rate (Hz); every step is paced to 1/fps, as the simulated tasks' 12.5 Hz."""
     episode_length: int = 0
-    """Control steps per episode; 0 = the task's (TASKS.md)."""
+    """Control steps per episode; 0 = the task's (docs/tasks.md)."""
     deadline_tolerance_s: float = 0.01
     """Lateness beyond the period still counted as on time; later steps are reported as missed."""
 
 
 @dataclass
 class RobotRewardConfig:
-    """Where a robot run's sparse reward comes from (HARDWARE.md)."""
+    """Where a robot run's sparse reward comes from (docs/hardware.md)."""
 
     source: str = "robot"
     """"robot": the robot's own `task_reward()` (modem_sim: the simulator's reward); "colour": the

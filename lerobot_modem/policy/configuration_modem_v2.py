@@ -1,6 +1,6 @@
 """Configuration of the MoDem-V2 policy (`--policy.type=modem_v2`).
 
-Every hyperparameter of ALGORITHM.md is a field here, with the paper's values (Table I and the
+Every hyperparameter in docs/algorithm.md is a field here, with the paper's values (Table I and the
 official scripts' real values) as defaults. Method presets (`method=`) choose the ablation flags of
 the paper's comparison; every flag left at `None` is filled from the preset, so a single field can
 still be overridden on the command line, e.g.
@@ -51,7 +51,7 @@ def _preset(
     )  # fmt: skip
 
 
-# One row per line of ALGORITHM.md's method table.
+# One row per line of docs/algorithm.md's method table.
 METHOD_PRESETS: dict[str, dict[str, object]] = {
     # Original MoDem: 95% N(0, 2^2) prior + 5% policy samples, MPPI with warm start, planner from
     # the first online step, one learned pair ranked by the min of its two heads.

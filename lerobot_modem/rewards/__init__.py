@@ -1,4 +1,4 @@
-"""Real-world sparse reward detectors and reward back-filling (HARDWARE.md, paper appendix).
+"""Real-world sparse reward detectors and reward back-filling (docs/hardware.md, paper appendix).
 
 Pure functions over images and trajectories, shared by the robots (robot-side success checks),
 the online engine, and the demo labelling after `lerobot-record`.

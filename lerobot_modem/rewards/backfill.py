@@ -1,4 +1,4 @@
-"""Reward back-filling for the tasks whose success is only known after the episode (HARDWARE.md).
+"""Reward back-filling for the tasks whose success is only known after the episode (docs/hardware.md).
 
 - Bin pick: if the episode succeeded, +1 for every step after the last step at which the gripper
   was below 10 cm above the table (the block is lifted for good from there on).

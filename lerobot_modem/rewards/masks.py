@@ -1,4 +1,4 @@
-"""Image regions for the detectors, configured per camera in pixels (HARDWARE.md)."""
+"""Image regions for the detectors, configured per camera in pixels (docs/hardware.md)."""
 
 from __future__ import annotations
 

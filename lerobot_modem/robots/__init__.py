@@ -1,4 +1,4 @@
-"""Real robots as LeRobot `Robot`s (HARDWARE.md): importing this package registers their types.
+"""Real robots as LeRobot `Robot`s (docs/hardware.md): importing this package registers their types.
 
 `--robot.type=modem_franka` (Franka arm + Franka Hand via franky-control) and
 `--robot.type=modem_dmanus` (10-DoF D'Manus hand on a Dynamixel bus) and

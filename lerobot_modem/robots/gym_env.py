@@ -90,7 +90,7 @@ class RobotTaskEnv(gym.Env):
         super().reset(seed=seed)
         home = getattr(self.robot, "home", None)
         if callable(home):
-            home()  # the scripted part of a reset; object resets are the task's (HARDWARE.md)
+            home()  # the scripted part of a reset; object resets are the task's (docs/hardware.md)
         self._elapsed, self._deadline_misses, self._states = 0, 0, []
         self._episode_start_violations = self.robot.safety_violations
         raw = self.robot.get_observation()

@@ -1,4 +1,4 @@
-"""Robot-side procedures around an episode (HARDWARE.md): scripted moves and the bin-pick check.
+"""Robot-side procedures around an episode (docs/hardware.md): scripted moves and the bin-pick check.
 
 `move_to` streams the same normalised actions a policy would send, so every scripted motion goes
 through the robot's safety layer (workspace clip, step limit, EMA, fault counting) at the control

@@ -1,4 +1,4 @@
-"""Fault bookkeeping shared by the real robots: every fault is a safety violation (TASKS.md).
+"""Fault bookkeeping shared by the real robots: every fault is a safety violation (docs/tasks.md#safety-violations).
 
 On hardware a "safety violation" is a fault that stops the robot: a reflex (collision, limit or
 discontinuity), a lost connection, a camera that stopped delivering. Each one is counted and kept

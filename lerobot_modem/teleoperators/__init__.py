@@ -1,4 +1,4 @@
-"""Teleoperators (HARDWARE.md): importing this package registers `--teleop.type=modem_scripted_expert`
+"""Teleoperators (docs/hardware.md): importing this package registers `--teleop.type=modem_scripted_expert`
 (the tasks' scripted experts on the robot) and `--teleop.type=modem_ee_delta` (LeRobot's gamepad /
 keyboard_ee deltas integrated into our absolute EE action).
 """

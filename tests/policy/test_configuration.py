@@ -9,7 +9,7 @@ from lerobot_modem.policy import METHOD_PRESETS, ModemV2Config
 from lerobot_modem.policy.configuration_modem_v2 import PRESET_FLAGS
 from tests.policy.conftest import features, tiny_config
 
-# ALGORITHM.md's method table, written out independently of the code's preset table.
+# docs/algorithm.md's method table, written out independently of the code's preset table.
 TABLE = {
     "modem_v1": ("gaussian", False, 2, (1.0, 0.0, 0.0), True),
     "centering": ("policy", False, 2, (1.0, 0.0, 0.0), True),

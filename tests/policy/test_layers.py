@@ -115,7 +115,7 @@ def test_random_shift_offsets_stay_within_pad_and_are_independent_per_image():
 
 def test_augment_shifts_each_window_step_independently_and_the_stacked_frames_together():
     # One frame stack (both of its frames) is one image with one shift; every step t and every
-    # sample b of a window gets its own shift (ALGORITHM.md: augmentation in every model update).
+    # sample b of a window gets its own shift (docs/algorithm.md: augmentation in every model update).
     cfg = tiny_config(training_objective="world_model", features=dict(cameras=("top",)))
     policy = ModemV2Policy(cfg)
     batch = training_batch(cfg, batch=6)

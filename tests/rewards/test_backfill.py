@@ -1,4 +1,4 @@
-"""Reward back-filling rules (HARDWARE.md) on synthetic trajectories."""
+"""Reward back-filling rules (docs/hardware.md#real-world-rewards-and-resets) on synthetic trajectories."""
 
 from __future__ import annotations
 

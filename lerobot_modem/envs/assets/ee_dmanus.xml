@@ -1,7 +1,7 @@
 <!--
   A D'Manus-like three-finger hand (10 DoF) from primitive geoms, grafted onto the arm's link7 by
-  lerobot_modem.envs.mjcf (assets_render.md §2 recommends writing one by hand: no hand on PyPI
-  matches). Thumb: abduction + 3 flexions; index and pinky: abduction + 2 flexions. Index and pinky
+  lerobot_modem.envs.mjcf (by hand: no hand on PyPI matches; docs/tasks.md#rendering). Thumb:
+  abduction + 3 flexions; index and pinky: abduction + 2 flexions. Index and pinky
   sit on the +y edge of the palm, the thumb on the -y edge opposite the index, so they close towards each other along
   the hand's y axis, like the parallel gripper. Joint ranges after the D'Manus hardware map
   (abduction [-0.75, 0.57], MCP [-0.2, 2.14], PIP/DIP [0, 2.0]); Dynamixel-like servos (a few N m).

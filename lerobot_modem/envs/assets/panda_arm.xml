@@ -15,7 +15,7 @@
   <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10"/>
   <visual>
     <global offwidth="256" offheight="256"/>
-    <!-- shadows and multisampling cost 20-60x render time on CPU (assets_render.md §3); coarser
+    <!-- shadows and multisampling cost 20-60x render time on CPU (docs/tasks.md#rendering); coarser
          tessellation of capsules/cylinders (16 x 8 instead of 28 x 16) saves another 25-40% -->
     <quality shadowsize="0" offsamples="0" numslices="16" numstacks="8"/>
   </visual>

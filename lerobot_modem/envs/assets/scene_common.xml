@@ -1,4 +1,5 @@
-<!-- Floor, light, and the fixed cameras shared by every task (official positions, §3). -->
+<!-- Floor, light, and the fixed cameras shared by every task
+     (official positions, docs/official_code.md#simulated-tasks). -->
 <mujoco model="scene_common">
   <asset>
     <texture name="grid" type="2d" builtin="checker" width="128" height="128" rgb1=".25 .3 .35" rgb2=".15 .2 .25"/>

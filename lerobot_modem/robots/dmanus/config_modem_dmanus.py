@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from lerobot.motors.dynamixel.tables import MODEL_NUMBER_TABLE
 from lerobot.robots.config import RobotConfig
 
-# Official wiring (modemv2_official.md §4): thumb 30-33, index (FF) 20-22, pinky (PF) 10-12, in the
+# Official wiring (docs/official_code.md#dmanus-wiring): thumb 30-33, index (FF) 20-22, pinky (PF) 10-12, in the
 # order of the in-hand task's hand joints (control.task_spaces.HAND_JOINT_NAMES).
 DMANUS_MOTOR_IDS: dict[str, int] = {
     "tf_adb": 30,

@@ -1,4 +1,4 @@
-"""The D'Manus hand as a LeRobot `Robot` on one `DynamixelMotorsBus` (HARDWARE.md).
+"""The D'Manus hand as a LeRobot `Robot` on one `DynamixelMotorsBus` (docs/hardware.md).
 
 Positions travel as raw encoder counts (`normalize=False`) and are converted here to radians from
 the calibration pose: LeRobot's half-turn homing puts that pose at count 2047, so
