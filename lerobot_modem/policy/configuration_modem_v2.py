@@ -67,7 +67,7 @@ METHOD_PRESETS: dict[str, dict[str, object]] = {
 
 SAMPLING_MODES = ("policy", "gaussian")
 TRAINING_OBJECTIVES = ("bc", "world_model")
-PLANNER_DTYPES = ("float32", "bfloat16")
+PLANNER_DTYPES = ("auto", "float32", "bfloat16")
 DEPTH_UNITS = ("normalized", "m", "mm")
 
 
@@ -210,13 +210,18 @@ class ModemV2Config(PreTrainedConfig):
     reward; on the incline push std 0.1 raises ~14 safety violations per episode."""
     exploration_std: float = 0.1
     """Lower clamp of the final exploration noise added to the planned action while training."""
-    planner_dtype: str = "float32"
-    """Dtype of the planner's network evaluations: 'float32' or 'bfloat16' (a bf16 copy of the
-    weights, refreshed when they change; values are accumulated in float32)."""
+    planner_dtype: str = "auto"
+    """Dtype of the planner's network evaluations: 'float32', 'bfloat16' (a bf16 copy of the
+    weights, refreshed when they change; values are accumulated in float32) or 'auto':
+    bfloat16 where the planning device computes it natively (CUDA with compute capability >= 8;
+    a CPU with avx512_bf16 or amx_bf16, not capped by ONEDNN_MAX_CPU_ISA/ATEN_CPU_CAPABILITY),
+    float32 elsewhere: emulated bf16 is ~100x slower than float32 on an AVX2-only CPU. The
+    policy logs once which dtype 'auto' chose and why (`lerobot_modem.utils.cpu`)."""
     planner_rescore: int = 8
-    """With planner_dtype='bfloat16': trajectories ranked around the elite boundary (centred on
-    rank num_elites) that are evaluated again in float32 with the same noise, so bf16 rounding
-    does not decide the elite set (policy-centred sampling; 0 = off)."""
+    """When planning in bfloat16 (planner_dtype='bfloat16', or 'auto' on native-bf16 hardware):
+    trajectories ranked around the elite boundary (centred on rank num_elites) that are
+    evaluated again in float32 with the same noise, so bf16 rounding does not decide the elite
+    set (policy-centred sampling; 0 = off)."""
     planner_chunk_rows: int = 1024
     """Rows per block of the terminal critic scoring (keeps activations in the CPU cache)."""
 

@@ -35,8 +35,27 @@ from lerobot_modem.policy.objectives import (
 from lerobot_modem.policy.planner import PlanInfo, PlannerState, PlanSettings, plan, planning_copy
 from lerobot_modem.policy.schedules import agency_alpha, planning_horizon
 from lerobot_modem.policy.world_model import WorldModel
+from lerobot_modem.utils import cpu
+
+logger = logging.getLogger(__name__)
 
 _DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
+_AUTO_LOGGED: set[str] = set()  # the "auto" choices already logged in this process
+
+
+def resolve_planner_dtype(planner_dtype: str, device: torch.device | str) -> torch.dtype:
+    """The dtype the planner runs in on `device`: `planner_dtype` itself, or for "auto" bfloat16
+    where the device computes it natively and float32 otherwise (logged once per process and
+    choice, with the reason)."""
+    if planner_dtype != "auto":
+        return _DTYPES[planner_dtype]
+    native, reason = cpu.bf16_support(device)
+    dtype = torch.bfloat16 if native else torch.float32
+    message = f"planner_dtype=auto -> {str(dtype).removeprefix('torch.')}: {reason}"
+    if message not in _AUTO_LOGGED:
+        _AUTO_LOGGED.add(message)
+        logger.info(message)
+    return dtype
 
 
 @dataclass
@@ -360,7 +379,7 @@ class ModemV2Policy(PreTrainedPolicy):
 
     def _planning_model(self) -> WorldModel:
         """self.model, or its cached copy in the planner dtype (re-cast after any weight change)."""
-        dtype = _DTYPES[self.config.planner_dtype]
+        dtype = resolve_planner_dtype(self.config.planner_dtype, next(self.model.parameters()).device)
         if dtype == self.model.dtype:
             return self.model
         version = (dtype, self.model.dtype, sum(p._version for p in self.model.parameters()), id(self.model))

@@ -1,1 +1,1 @@
-"""Small shared helpers (benchmark timing, feature builders)."""
+"""Small shared helpers (benchmark timing, feature builders, native-bf16 detection)."""

@@ -6,7 +6,7 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType, PolicyFeature
 
 from lerobot_modem.policy import METHOD_PRESETS, ModemV2Config
-from lerobot_modem.policy.configuration_modem_v2 import PRESET_FLAGS
+from lerobot_modem.policy.configuration_modem_v2 import PLANNER_DTYPES, PRESET_FLAGS
 from tests.policy.conftest import features, tiny_config
 
 # ALGORITHM.md's method table, written out independently of the code's preset table.
@@ -89,6 +89,14 @@ def test_paper_defaults():
 def test_bad_values_name_the_field(kwargs, field):
     with pytest.raises(ValueError, match=field):
         ModemV2Config(**kwargs)
+
+
+def test_planner_dtype_defaults_to_auto_and_accepts_each_dtype():
+    assert ModemV2Config().planner_dtype == "auto"
+    for dtype in PLANNER_DTYPES:
+        assert ModemV2Config(planner_dtype=dtype).planner_dtype == dtype
+    with pytest.raises(ValueError, match="auto"):  # the error lists the allowed values
+        ModemV2Config(planner_dtype="bf16")
 
 
 def test_delta_indices_follow_objective_and_frame_stack():

@@ -1,3 +1,5 @@
+import logging
+
 import pytest
 import torch
 
@@ -326,6 +328,53 @@ def test_policy_refreshes_its_bf16_copy_when_weights_change(policy):
     with torch.no_grad():
         policy.model.reward[0].weight.add_(1.0)
     assert policy._planning_model() is not first
+
+
+@pytest.fixture
+def detected(monkeypatch):
+    """`detected(native)`: the bf16 detector answers `native` for every device, and the "auto"
+    choices logged so far are forgotten (so the log line is emitted again)."""
+    from lerobot_modem.policy import modeling_modem_v2
+    from lerobot_modem.utils import cpu
+
+    monkeypatch.setattr(modeling_modem_v2, "_AUTO_LOGGED", set())
+
+    def set_native(native):
+        reason = "fake CPU has native bf16 (amx_bf16)" if native else "fake CPU has no native bf16"
+        monkeypatch.setattr(cpu, "bf16_support", lambda device: (native, reason))
+
+    return set_native
+
+
+def test_auto_planner_dtype_is_float32_without_native_bf16_and_says_why(policy, detected, caplog):
+    detected(False)
+    assert policy.config.planner_dtype == "auto"  # the default
+    with caplog.at_level(logging.INFO, logger="lerobot_modem.policy.modeling_modem_v2"):
+        assert policy._planning_model() is policy.model
+        assert policy._planning_model() is policy.model
+    lines = [r.getMessage() for r in caplog.records if r.name == "lerobot_modem.policy.modeling_modem_v2"]
+    assert lines == ["planner_dtype=auto -> float32: fake CPU has no native bf16"]  # once
+
+
+def test_auto_planner_dtype_is_bfloat16_with_native_bf16(policy, detected, caplog):
+    detected(True)
+    with caplog.at_level(logging.INFO, logger="lerobot_modem.policy.modeling_modem_v2"):
+        assert policy._planning_model().dtype == torch.bfloat16
+    assert "planner_dtype=auto -> bfloat16: fake CPU has native bf16 (amx_bf16)" in caplog.messages
+    valued(policy).eval()
+    policy.set_env_step(10**7)
+    policy.select_action(observation(policy.config))
+    assert policy.last_plan_info.rescored == policy.config.planner_rescore > 0
+
+
+@pytest.mark.parametrize("dtype", ["float32", "bfloat16"])
+@pytest.mark.parametrize("native", [False, True])
+def test_explicit_planner_dtype_ignores_the_detector(policy, detected, caplog, dtype, native):
+    detected(native)
+    policy.config.planner_dtype = dtype
+    with caplog.at_level(logging.INFO, logger="lerobot_modem.policy.modeling_modem_v2"):
+        assert policy._planning_model().dtype == getattr(torch, dtype)
+    assert not [m for m in caplog.messages if "planner_dtype=auto" in m]
 
 
 def valued(policy, seed=0):

@@ -22,26 +22,43 @@ def keys_of(script: str, *args: str) -> dict[str, float]:
     return {k: float(v) for k, v in (line.split("=", 1) for line in lines)}
 
 
+PLANNER_KEYS = (
+    "planner_ms_paper_fp32",
+    "planner_ms_cpu_preset_fp32",
+    "lerobot_tdmpc_ms",
+    "speedup_vs_lerobot_tdmpc",
+    "speedup_vs_lerobot_tdmpc_fp32",
+    "matmul_efficiency_fp32",
+    "fused_kernels",
+    "planner_ms_paper_fp32_pytorch_ops",
+)
+PLANNER_BF16_KEYS = (
+    "planner_ms_paper_bf16",
+    "speedup_vs_lerobot_tdmpc_bf16",
+    "lerobot_tdmpc_ms_bf16_autocast",
+    "planner_ms_paper_bf16_no_rescore",
+    "bf16_elite_set_unchanged_frac",
+    "matmul_efficiency_bf16",
+    "bf16_value_max_rel_err",
+    "bf16_elite_overlap",
+    "planner_ms_paper_bf16_pytorch_ops",
+)
+
+
 def test_bench_planner_prints_its_keys():
+    """By default bf16 is timed only where the CPU computes it natively (emulated, it takes
+    minutes): its keys are there exactly when cpu_bf16_native=1."""
     keys = keys_of("bench_planner.py", "--smoke")
-    for key in (
-        "planner_ms_paper_fp32",
-        "planner_ms_paper_bf16",
-        "planner_ms_cpu_preset_fp32",
-        "lerobot_tdmpc_ms",
-        "speedup_vs_lerobot_tdmpc",
-        "speedup_vs_lerobot_tdmpc_fp32",
-        "speedup_vs_lerobot_tdmpc_bf16",
-        "lerobot_tdmpc_ms_bf16_autocast",
-        "planner_ms_paper_bf16_no_rescore",
-        "bf16_elite_set_unchanged_frac",
-        "matmul_efficiency_fp32",
-        "matmul_efficiency_bf16",
-        "bf16_value_max_rel_err",
-        "bf16_elite_overlap",
-        "fused_kernels",
-        "planner_ms_paper_bf16_pytorch_ops",
-    ):
+    assert keys["cpu_bf16_native"] in (0, 1)
+    for key in PLANNER_KEYS:
+        assert key in keys and keys[key] >= 0, key
+    for key in PLANNER_BF16_KEYS:
+        assert (key in keys) == bool(keys["cpu_bf16_native"]), key
+
+
+def test_bench_planner_forced_bf16_prints_the_bf16_keys():
+    keys = keys_of("bench_planner.py", "--smoke", "--dtypes", "float32,bfloat16")
+    for key in PLANNER_KEYS + PLANNER_BF16_KEYS:
         assert key in keys and keys[key] >= 0, key
 
 
