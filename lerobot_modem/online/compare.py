@@ -280,6 +280,20 @@ SCALES: dict[str, Scale] = {
             ensemble_size=int(CPU_REALTIME["ensemble_size"]),
             default_methods=("modem_v2", "modem_v1", "modem_v1_torque_penalty"),
         ),
+        Scale(
+            name="safety_incline_state",
+            description="incline push from proprioception + object state: the safety comparison where the BC policy "
+            "succeeds (at 64 px it does not at CPU scale), 3k steps",
+            task="modem_incline_push", obs_type="state", image_size=64,
+            total_steps=3000, bc_steps=4000, initial_fit_updates=250, batch_size=128,
+            eval_freq=1000, eval_episodes=20, demo_fraction_steps=3000, num_demos=10,
+            policy_overrides=dict(
+                seed_steps=500, agency_ramp_steps=2500, horizon_ramp_steps=3000, mlp_dim=256,
+                encoder_dim=128, **_CPU_EXPLORATION, **_CPU_PLANNER,
+            ),
+            ensemble_size=int(CPU_REALTIME["ensemble_size"]),
+            default_methods=("modem_v2", "modem_v1", "modem_v1_torque_penalty"),
+        ),
     )
 }  # fmt: skip
 
@@ -847,12 +861,12 @@ def parse_scale(name: str | None) -> Scale:
 
 
 def scales_listing() -> str:
-    lines = []
+    lines, width = [], max(len(name) for name in SCALES) + 2
     for s in SCALES.values():
         obs = f"{s.obs_type} {s.image_size}px" if s.obs_type != "state" else "state"
         lines.append(
-            f"{s.name:<16}{s.task} ({obs}), {s.total_steps} steps, eval every {s.eval_freq} x "
-            f"{s.eval_episodes} episodes, methods {','.join(s.default_methods)}\n{'':<16}{s.description}"
+            f"{s.name:<{width}}{s.task} ({obs}), {s.total_steps} steps, eval every {s.eval_freq} x "
+            f"{s.eval_episodes} episodes, methods {','.join(s.default_methods)}\n{'':<{width}}{s.description}"
         )
     return "\n".join(lines)
 
