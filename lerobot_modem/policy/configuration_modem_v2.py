@@ -156,6 +156,11 @@ class ModemV2Config(PreTrainedConfig):
     loss). The Q term is scaled by its batch mean |Q|, so 2.5 keeps an actor within about 0.1
     of the data where the critic's action slope is half its value (objectives.actor_loss).
     0 = the paper's actor loss."""
+    actor_bc_floor: float = 0.0
+    """With agency transfer, the pull's (1 - alpha) factor never falls below this, so the actors
+    stay anchored to the replay's actions (more and more the planner's own) after the transfer
+    ends; 0 = the pull ends with it. Without agency transfer (the v1 presets) it has no effect:
+    they train the paper's loss. See `schedules.actor_pull_weight`."""
     loss_clamp: float = 1e4
     """Each per-sample loss term is clamped here before weighting (official)."""
     optimizer_lr: float = 3e-4
@@ -305,6 +310,7 @@ class ModemV2Config(PreTrainedConfig):
         need(self.depth_range_m > 0, "depth_range_m", "a float > 0")
         need(self.state_std_floor >= 0, "state_std_floor", "a float >= 0")
         need(self.actor_bc_weight >= 0, "actor_bc_weight", "a float >= 0")
+        need(0.0 <= self.actor_bc_floor <= 1.0, "actor_bc_floor", "a float in [0, 1]")
         need(0.0 <= self.momentum < 1.0, "momentum", "a float in [0, 1)")
         need(0.0 < self.policy_fraction < 1.0, "policy_fraction", "a float in (0, 1)")
         need(self.actor_std >= 0.0, "actor_std", "a float >= 0")

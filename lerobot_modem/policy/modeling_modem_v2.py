@@ -33,7 +33,7 @@ from lerobot_modem.policy.objectives import (
     world_model_loss,
 )
 from lerobot_modem.policy.planner import PlanInfo, PlannerState, PlanSettings, plan, planning_copy
-from lerobot_modem.policy.schedules import agency_alpha, planning_horizon
+from lerobot_modem.policy.schedules import actor_pull_weight, agency_alpha, planning_horizon
 from lerobot_modem.policy.world_model import WorldModel
 from lerobot_modem.utils import cpu
 
@@ -228,7 +228,9 @@ class ModemV2Policy(PreTrainedPolicy):
             self.train_encoder,
             self.train_actors,
             bc_latents=bc_latents,
-            actor_bc_weight=cfg.actor_bc_weight * (1.0 - alpha),
+            actor_bc_weight=actor_pull_weight(
+                cfg.actor_bc_weight, alpha, cfg.actor_bc_floor, cfg.agency_transfer
+            ),
         )
         priorities = info.pop("priority")
         return LossOutput(loss, {k: v.item() for k, v in info.items()}, priorities)

@@ -28,6 +28,16 @@ def agency_alpha(step: int, seed_steps: int, ramp_steps: int, agency_transfer: b
     return linear(0.0, 1.0, step, seed_steps, ramp_steps)
 
 
+def actor_pull_weight(weight: float, alpha: float, floor: float, agency_transfer: bool) -> float:
+    """Weight of the learned actors' pull towards the replay's actions: weight * (1 - alpha), not
+    below weight * floor while agency transfer runs (the v1 presets, alpha = 1 after seeding and
+    no transfer, get weight * (1 - alpha) = 0: the paper's actor loss)."""
+    factor = 1.0 - alpha
+    if agency_transfer:
+        factor = max(factor, floor)
+    return weight * factor
+
+
 def planning_horizon(step: int, start: int, end: int, ramp_steps: int) -> int:
     """Planning horizon: `start` -> `end` linearly over `ramp_steps` env steps (official: 1 -> 5
     over 25k), truncated to an int."""

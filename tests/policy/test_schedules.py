@@ -1,6 +1,12 @@
 import pytest
 
-from lerobot_modem.policy.schedules import agency_alpha, demo_fraction, linear, planning_horizon
+from lerobot_modem.policy.schedules import (
+    actor_pull_weight,
+    agency_alpha,
+    demo_fraction,
+    linear,
+    planning_horizon,
+)
 
 
 def test_agency_alpha_is_zero_during_seeding_then_ramps():
@@ -35,3 +41,11 @@ def test_demo_fraction_ramps_then_holds():
 def test_linear_rejects_a_zero_duration():
     with pytest.raises(ValueError, match="duration"):
         linear(0, 1, 0, 0, 0)
+
+
+def test_actor_pull_fades_with_alpha_down_to_its_floor_only_with_agency_transfer():
+    assert actor_pull_weight(2.5, 0.0, 0.4, True) == 2.5
+    assert actor_pull_weight(2.5, 0.5, 0.4, True) == 1.25
+    assert actor_pull_weight(2.5, 1.0, 0.4, True) == 1.0  # the floor keeps the actors anchored
+    assert actor_pull_weight(2.5, 1.0, 0.0, True) == 0.0
+    assert actor_pull_weight(2.5, 1.0, 0.4, False) == 0.0  # v1 presets: the paper's actor loss
