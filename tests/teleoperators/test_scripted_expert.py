@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
+import logging
 import math
+import os
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
 
+import draccus
 import numpy as np
 import pytest
+from lerobot.teleoperators.config import TeleoperatorConfig
 
 from lerobot_modem.envs.ik import hand_down_quat
 from lerobot_modem.robots import live
@@ -93,7 +101,7 @@ def test_action_space_mismatch_is_refused(robot):
 @pytest.mark.parametrize(
     ("overrides", "message"),
     [
-        ({"task": "planar_push"}, "task must be one of"),
+        ({"task": "stacking"}, "task must be one of"),
         ({"object_position": [0.5, 0.0]}, "object_position must be 3"),
         ({"noise_std": 2.0}, "noise_std"),
         ({"episode_steps": 0}, "episode_steps must be >= 1"),
@@ -102,3 +110,54 @@ def test_action_space_mismatch_is_refused(robot):
 def test_bad_config_names_the_field(overrides, message):
     with pytest.raises(ValueError, match=message):
         ModemScriptedExpertConfig(**overrides)
+
+
+def test_sim_only_tasks_are_refused_on_a_real_robot(robot):
+    robot.action_features = dict.fromkeys(["x", "y", "z", "yaw_cos", "yaw_sin"], float)  # planar push
+    expert = ModemScriptedExpert(ModemScriptedExpertConfig(task="planar_push"))
+    expert.connect()
+    with pytest.raises(ValueError, match="only the simulator has.*--robot.type=modem_sim"):
+        expert.get_action()
+
+
+@dataclass
+class RecordLikeConfig:
+    teleop: TeleoperatorConfig  # as lerobot-record's RecordConfig holds it
+
+
+def test_a_refused_cli_value_is_logged_where_draccus_hides_it(caplog):
+    with caplog.at_level(logging.ERROR, logger="lerobot_modem.config"), pytest.raises(Exception) as error:
+        draccus.parse(
+            RecordLikeConfig, args=["--teleop.type=modem_scripted_expert", "--teleop.task=stacking"]
+        )
+    assert "task must be one of" not in str(error.value)  # draccus: "Couldn't instantiate class ..."
+    assert "invalid ModemScriptedExpertConfig: task must be one of" in caplog.text
+    assert "got 'stacking'" in caplog.text
+
+
+def test_lerobot_record_prints_why_a_teleop_config_is_refused(tmp_path):
+    root = str(Path(__file__).resolve().parents[2])
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p),
+        "HF_HUB_OFFLINE": "1",
+        "HF_LEROBOT_HOME": str(tmp_path / "hf_lerobot"),
+    }
+    done = subprocess.run(
+        [
+            str(Path(sys.executable).with_name("lerobot-record")),
+            "--robot.type=modem_sim",
+            "--teleop.type=modem_scripted_expert",
+            "--teleop.task=stacking",
+            "--dataset.repo_id=local/refused",
+            "--dataset.single_task=none",
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        stdin=subprocess.DEVNULL,
+    )
+    assert done.returncode != 0
+    assert "invalid ModemScriptedExpertConfig: task must be one of" in done.stderr, done.stderr[-3000:]
+    assert "got 'stacking'" in done.stderr

@@ -8,6 +8,8 @@ from dataclasses import dataclass, field
 from lerobot.motors.dynamixel.tables import MODEL_NUMBER_TABLE
 from lerobot.robots.config import RobotConfig
 
+from lerobot_modem.utils.config_errors import shows_config_errors
+
 # Official wiring (docs/official_code.md#dmanus-wiring): thumb 30-33, index (FF) 20-22, pinky (PF) 10-12, in the
 # order of the in-hand task's hand joints (control.task_spaces.HAND_JOINT_NAMES).
 DMANUS_MOTOR_IDS: dict[str, int] = {
@@ -25,6 +27,7 @@ DMANUS_MOTOR_IDS: dict[str, int] = {
 
 
 @RobotConfig.register_subclass("modem_dmanus")
+@shows_config_errors
 @dataclass
 class ModemDManusConfig(RobotConfig):
     """D'Manus hand: 10 X-series servos in position mode, protocol 2.0, one U2D2 port.

@@ -15,11 +15,13 @@ from lerobot_modem.control.franka_limits import (
     READY_JOINT_POSITIONS,
 )
 from lerobot_modem.control.task_spaces import TASK_ACTION_SPACES
+from lerobot_modem.utils.config_errors import shows_config_errors
 
 REALTIME_MODES = ("enforce", "ignore")
 
 
 @RobotConfig.register_subclass("modem_franka")
+@shows_config_errors
 @dataclass
 class ModemFrankaConfig(RobotConfig):
     """Franka arm with the simulated tasks' action space and proprioception.

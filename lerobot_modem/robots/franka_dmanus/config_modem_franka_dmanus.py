@@ -8,9 +8,11 @@ from dataclasses import dataclass, field
 from lerobot.robots.config import RobotConfig
 
 from lerobot_modem.robots.franka.config_modem_franka import ModemFrankaConfig
+from lerobot_modem.utils.config_errors import shows_config_errors
 
 
 @RobotConfig.register_subclass("modem_franka_dmanus")
+@shows_config_errors
 @dataclass
 class ModemFrankaDManusConfig(ModemFrankaConfig):
     """All of modem_franka's fields (task defaults to in_hand_reorient, no Franka Hand) plus the hand's.

@@ -6,6 +6,12 @@ policies move between `modem_sim` and the hardware unchanged. Safety violations 
 simulator's monitor counts (demanded torque, contact force, joint velocity), accumulated like the
 real robots' fault counter. The task's own sparse reward is exposed by `task_reward()`: the
 simulator's ground truth standing in for a reward detector.
+
+For `lerobot-record` / `lerobot-replay` it has what they read from a robot: `cameras` (the rendered
+views), `observation_features` / `action_features`, `last_observation`, and it joins
+`lerobot_modem.robots.live` while connected, so `modem_scripted_expert` and `modem_ee_delta` find
+it. With `episode_steps` set it draws the next scene at every episode start (`scene_resets` counts
+them; the teleoperators restart there), since nobody resets a simulated scene by hand.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from lerobot.robots.robot import Robot
 
 from lerobot_modem.control.task_spaces import HAND_JOINT_NAMES, TASK_ACTION_SPACES
 from lerobot_modem.envs.registration import ENV_ENTRY_POINTS
+from lerobot_modem.robots import live
 from lerobot_modem.robots.franka.modem_franka import PROPRIOCEPTION_NAMES
 from lerobot_modem.robots.franka_dmanus.modem_franka_dmanus import arm_hand_proprioception_names
 from lerobot_modem.robots.sim.config_modem_sim import ModemSimConfig
@@ -39,6 +46,8 @@ class ModemSim(Robot):
         self._episode_violations = 0
         self._reward, self._solved = 0.0, False
         self._resets = 0
+        self._observations = 0
+        self.last_observation: dict[str, Any] | None = None
 
     @cached_property
     def proprioception_names(self) -> tuple[str, ...]:
@@ -62,6 +71,22 @@ class ModemSim(Robot):
             if self.config.depth:
                 images[f"{cam}_depth"] = (size, size, 1)
         return {**dict.fromkeys(self.proprioception_names, float), **images}
+
+    @cached_property
+    def cameras(self) -> dict[str, tuple]:
+        """The rendered image streams (LeRobot's recorder sizes its image writer by their number)."""
+        return {k: v for k, v in self.observation_features.items() if isinstance(v, tuple)}
+
+    @property
+    def task_env(self) -> gym.Env:
+        """The simulated task (unwrapped): privileged state for the scripted experts."""
+        self._require()
+        return self.env
+
+    @property
+    def scene_resets(self) -> int:
+        """How many scenes were drawn since construction (connect, `home()`, episode starts)."""
+        return self._resets
 
     @cached_property
     def action_features(self) -> dict[str, type]:
@@ -106,7 +131,9 @@ class ModemSim(Robot):
                 f"robot layout names {len(self.proprioception_names)}"
             )
         self.env = env
+        self._observations = 0
         self.home()
+        live.register(self)
 
     def home(self) -> None:
         """The scripted reset: a fresh scene from the next seed, the arm at its home posture."""
@@ -118,9 +145,16 @@ class ModemSim(Robot):
 
     def get_observation(self) -> dict[str, Any]:
         self._require()
+        period = (
+            None if self.config.episode_steps is None else self.config.episode_steps + self.config.reset_steps
+        )
+        if period is not None and self._observations > 0 and self._observations % period == 0:
+            self.home()  # a new episode of lerobot-record: the scripted reset
+        self._observations += 1
         obs = dict(zip(self.proprioception_names, self._obs["agent_pos"].tolist(), strict=True))
         for key, image in self._obs.get("pixels", {}).items():
             obs[key] = image.copy()
+        self.last_observation = obs
         return obs
 
     def send_action(self, action: dict[str, Any]) -> dict[str, float]:
@@ -138,6 +172,7 @@ class ModemSim(Robot):
         return self._reward, self._solved
 
     def disconnect(self) -> None:
+        live.unregister(self)
         if self.env is not None:
             self.env.close()
             self.env = None

@@ -8,9 +8,11 @@ from dataclasses import dataclass
 from lerobot.teleoperators.config import TeleoperatorConfig
 
 from lerobot_modem.control.task_spaces import TASK_ACTION_SPACES
+from lerobot_modem.utils.config_errors import shows_config_errors
 
 
 @TeleoperatorConfig.register_subclass("modem_ee_delta")
+@shows_config_errors
 @dataclass
 class ModemEEDeltaConfig(TeleoperatorConfig):
     """Integrates a delta teleoperator (`gamepad`, `keyboard_ee`: delta_x/y/z and gripper 0 close /

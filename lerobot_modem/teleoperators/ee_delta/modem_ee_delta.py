@@ -3,7 +3,8 @@
 The target starts at the robot's measured TCP (and yaw) at the first action of a connection and
 moves by `step_m` per unit delta per step; it is kept inside the task's workspace box, so holding a
 key against a wall does not wind up a target far outside. The robot's own safety layer applies
-on top, as for any action.
+on top, as for any action. A robot that draws a new scene by itself (modem_sim with episode_steps:
+its `scene_resets` changes) moved the arm home, so the target starts again from the measured TCP.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ class ModemEEDelta(Teleoperator):
         self.spec = action_space_for(config.task)
         self.source = source if source is not None else make_teleoperator_from_config(config.source_config())
         self._target: EECommand | None = None
+        self._scene: int | None = None
 
     @cached_property
     def action_features(self) -> dict[str, type]:
@@ -74,8 +76,10 @@ class ModemEEDelta(Teleoperator):
                 f"{self.config.source_type} gives {sorted(deltas)}, not the deltas {missing}; "
                 "use a delta end-effector teleoperator (gamepad, keyboard_ee)"
             )
-        if self._target is None:
-            self._target = self._start_target()
+        robot = live_robot(self.config.robot_id)
+        scene = getattr(robot, "scene_resets", None)
+        if self._target is None or scene != self._scene:
+            self._target, self._scene = self._start_target(robot), scene
         step = self.config.step_m * np.array([float(deltas[k]) for k in ("delta_x", "delta_y", "delta_z")])
         self._target.position = clip_to_workspace(self._target.position + step, self.spec)
         gripper = int(round(float(deltas.get("gripper", GRIPPER_STAY))))
@@ -98,8 +102,13 @@ class ModemEEDelta(Teleoperator):
             raise DeviceNotConnectedError(f"{self} is not connected")
         self.source.disconnect()
 
-    def _start_target(self) -> EECommand:
-        observation = live_robot(self.config.robot_id).last_observation
+    def _start_target(self, robot) -> EECommand:
+        if list(robot.action_features) != list(self.spec.names):
+            raise ValueError(
+                f"robot {robot.name} takes actions {list(robot.action_features)}, but modem_ee_delta "
+                f"(task {self.config.task}) emits {list(self.spec.names)}: set --teleop.task to the robot's task"
+            )
+        observation = robot.last_observation
         if observation is None:
             raise RuntimeError("the robot has no observation yet; call robot.get_observation() first")
         position = np.array([observation["tcp.x"], observation["tcp.y"], observation["tcp.z"]])

@@ -7,25 +7,35 @@ from dataclasses import dataclass, field
 
 from lerobot.teleoperators.config import TeleoperatorConfig
 
-SCRIPTED_TASKS = ("bin_pick",)
+from lerobot_modem.utils.config_errors import shows_config_errors
+
+# every task's expert runs on modem_sim, which hands it the simulator's state; on a real robot the
+# object state is believed (RobotTaskView: a block carried by the gripper), which only bin pick has
+SCRIPTED_TASKS = ("planar_push", "incline_push", "bin_pick", "in_hand_reorient")
+ROBOT_SCRIPTED_TASKS = ("bin_pick",)
 
 
 @TeleoperatorConfig.register_subclass("modem_scripted_expert")
+@shows_config_errors
 @dataclass
 class ModemScriptedExpertConfig(TeleoperatorConfig):
     """The paper's hand-coded demos on the robot: the sim expert of the task, fed with the robot's
-    measured TCP and the object pose that the scripted reset left it in.
+    measured TCP and the object pose that the scripted reset left it in (real robots: bin_pick),
+    or, on `--robot.type=modem_sim`, with the simulator's state (every task).
 
     Attributes:
-        task: task key of the expert (its action space must be the robot's).
+        task: task key of the expert (its action space must be the robot's); on a real robot only
+            bin_pick, on modem_sim any task.
         robot_id: id of the connected robot to read (None: the only connected modem robot).
-        object_position: where the reset placed the object (world frame, m).
+        object_position: where the reset placed the object (world frame, m; real robots only:
+            modem_sim knows where its object is, and so do object_yaw and goal_position).
         object_yaw: the object's yaw there (rad).
         goal_position: where to bring it (bin pick: 25 cm above the bin).
         noise_std: Gaussian noise on the normalised action (the paper's demos: small).
         seed: seed of that noise; the expert restarts (same seed) every episode.
         episode_steps: actions per episode (= dataset.episode_time_s x dataset.fps); the expert
-            restarts after `episode_steps + reset_steps` actions.
+            restarts after `episode_steps + reset_steps` actions (on modem_sim: at every scene the
+            robot draws instead, see its own episode_steps).
         reset_steps: actions of the reset period between episodes (= reset_time_s x fps), during
             which the expert opens and returns to the hover pose above the object.
     """
@@ -43,7 +53,8 @@ class ModemScriptedExpertConfig(TeleoperatorConfig):
     def __post_init__(self) -> None:
         if self.task not in SCRIPTED_TASKS:
             raise ValueError(
-                f"task must be one of {SCRIPTED_TASKS} (scripted on the robot), got {self.task!r}"
+                f"task must be one of {SCRIPTED_TASKS} (tasks with a scripted expert; on a real robot "
+                f"only {ROBOT_SCRIPTED_TASKS}), got {self.task!r}"
             )
         for name in ("object_position", "goal_position"):
             values = getattr(self, name)

@@ -6,10 +6,15 @@ script believes in: the pose the scripted reset left the object in, carried alon
 once the gripper has closed on it and released where the gripper opens. `get_action` returns the
 robot's normalised action dict, so `lerobot-record --robot.type=modem_franka
 --teleop.type=modem_scripted_expert` records hand-coded demos.
+
+On `--robot.type=modem_sim` there is nothing to believe: the expert reads the simulated task's
+state (as `lerobot-modem-record` does), for every task, and restarts at every scene the robot
+draws (its `scene_resets`) instead of counting episode steps.
 """
 
 from __future__ import annotations
 
+import logging
 from functools import cached_property
 
 import numpy as np
@@ -20,9 +25,13 @@ from lerobot_modem.control import EECommand, action_space_for, normalise_command
 from lerobot_modem.envs.experts import make_expert
 from lerobot_modem.robots.franka.geometry import yaw_of_quat_wxyz
 from lerobot_modem.robots.live import live_robot
+from lerobot_modem.robots.sim.modem_sim import ModemSim
 from lerobot_modem.teleoperators.scripted_expert.config_modem_scripted_expert import (
+    ROBOT_SCRIPTED_TASKS,
     ModemScriptedExpertConfig,
 )
+
+logger = logging.getLogger(__name__)
 
 GRASP_RADIUS = 0.02  # TCP within this of the object's axis (xy) when the gripper closes: it holds it
 GRASP_HEIGHT = 0.03  # ... and at most this far above its centre
@@ -90,6 +99,8 @@ class ModemScriptedExpert(Teleoperator):
         self._connected = False
         self._step = 0
         self._gripper_closed = False
+        self._scene: int | None = None  # modem_sim: the robot's scene the expert was reset for
+        self._episodes = 0
 
     @cached_property
     def action_features(self) -> dict[str, type]:
@@ -108,6 +119,7 @@ class ModemScriptedExpert(Teleoperator):
             raise DeviceAlreadyConnectedError(f"{self} is already connected")
         self._connected = True
         self._step = 0
+        self._scene, self._episodes = None, 0
 
     @property
     def is_calibrated(self) -> bool:
@@ -128,6 +140,14 @@ class ModemScriptedExpert(Teleoperator):
                 f"robot {robot.name} takes actions {list(robot.action_features)}, but the {self.config.task} "
                 f"expert emits {list(self.spec.names)}: set --robot.task={self.config.task}"
             )
+        if isinstance(robot, ModemSim):
+            return self._sim_action(robot)
+        if self.config.task not in ROBOT_SCRIPTED_TASKS:
+            raise ValueError(
+                f"the {self.config.task} expert needs the object's state, which only the simulator "
+                f"has; on a real robot ({robot.name}) the scripted expert does {ROBOT_SCRIPTED_TASKS}: "
+                f"record {self.config.task} on --robot.type=modem_sim"
+            )
         observation = robot.last_observation
         if observation is None:
             raise RuntimeError(f"{robot} has no observation yet; call robot.get_observation() first")
@@ -147,6 +167,27 @@ class ModemScriptedExpert(Teleoperator):
             action = self.expert.act(self.view)
         if self.spec.has_gripper:
             self._gripper_closed = bool(action[self.spec.names.index("gripper")] > 0.0)
+        return dict(zip(self.spec.names, action.astype(float).tolist(), strict=True))
+
+    def _sim_action(self, robot: ModemSim) -> dict[str, float]:
+        """The expert on the simulated task itself; a new scene of the robot is a new episode."""
+        if robot.config.task != self.config.task:
+            raise ValueError(
+                f"modem_sim simulates {robot.config.task}, but the expert scripts {self.config.task}: "
+                f"set --robot.task={self.config.task}"
+            )
+        if self._scene is None and robot.config.episode_steps is None:
+            logger.warning(
+                "modem_sim has no --robot.episode_steps: every recorded episode goes on in the first "
+                "scene; set --robot.episode_steps=<episode_time_s x fps> and --robot.reset_steps="
+                "<reset_time_s x fps> for a fresh scene per episode"
+            )
+        if self._scene != robot.scene_resets:
+            self._scene = robot.scene_resets
+            self.expert.reset(self.config.seed + self._episodes)
+            self._episodes += 1
+        self._step += 1
+        action = self.expert.act(robot.task_env)
         return dict(zip(self.spec.names, action.astype(float).tolist(), strict=True))
 
     def send_feedback(self, feedback: dict) -> None:
