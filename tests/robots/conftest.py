@@ -18,6 +18,19 @@ def calibration_in_tmp(tmp_path, monkeypatch):
 
 
 @pytest.fixture(autouse=True)
+def one_torch_thread():
+    """The franka-sim runs a 1 kHz loop in its own process: with torch's OpenMP pool on both of
+    a 2-core machine's cores (its workers spin after each parallel op) the simulator misses
+    ticks and the arm lifts late (measured: the back-fill tests fail with 2 threads, pass with 1)."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(autouse=True)
 def restore_scheduling():
     """libfranka (as root) makes the connecting thread SCHED_FIFO 99; the rest of the test session
     must not inherit a real-time main thread from these tests."""
