@@ -52,16 +52,18 @@ def run_at_12hz(robot: ModemFranka, actions) -> list[dict]:
 
 
 def assert_back_filled(
-    infos: list[dict], reward: float, solved: bool, still_low: int, min_rewarded: int
+    infos: list[dict], reward: float, solved: bool, heights: tuple[np.ndarray, float], still_low: int
 ) -> None:
-    """A post-episode check's result on the last step: its verdict, and rewards that are 0 while
-    the arm was still low (the first `still_low` steps) and 1 on every step from the lift on."""
+    """A post-episode check's result on the last step: its verdict, and rewards that are 0 up to
+    the last step the TCP was low and 1 on every step after it (`heights`: the TCP heights above
+    the table seen at each step and the low-height threshold). The arm is commanded to stay low
+    for the first `still_low` steps and then to lift; when it clears the threshold depends on how
+    fast franka-sim runs on the machine, so the lift step is read from the heights, not assumed."""
     assert all("episode_rewards" not in i for i in infos[:-1])
     rewards = infos[-1]["episode_rewards"]
     assert infos[-1]["is_success"] is solved and reward == rewards[-1], (infos[-1]["is_success"], rewards)
-    if solved:
-        lifted = np.flatnonzero(rewards)
-        assert rewards[:still_low].sum() == 0 and len(lifted) >= min_rewarded, rewards.tolist()
-        assert lifted.tolist() == list(range(lifted[0], len(rewards))), rewards.tolist()
-    else:
-        assert not rewards.any(), rewards.tolist()
+    h, low = heights
+    assert (h[:still_low] < low).all() and h[-1] >= low, ("the arm did not stay low, then lift", h.tolist())
+    last_low = int(np.flatnonzero(h < low)[-1])
+    expected = np.arange(len(rewards)) > last_low if solved else np.zeros(len(rewards), dtype=bool)
+    assert rewards.tolist() == expected.astype(np.float32).tolist(), (rewards.tolist(), h.tolist())

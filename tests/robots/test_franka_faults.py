@@ -281,8 +281,8 @@ TABLE_Z = 0.824
 def checked_episode(robot, robot_cfg, tmp_path, at_home: int, gripper: float, **reward):
     """One 16-step RobotTaskEnv episode with the post-episode check of `reward` (the home height
     counts as "down": low_height is 2 cm above it): `at_home` steps at home, then lift 8 cm.
-    Returns the step infos, the last step's reward and the TCP position after the check; the
-    robot is disconnected after."""
+    Returns the step infos, the last step's reward, the TCP height above the table at each step
+    (what the back-fill reads) and the TCP position after the check; the robot is disconnected after."""
     from lerobot_modem.online.config import OnlineConfig, RobotRewardConfig
     from lerobot_modem.online.sources import robot_episode_check
     from lerobot_modem.robots.gym_env import RobotTaskEnv
@@ -291,17 +291,19 @@ def checked_episode(robot, robot_cfg, tmp_path, at_home: int, gripper: float, **
     reward_cfg = RobotRewardConfig(table_z=TABLE_Z, low_height=float(home[2] - TABLE_Z) + 0.02, **reward)
     check = robot_episode_check(OnlineConfig(robot=robot_cfg, reward=reward_cfg, output_dir=tmp_path), robot)
     env = RobotTaskEnv(robot, episode_length=16, episode_check=check)
+    z = [k for k, v in robot.observation_features.items() if v is float].index("tcp.z")  # agent_pos order
     try:
         env.reset(seed=0)
-        infos = []
+        infos, heights = [], []
         for t in range(16):  # the EMA takes a few steps to clear the 2 cm
             target = home + np.array([0.0, 0.0, 0.0 if t < at_home else 0.08])
-            _, last, _, truncated, info = env.step(
+            obs, last, _, truncated, info = env.step(
                 np.array(list(normalised(target, math.pi / 4, gripper).values()))
             )
             infos.append(info)
+            heights.append(float(obs["agent_pos"][z]) - TABLE_Z)
         assert truncated
-        return infos, last, tcp(robot.get_observation())[0]
+        return infos, last, (np.array(heights), reward_cfg.low_height), tcp(robot.get_observation())[0]
     finally:
         env.close()
 
@@ -330,11 +332,11 @@ def test_drop_check_back_fills_the_episode_rewards(franka_sim_host, tmp_path, he
         return frame
 
     robot.cameras["top"].frame_fn = top_view
-    infos, reward, _ = checked_episode(
-        robot, robot_cfg, tmp_path, at_home=6, gripper=1.0,  # closed: the episode ends holding
+    infos, reward, heights, _ = checked_episode(
+        robot, robot_cfg, tmp_path, at_home=4, gripper=1.0,  # closed: the episode ends holding
         source="drop_check", camera="top", window=[12, 16, 6], drop_position=drop, away_position=away,
     )  # fmt: skip
-    assert_back_filled(infos, reward, held, still_low=6, min_rewarded=4)
+    assert_back_filled(infos, reward, held, heights, still_low=4)
     assert not robot.is_connected
 
 
@@ -368,11 +370,11 @@ def test_upright_check_back_fills_the_in_hand_rewards(franka_sim_host, tmp_path,
     robot.connect()
     home, _ = tcp(robot.get_observation())
     away = (home + [0.0, 0.1, 0.08]).tolist()
-    infos, reward, final = checked_episode(
+    infos, reward, heights, final = checked_episode(
         robot, robot_cfg, tmp_path, at_home=4, gripper=-1.0,
         source="upright_check", camera="top", mask=[4, 20, 4, 28], away_position=away,
         upright_max_depth=0.8, upright_min_pixels=100,
     )  # fmt: skip
-    assert_back_filled(infos, reward, upright, still_low=4, min_rewarded=4)
+    assert_back_filled(infos, reward, upright, heights, still_low=4)
     assert np.linalg.norm(final - np.asarray(away)) < 0.01  # moved away to look
     assert not robot.is_connected
