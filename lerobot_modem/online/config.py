@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lerobot.configs import parser
+from lerobot.configs.default import WandBConfig
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.envs.configs import EnvConfig
 from lerobot.robots.config import RobotConfig
@@ -151,8 +152,11 @@ class OnlineConfig:
     save_freq: int = 2500
     """Checkpoint every this many env steps (at episode ends)."""
     resume: bool = False
-    wandb_enable: bool = False
-    wandb_project: str = "lerobot-modem"
+    job_name: str | None = None
+    """The run's name on wandb; None = `<method>_<task>`."""
+    wandb: WandBConfig = field(default_factory=lambda: WandBConfig(project="lerobot-modem"))
+    """LeRobot's wandb settings (`--wandb.enable=true`, `--wandb.project`, `--wandb.mode=offline`,
+    `--wandb.disable_artifact`, ...); logged as lerobot-train logs, see online/wandb_logging.py."""
 
     def __post_init__(self) -> None:
         policy_path = parser.get_path_arg("policy")
@@ -182,6 +186,8 @@ class OnlineConfig:
         for name in ("total_steps", "batch_size", "save_freq"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name}: expected > 0, got {getattr(self, name)}")
+        if self.wandb.mode not in (None, "online", "offline", "disabled"):
+            raise ValueError(f"wandb.mode: expected online, offline or disabled, got {self.wandb.mode!r}")
         if self.eval.freq <= 0 or self.eval.episodes <= 0:
             raise ValueError("eval: expected freq > 0 and episodes > 0")
         if self.replay.bc_feature_cache not in ("auto", "on", "off"):

@@ -23,6 +23,7 @@ import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import draccus
 import gymnasium as gym
@@ -44,8 +45,12 @@ from lerobot_modem.online.demos import (
 from lerobot_modem.online.learner import Learner
 from lerobot_modem.online.replay import Episode, EpisodeReplay
 from lerobot_modem.online.sources import EpisodeSource, open_source
+from lerobot_modem.online.wandb_logging import finish, log_checkpoint, scalars, wandb_logger
 from lerobot_modem.policy import ModemV2Config, ModemV2Policy, make_modem_v2_pre_post_processors
 from lerobot_modem.policy.schedules import demo_fraction
+
+if TYPE_CHECKING:
+    from lerobot.common.wandb_utils import WandBLogger
 
 log = logging.getLogger(__name__)
 
@@ -314,6 +319,8 @@ def run_config_json(cfg: OnlineConfig) -> dict:
     encoded = draccus.encode(cfg)
     encoded.pop("resume", None)
     encoded.pop("total_steps", None)  # a resumed run may be extended
+    for logging_only in ("wandb", "job_name"):  # logging may be turned on for a resumed run
+        encoded.pop(logging_only, None)
     return json.loads(json.dumps(encoded, default=str))
 
 
@@ -339,6 +346,7 @@ class Run:
     state: RunState
     rng: np.random.Generator
     image_keys: list[str]
+    wandb: WandBLogger | None = None
 
     @property
     def train_log(self) -> Path:
@@ -403,7 +411,9 @@ def train(cfg: OnlineConfig) -> dict:
 
     source = open_source(cfg)  # a robot is created here but connected only after every check below
     try:
-        return run_training(build_run(cfg, source, rng))
+        run = build_run(cfg, source, rng)
+        run.wandb = wandb_logger(cfg, run_config_json(cfg))
+        return run_training(run)
     except BaseException as error:
         if source.is_robot and source.robot.is_connected:
             log.error(
@@ -415,6 +425,8 @@ def train(cfg: OnlineConfig) -> dict:
         raise
     finally:
         source.close()  # a robot always stops (disconnect stops its motion), also on an error
+        if cfg.wandb.enable:
+            finish()
 
 
 def run_training(run: Run) -> dict:
@@ -446,9 +458,10 @@ def run_training(run: Run) -> dict:
             record_eval(run)
             next_eval += cfg.eval.freq
         if state.env_step >= next_save or finished or fitted:
-            save_checkpoint(
+            checkpoint = save_checkpoint(
                 cfg, policy, run.pre, run.post, run.learner, state, run.demos, run.online, run.rng
             )
+            log_checkpoint(run.wandb, cfg, checkpoint)
             next_save = (state.env_step // cfg.save_freq + 1) * cfg.save_freq
     progress.close()
     if run.sync is not None:
@@ -805,26 +818,27 @@ def update(run: Run, fraction: float) -> dict:
 def log_episode(run: Run, collected: CollectedEpisode, infos: dict) -> None:
     state, policy = run.state, run.policy
     settings = policy.plan_settings(explore=True)  # (the env step is still the episode's start)
-    append_csv(
-        run.train_log,
-        {
-            "env_step": state.env_step,
-            "episode": state.episodes,
-            "phase": state.phase,
-            "return": collected.task_return,
-            "success": collected.success,
-            "success_official": collected.success_official,
-            "violations": collected.violations,
-            "alpha": settings.alpha,
-            "horizon": settings.horizon,
-            "demo_fraction": current_demo_fraction(run),
-            "model_branch_fraction": round(collected.model_branch_fraction, 3),
-            "updates": state.updates,
-            "episode_seconds": round(collected.seconds, 2),
-            "deadline_misses": collected.deadline_misses,
-            **{k: round(v, 5) for k, v in infos.items() if isinstance(v, float)},
-        },
-    )
+    row = {
+        "env_step": state.env_step,
+        "episode": state.episodes,
+        "phase": state.phase,
+        "return": collected.task_return,
+        "success": collected.success,
+        "success_official": collected.success_official,
+        "violations": collected.violations,
+        "alpha": settings.alpha,
+        "horizon": settings.horizon,
+        "demo_fraction": current_demo_fraction(run),
+        "model_branch_fraction": round(collected.model_branch_fraction, 3),
+        "updates": state.updates,
+        "episode_seconds": round(collected.seconds, 2),
+        "deadline_misses": collected.deadline_misses,
+        **{k: round(v, 5) for k, v in infos.items() if isinstance(v, float)},
+    }
+    append_csv(run.train_log, row)
+    if run.wandb is not None:
+        row = {**row, "violations_cumulative": state.train_violations}  # the safety curve
+        run.wandb.log_dict(scalars(row), step=state.env_step, mode="train")
 
 
 def record_eval(run: Run) -> dict:
@@ -835,6 +849,9 @@ def record_eval(run: Run) -> dict:
     )
     state.evals.append(result)
     run.eval_log.write_text(json.dumps(state.evals, indent=1))
+    if run.wandb is not None:
+        by_kind = {f"violations_{k}": v for k, v in result["violations_by_kind"].items()}
+        run.wandb.log_dict(scalars({**result, **by_kind}), step=state.env_step, mode="eval")
     tqdm.write(
         f"eval @ {state.env_step}: success {result['success_rate']:.2f} (official {result['success_rate_official']:.2f}), "
         f"violations {result['violations_total']} ({result['planner']}, alpha {result['alpha']:.2f})"

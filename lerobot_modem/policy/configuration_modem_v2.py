@@ -161,6 +161,16 @@ class ModemV2Config(PreTrainedConfig):
     stay anchored to the replay's actions (more and more the planner's own) after the transfer
     ends; 0 = the pull ends with it. Without agency transfer (the v1 presets) it has no effect:
     they train the paper's loss. See `schedules.actor_pull_weight`."""
+    actor_pull_target: str = "replay"
+    """What the actors' pull (`actor_bc_weight`) pulls towards: 'replay' (the batch's actions,
+    TD3+BC) or 'bc_actor' (the frozen BC actor's action at the same states). As alpha grows the
+    replay's actions are more and more the planner's own, so the 'replay' pull anchors the
+    actors to where they already drifted; 'bc_actor' keeps them near the BC policy, which is
+    what agency transfer hands over from."""
+    critic_target: str = "own"
+    """TD target of the learned critics: 'own' (min of critic i's two target heads at pi_i's
+    action, the official code) or 'ensemble_min' (min over every learned critic's target heads
+    at pi_i's action; pessimistic where the critics disagree, see objectives.td_targets)."""
     loss_clamp: float = 1e4
     """Each per-sample loss term is clamped here before weighting (official)."""
     optimizer_lr: float = 3e-4
@@ -311,6 +321,8 @@ class ModemV2Config(PreTrainedConfig):
         need(self.state_std_floor >= 0, "state_std_floor", "a float >= 0")
         need(self.actor_bc_weight >= 0, "actor_bc_weight", "a float >= 0")
         need(0.0 <= self.actor_bc_floor <= 1.0, "actor_bc_floor", "a float in [0, 1]")
+        need(self.actor_pull_target in ("replay", "bc_actor"), "actor_pull_target", "'replay' or 'bc_actor'")
+        need(self.critic_target in ("own", "ensemble_min"), "critic_target", "'own' or 'ensemble_min'")
         need(0.0 <= self.momentum < 1.0, "momentum", "a float in [0, 1)")
         need(0.0 < self.policy_fraction < 1.0, "policy_fraction", "a float in (0, 1)")
         need(self.actor_std >= 0.0, "actor_std", "a float >= 0")

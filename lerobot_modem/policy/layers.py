@@ -95,7 +95,11 @@ class EnsembleLinear(nn.Module):
     which is what lets actor i be trained against critic i alone inside one backward pass.
     """
 
-    def __init__(self, members: int, in_dim: int, out_dim: int, zero: bool = False) -> None:
+    def __init__(
+        self, members: int, in_dim: int, out_dim: int, zero: bool = False, seed: int | None = None
+    ) -> None:
+        """seed: member e is initialised from its own generator seeded `seed + e`, so a member's
+        weights do not depend on how many members there are (None: the global RNG, in turn)."""
         super().__init__()
         self.weight = nn.Parameter(torch.empty(members, in_dim, out_dim))
         self.bias = nn.Parameter(torch.zeros(members, 1, out_dim))
@@ -103,8 +107,9 @@ class EnsembleLinear(nn.Module):
             if zero:
                 nn.init.zeros_(self.weight.data[e])
             else:
+                generator = None if seed is None else torch.Generator().manual_seed(seed + e)
                 # Orthogonal on the (out, in) view, as nn.Linear would be initialised.
-                nn.init.orthogonal_(self.weight.data[e].T)
+                nn.init.orthogonal_(self.weight.data[e].T, generator=generator)
 
     def forward(self, x: Tensor, members: slice = slice(None)) -> Tensor:
         return torch.baddbmm(self.bias[members], x, self.weight[members])

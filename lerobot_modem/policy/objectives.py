@@ -99,13 +99,27 @@ def td_targets(
     """y_i = r + gamma * min_k Qbar_i^k(z'_i, pi_i(z'_i, sigma)) for every critic i -> (K, B).
 
     Critic 0 (BC) bootstraps on the BC latent with the BC actor, so it learns the value of the
-    frozen BC policy; critic i >= 1 on the learned latent with its own actor pi_i."""
+    frozen BC policy; critic i >= 1 on the learned latent with its own actor pi_i. With
+    `cfg.critic_target == "ensemble_min"` critic i >= 1 bootstraps on the min over the heads of
+    *every* learned critic at pi_i's action: where the data do not pin the value down the
+    critics disagree and the target takes the lowest, so an actor that leaves the data cannot
+    raise its own critic's target (the learned critics otherwise inflate as the actors chase
+    them: measured in `docs/results/learning_path_checks.csv`)."""
     cfg = model.cfg
     k, b = cfg.ensemble_size, reward.shape[0]
     z = torch.cat([z_bc_next[None], z_next[None].expand(k - 1, -1, -1)], 0)  # (K, B, L)
     a = model.pi(z, slice(None), cfg.actor_std, generator)  # actor i on latent i
-    q = target.q(z.repeat_interleave(2, 0), a.repeat_interleave(2, 0))  # (2K, B)
-    return reward[None] + cfg.discount * q.reshape(k, 2, b).min(1).values
+    q = (
+        target.q(z.repeat_interleave(2, 0), a.repeat_interleave(2, 0)).reshape(k, 2, b).min(1).values
+    )  # (K, B)
+    if cfg.critic_target == "ensemble_min" and k > 2:
+        kl = k - 1  # every learned head on every learned actor's action: (2 Kl, Kl * B) -> (Kl, B)
+        heads = model.q_heads(slice(1, None))
+        z_all = z_next.repeat(kl, 1)[None].expand(2 * kl, -1, -1)
+        a_all = a[1:].reshape(1, kl * b, -1).expand(2 * kl, -1, -1)
+        q_learned = target.q(z_all, a_all, heads).reshape(2 * kl, kl, b).min(0).values
+        q = torch.cat([q[:1], q_learned], 0)
+    return reward[None] + cfg.discount * q
 
 
 def world_model_loss(
@@ -187,7 +201,11 @@ def world_model_loss(
     }
     loss = model_loss
     if train_actors:
-        pi = actor_loss(model, z_roll.detach(), seq.action, seq.valid, actor_bc_weight)
+        pull_to = seq.action
+        if cfg.actor_pull_target == "bc_actor":  # the frozen BC actor's action at each window state
+            with torch.no_grad():
+                pull_to = model.pi(z_bc[:horizon].reshape(1, rows, -1), slice(0, 1)).reshape(seq.action.shape)
+        pi = actor_loss(model, z_roll.detach(), pull_to, seq.valid, actor_bc_weight)
         info["pi_loss"] = pi.detach()
         loss = loss + pi
     return loss, info

@@ -34,6 +34,8 @@ from lerobot_modem.policy.layers import (
     truncated_noise_action,
 )
 
+# Seeds per ensemble layer (see WorldModel.__init__): more members than any ensemble has.
+_MAX_MEMBERS = 1 << 16
 # Rows per head up to which `q_terminal` evaluates all heads in one batched pass.
 _SMALL_Q_ROWS = 256
 
@@ -92,15 +94,21 @@ class WorldModel(nn.Module):
         self.encoder = copy.deepcopy(self.encoder_bc)
         self.dynamics = mlp(latent + a, hidden, latent)
         self.reward = mlp(latent + a, hidden, 1, zero_last=True)
+        # The ensembles draw their initialisation from per-member generators under one seed taken
+        # from the global RNG: member i's weights, and everything drawn after (BC batches,
+        # augmentation), are then the same whatever K is, so methods with different ensemble
+        # sizes start from the same BC policy under one seed.
+        base = int(torch.randint(0, 2**40, ()))
+        members = 2 * k  # seeds of one layer's members never reach the next layer's
         # K actors (member 0 = BC actor).
-        self.pi1 = EnsembleLinear(k, latent, hidden)
-        self.pi2 = EnsembleLinear(k, hidden, hidden)
-        self.pi3 = EnsembleLinear(k, hidden, a)
+        self.pi1 = EnsembleLinear(k, latent, hidden, seed=base)
+        self.pi2 = EnsembleLinear(k, hidden, hidden, seed=base + 1 * _MAX_MEMBERS)
+        self.pi3 = EnsembleLinear(k, hidden, a, seed=base + 2 * _MAX_MEMBERS)
         # 2K critic heads: Linear, LayerNorm, Tanh, Linear, ELU, Linear (zero-initialised output).
-        self.q1 = EnsembleLinear(2 * k, latent + a, hidden)
-        self.q1_norm = EnsembleLayerNorm(2 * k, hidden)
-        self.q2 = EnsembleLinear(2 * k, hidden, hidden)
-        self.q3 = EnsembleLinear(2 * k, hidden, 1, zero=True)
+        self.q1 = EnsembleLinear(members, latent + a, hidden, seed=base + 3 * _MAX_MEMBERS)
+        self.q1_norm = EnsembleLayerNorm(members, hidden)
+        self.q2 = EnsembleLinear(members, hidden, hidden, seed=base + 4 * _MAX_MEMBERS)
+        self.q3 = EnsembleLinear(members, hidden, 1, zero=True)
 
     # --- h -------------------------------------------------------------------------------------
     def encode(

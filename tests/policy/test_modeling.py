@@ -127,3 +127,25 @@ def test_metric_depth_is_scaled_or_refused():
     stacked = policy._stack_online(obs)["left"]
     assert torch.allclose(stacked[:, 3], torch.full((1, 32, 32), 0.5))  # 1.25 m of a 2.5 m range
     assert policy.select_action(obs).shape == (1, 4)
+
+
+@pytest.mark.parametrize("method", ["modem_v1", "bc"])
+def test_the_bc_policy_and_what_follows_do_not_depend_on_the_ensemble_size(method):
+    """Under one seed, modem_v2 (K=4) and the K=2 methods build the same BC encoder, BC actor and
+    BC critic, and leave the global RNG in the same state (so BC training draws the same batches
+    and shifts): every method of a seed starts from the same BC policy."""
+    def build(**kw):
+        torch.manual_seed(3)
+        policy = ModemV2Policy(tiny_config(**kw))
+        return policy, torch.rand(4)
+
+    (big, after_big), (small, after_small) = build(ensemble_size=4), build(method=method)
+    assert small.config.ensemble_size == 2 and torch.equal(after_big, after_small)
+    a, b = big.model, small.model
+    for name, p in a.encoder_bc.named_parameters():
+        assert torch.equal(p, dict(b.encoder_bc.named_parameters())[name]), name
+    for layer in ("pi1", "pi2", "pi3"):
+        assert torch.equal(getattr(a, layer).weight[0], getattr(b, layer).weight[0]), layer
+    for layer in ("q1", "q2"):
+        assert torch.equal(getattr(a, layer).weight[:2], getattr(b, layer).weight[:2]), layer
+    assert not torch.equal(a.pi1.weight[1], a.pi1.weight[2])  # members still differ

@@ -32,6 +32,25 @@ def test_each_critic_bootstraps_with_its_own_actor():
         assert changed.tolist() == [i == j for i in range(k)], j
 
 
+def test_ensemble_min_targets_are_the_min_over_every_learned_critic_at_the_own_action():
+    """critic_target=ensemble_min: critic i >= 1 bootstraps on min over all learned target heads
+    at pi_i's action (so never above its own-critic target); the BC critic's target is unchanged."""
+    own = make(actor_std=0.0)
+    pess = make(actor_std=0.0, critic_target="ensemble_min")
+    model, target, k = pess.model, pess.model_target, pess.config.ensemble_size
+    z_bc, z, r = torch.randn(5, 8), torch.randn(5, 8), torch.rand(5)
+    y_own = td_targets(own.model, own.model_target, z_bc, z, r)
+    y = td_targets(model, target, z_bc, z, r)
+    assert torch.allclose(y[0], y_own[0]) and (y[1:] <= y_own[1:] + 1e-6).all()
+    assert (y[1:] < y_own[1:] - 1e-6).any()  # the other critics disagree somewhere
+    heads = 2 * (k - 1)
+    for i in range(1, k):
+        a_i = model.pi(z[None], slice(i, i + 1))[0]
+        q = target.q(z[None].expand(heads, -1, -1), a_i[None].expand(heads, -1, -1), model.q_heads(slice(1, None)))
+        expected = r + pess.config.discount * q.min(0).values
+        assert torch.allclose(y[i], expected, atol=1e-6), i
+
+
 def test_bc_critic_bootstraps_on_the_bc_latent():
     policy = make(actor_std=0.0)
     z_bc, z, r = torch.randn(5, 8), torch.randn(5, 8), torch.rand(5)
@@ -283,6 +302,32 @@ def test_actor_pull_towards_the_batch_actions():
 
     assert (grad_on_first_action(0.0) < 0).all()  # descent raises a_0 towards +1
     assert (grad_on_first_action(1000.0) > 0).all()  # ... the pull wins and lowers it to -0.5
+
+
+def test_actor_pull_target_bc_actor_pulls_towards_the_bc_actors_action():
+    """actor_pull_target=bc_actor: the learned actors (copies of the BC actor right after the
+    initial fit) feel no pull at all; 'replay' pulls them towards the batch's actions."""
+    from unittest import mock
+
+    from lerobot_modem.policy import objectives
+
+    pulled = {}
+    real = objectives.actor_loss
+
+    def spy(model, zs, actions, valid, bc_weight):
+        with torch.no_grad():
+            mu = model.pi(zs[0][None], slice(1, 2))[0]
+        pulled["distance"] = float((mu - actions[0]).abs().max())
+        return real(model, zs, actions, valid, bc_weight)
+
+    for target, moved in (("replay", True), ("bc_actor", False)):
+        policy = make(actor_pull_target=target)
+        policy.set_phase("online")
+        with mock.patch("lerobot_modem.policy.objectives.actor_loss", spy):
+            policy.losses(training_batch(policy.config))
+        # at t = 0 the rollout's latent is the learned encoder's, which equals the BC encoder's
+        # right after the copy, so there the bc_actor target is pi_1's own action
+        assert (pulled["distance"] > 1e-3) == moved, target
 
 
 def test_the_pull_fades_with_the_agency_schedule():
