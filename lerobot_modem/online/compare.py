@@ -225,7 +225,15 @@ _BC_NOISE_STD = 0.03
 # The model branch's trust region (0 = the paper's top-k): on the planar push (state, after 3000
 # env steps, 50 episodes) the model branch alone scored 0.06 without it and 0.56 with ESS >= 0.9.
 _MODEL_BRANCH_MIN_ESS = 0.9
-_CPU_EXPLORATION = dict(bc_noise_std=_BC_NOISE_STD, model_branch_min_ess=_MODEL_BRANCH_MIN_ESS)
+# The learned actors' anchor: pulled towards the BC actor's action (not the replay's, which are
+# more and more the planner's own as alpha grows), at no less than half the weight after the
+# transfer. Incline push (state, seed 1, alpha 1 at 3000 steps): 0.00 success / 821 eval
+# violations with the replay pull fading to 0, 1.00 / 0 with this; the learned critics' values
+# of their own actors had inflated to 3x the BC critic's while the actors went to the bounds.
+_ACTOR_ANCHOR = dict(actor_pull_target="bc_actor", actor_bc_floor=0.5)
+_CPU_EXPLORATION = dict(
+    bc_noise_std=_BC_NOISE_STD, model_branch_min_ess=_MODEL_BRANCH_MIN_ESS, **_ACTOR_ANCHOR
+)
 
 SCALES: dict[str, Scale] = {
     s.name: s

@@ -74,6 +74,20 @@ class OnlineDatasetConfig:
 
 
 @dataclass
+class CheckpointHubConfig:
+    """Pushing the online policy to a model repo (`--checkpoints.*`), like `--dataset.*` for the data."""
+
+    push_to_hub: bool = False
+    repo_id: str | None = None
+    """The model repo, <hub user or org>/<name>; loads with lerobot-eval --policy.path=<repo_id>."""
+    push_every: int = 1
+    """Push every this many checkpoints (--save_freq env steps apart), and at the end."""
+    private: bool | None = None
+    final_push_timeout_s: float = 120.0
+    """How long the end of the run waits for the last push (the checkpoint stays on disk)."""
+
+
+@dataclass
 class ControlConfig:
     """The real-time loop of a `--robot.type` run (a simulated `--env.type` run steps as fast as it can)."""
 
@@ -140,6 +154,7 @@ class OnlineConfig:
     replay: ReplayConfig = field(default_factory=ReplayConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     dataset: OnlineDatasetConfig = field(default_factory=OnlineDatasetConfig)
+    checkpoints: CheckpointHubConfig = field(default_factory=CheckpointHubConfig)
     output_dir: Path | None = None
     seed: int = 1
     total_steps: int = 200_000
@@ -193,6 +208,16 @@ class OnlineConfig:
         if self.replay.bc_feature_cache not in ("auto", "on", "off"):
             raise ValueError(
                 f"replay.bc_feature_cache: expected auto, on or off, got {self.replay.bc_feature_cache!r}"
+            )
+        hub = self.checkpoints
+        if hub.push_every <= 0:
+            raise ValueError(f"checkpoints.push_every: expected > 0 checkpoints, got {hub.push_every}")
+        if hub.push_to_hub and (
+            not hub.repo_id or "/" not in hub.repo_id or hub.repo_id.startswith("local/")
+        ):
+            raise ValueError(
+                "checkpoints.repo_id: --checkpoints.push_to_hub=true needs a hub model repo "
+                f"<hub user or org>/<name>, got {hub.repo_id!r}"
             )
         if self.dataset.push_every <= 0:
             raise ValueError(f"dataset.push_every: expected > 0 episodes, got {self.dataset.push_every}")

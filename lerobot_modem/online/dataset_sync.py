@@ -146,51 +146,64 @@ def lerobot_push(repo_id: str, private: bool | None) -> Callable[[Path], None]:
 
 
 class HubSync:
-    """Push the online dataset every `every` episodes from a background thread, with retries."""
+    """Push a folder to the hub every `every` new items (episodes of the online dataset,
+    checkpoints of the online policy) from a background thread, with retries.
+
+    `snapshot()` returns the folder to push (a consistent copy of what has been written so far);
+    `push(folder)` sends it. The control loop only calls `written(total)`, which returns at once;
+    a failed push is retried with backoff, and the next push carries everything written since."""
 
     def __init__(
         self,
-        writer: EpisodeDatasetWriter,
+        snapshot: Callable[[], Path],
         every: int,
         push: Callable[[Path], None],
-        staging: Path,
+        what: str = "online episodes",
         retry_seconds: float = 30.0,
         max_retry_seconds: float = 600.0,
     ) -> None:
         if every <= 0:
-            raise ValueError(f"push_every: expected > 0 episodes, got {every}")
-        self.writer, self.every, self.push_fn, self.staging = writer, every, push, Path(staging)
+            raise ValueError(f"push_every: expected > 0 {what}, got {every}")
+        self.snapshot, self.every, self.push_fn, self.what = snapshot, every, push, what
         self.retry_seconds, self.max_retry_seconds = retry_seconds, max_retry_seconds
-        self.pushed_episodes = 0
+        self.pushed = 0
         self.failures = 0
-        self._wanted = 0  # episodes the next push must cover
+        self._wanted = 0  # items the next push must cover
         self._cond = threading.Condition()
         self._stop = False
         self._thread = threading.Thread(target=self._loop, name="modem-hub-sync", daemon=True)
         self._thread.start()
 
-    def episode_written(self, total_episodes: int) -> None:
-        """Called by the control loop after each episode; returns at once."""
+    @classmethod
+    def for_dataset(
+        cls, writer: EpisodeDatasetWriter, every: int, push: Callable[[Path], None], staging: Path, **kwargs
+    ) -> HubSync:
+        """The online dataset's sync: hard-link snapshots of its current version."""
+        return cls(lambda: writer.snapshot(Path(staging)), every, push, "online episodes", **kwargs)
+
+    def written(self, total: int) -> None:
+        """Called by the control loop after each new item; returns at once."""
         with self._cond:
-            if total_episodes - self.pushed_episodes >= self.every:
-                self._wanted = max(self._wanted, total_episodes)
+            if total - self.pushed >= self.every:
+                self._wanted = max(self._wanted, total)
                 self._cond.notify()
 
     def _loop(self) -> None:
         delay = self.retry_seconds
         while True:
             with self._cond:
-                while not self._stop and self._wanted <= self.pushed_episodes:
+                while not self._stop and self._wanted <= self.pushed:
                     self._cond.wait()
-                if self._stop and self._wanted <= self.pushed_episodes:
+                if self._stop and self._wanted <= self.pushed:
                     return
                 wanted = self._wanted
             try:
-                folder = self.writer.snapshot(self.staging)
-                self.push_fn(folder)
+                self.push_fn(self.snapshot())
             except Exception as err:  # the network, the hub, credentials: retried, never fatal
                 self.failures += 1
-                log.warning("hub push of %d episodes failed (%s); retrying in %.0f s", wanted, err, delay)
+                log.warning(
+                    "hub push of %d %s failed (%s); retrying in %.0f s", wanted, self.what, err, delay
+                )
                 with self._cond:
                     self._cond.wait(timeout=delay)
                     if self._stop:
@@ -199,17 +212,17 @@ class HubSync:
                 continue
             delay = self.retry_seconds
             with self._cond:
-                self.pushed_episodes = max(self.pushed_episodes, wanted)
-            log.info("pushed %d online episodes to the hub", wanted)
+                self.pushed = max(self.pushed, wanted)
+            log.info("pushed %d %s to the hub", wanted, self.what)
 
-    def flush(self, total_episodes: int, timeout: float) -> bool:
+    def flush(self, total: int, timeout: float) -> bool:
         """Ask for a final push of everything and wait up to `timeout` s; True if it went out."""
         with self._cond:
-            self._wanted = max(self._wanted, total_episodes)
+            self._wanted = max(self._wanted, total)
             self._cond.notify()
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            if self.pushed_episodes >= total_episodes:
+            if self.pushed >= total:
                 return True
             time.sleep(0.05)
         return False

@@ -43,6 +43,7 @@ from lerobot_modem.online.demos import (
     step_frame,
 )
 from lerobot_modem.online.learner import Learner
+from lerobot_modem.online.model_hub import hub_model_push, snapshot_checkpoint
 from lerobot_modem.online.replay import Episode, EpisodeReplay
 from lerobot_modem.online.sources import EpisodeSource, open_source
 from lerobot_modem.online.wandb_logging import finish, log_checkpoint, scalars, wandb_logger
@@ -73,6 +74,7 @@ class RunState:
     phase: str = "bc"  # bc -> seeding -> online (the initial fit happens at the seeding->online edge)
     train_violations: int = 0
     dataset_episodes: int = 0
+    checkpoints: int = 0
     evals: list[dict] = field(default_factory=list)
 
 
@@ -347,6 +349,8 @@ class Run:
     rng: np.random.Generator
     image_keys: list[str]
     wandb: WandBLogger | None = None
+    model_sync: HubSync | None = None
+    """Pushes checkpoints to the model repo (--checkpoints.push_to_hub)."""
 
     @property
     def train_log(self) -> Path:
@@ -462,6 +466,9 @@ def run_training(run: Run) -> dict:
                 cfg, policy, run.pre, run.post, run.learner, state, run.demos, run.online, run.rng
             )
             log_checkpoint(run.wandb, cfg, checkpoint)
+            state.checkpoints += 1
+            if run.model_sync is not None:
+                run.model_sync.written(state.checkpoints)
             next_save = (state.env_step // cfg.save_freq + 1) * cfg.save_freq
     progress.close()
     if run.sync is not None:
@@ -470,8 +477,21 @@ def run_training(run: Run) -> dict:
                 "the final hub push did not finish; the dataset is complete on disk at %s", run.writer.root
             )
         run.sync.close()
+    if run.model_sync is not None:
+        if not run.model_sync.flush(state.checkpoints, timeout=cfg.checkpoints.final_push_timeout_s):
+            log.warning(
+                "the final push of the policy did not finish; it is on disk at %s", run.last_checkpoint
+            )
+        run.model_sync.close()
     plot = plot_run(state, run.train_log, cfg.output_dir / "plots" / "success_and_safety.png")
-    return {"state": state, "plot": plot, "policy": policy, "dataset": run.writer.root, "hub_sync": run.sync}
+    return {
+        "state": state,
+        "plot": plot,
+        "policy": policy,
+        "dataset": run.writer.root,
+        "hub_sync": run.sync,
+        "model_sync": run.model_sync,
+    }
 
 
 def build_run(cfg: OnlineConfig, source: EpisodeSource, rng: np.random.Generator) -> Run:
@@ -541,12 +561,22 @@ def build_run(cfg: OnlineConfig, source: EpisodeSource, rng: np.random.Generator
     sync = None
     if cfg.dataset.push_to_hub:
         push = lerobot_push(dataset_repo, cfg.dataset.private)
-        sync = HubSync(writer, cfg.dataset.push_every, push, out / ".hub_staging")
+        sync = HubSync.for_dataset(writer, cfg.dataset.push_every, push, out / ".hub_staging")
     needs_bc = not cfg.resume and pcfg.pretrained_path is None
     learner = Learner(policy, phase="bc" if needs_bc else "initial_fit")
+    hub = cfg.checkpoints
+    model_sync = None
+    if hub.push_to_hub:
+        model_sync = HubSync(
+            lambda: snapshot_checkpoint(out, out / ".hub_staging_model", hub.repo_id),
+            hub.push_every,
+            hub_model_push(hub.repo_id, hub.private),
+            what="checkpoints",
+        )
     return Run(
-        cfg, source, policy, pre, post, learner, demos, online, writer, sync, RunState(), rng, image_keys
-    )
+        cfg, source, policy, pre, post, learner, demos, online, writer, sync, RunState(), rng, image_keys,
+        model_sync=model_sync,
+    )  # fmt: skip
 
 
 def _demos(cfg: OnlineConfig, source: EpisodeSource, image_keys: list[str]) -> tuple[list[Episode], dict]:
@@ -759,7 +789,7 @@ def store_episode(run: Run, collected: CollectedEpisode) -> None:
         fill_bc_features(run, run.online, len(run.online) - length, len(run.online))
     state.dataset_episodes = run.writer.write_episode(collected.frames)
     if run.sync is not None:
-        run.sync.episode_written(state.dataset_episodes)
+        run.sync.written(state.dataset_episodes)
     state.env_step += length
     state.episodes += 1
     state.train_violations += collected.violations

@@ -11,7 +11,8 @@ recorded, and proxy variables point at a closed port for any client outside Pyth
 
 `FakeHub.handle` implements only what the push path calls (found by running it and reading
 huggingface_hub 1.x): repo creation, preupload, NDJSON commits, README YAML validation, repo
-info, tag creation and deletion, and the agent-harness list the upload's progress display reads. Any other request is answered 501 and recorded in
+info, tag creation and deletion, the agent-harness list the upload's progress display reads, and
+file downloads (`/<repo>/resolve/main/<path>`, what `from_pretrained` fetches). Any other request is answered 501 and recorded in
 `unexpected`, so a test cannot pass while the client does something the fake does not
 understand; the fixture asserts that list is empty.
 
@@ -42,6 +43,7 @@ TOKEN = "hf_fake_token_for_tests"  # a token the fake accepts; the real hub woul
 USER = "user"  # whose token it is
 
 _REPO = r"/api/(?P<kind>models|datasets|spaces)/(?P<repo>[^/]+/[^/]+)"
+_RESOLVE = r"/(?:(?P<kind>datasets|spaces)/)?(?P<repo>[^/]+/[^/]+)/resolve/(?P<rev>[^/]+)/(?P<path>.+)"
 ROUTES = [  # (method, path pattern, handler name)
     ("POST", re.compile(r"/api/repos/create"), "create_repo"),
     ("POST", re.compile(r"/api/validate-yaml"), "validate_yaml"),
@@ -51,6 +53,9 @@ ROUTES = [  # (method, path pattern, handler name)
     ("POST", re.compile(_REPO + r"/commit/(?P<rev>[^/]+)"), "commit"),
     ("POST", re.compile(_REPO + r"/tag/(?P<rev>[^/]+)"), "create_tag"),
     ("DELETE", re.compile(_REPO + r"/tag/(?P<tag>[^/]+)"), "delete_tag"),
+    # downloads (hf_hub_download: HEAD for the metadata, then GET), model repos' URLs
+    ("HEAD", re.compile(_RESOLVE), "resolve"),
+    ("GET", re.compile(_RESOLVE), "resolve"),
 ]
 
 
@@ -202,8 +207,9 @@ class FakeHub:
                 return self._unexpected(request, "no such endpoint in the fake")
             name, args = route
             # Repo calls need the token. The YAML check and the agent registry are public:
-            # RepoCard.validate and the registry fetch send no credentials.
-            public = name in ("validate_yaml", "agent_harnesses")
+            # RepoCard.validate and the registry fetch send no credentials; downloads of a
+            # public repo need none either.
+            public = name in ("validate_yaml", "agent_harnesses", "resolve")
             if not public and request.headers.get("authorization") != f"Bearer {TOKEN}":
                 return _error(401, "Invalid credentials in Authorization header")
             body = request.content
@@ -364,6 +370,25 @@ class FakeHub:
             # error (RevisionNotFoundError) when it is not there yet.
             return _error(404, f"Invalid rev id: {tag}", "RevisionNotFound")
         return httpx.Response(200, json={})
+
+    def _resolve(
+        self, request: httpx.Request, body: bytes, repo: str, rev: str, path: str, kind: str = "models"
+    ):
+        # A file of a repo's main branch, with the headers huggingface_hub's download reads:
+        # the commit it belongs to, its etag (the git blob id of a regular file) and its size.
+        found = self._main(request, kind, repo, rev)
+        if isinstance(found, httpx.Response):
+            return found
+        target = self._target(found, path)
+        if target is None or not target.is_file():
+            return _error(404, f"Entry not found: {path}", "EntryNotFound")
+        content = target.read_bytes()
+        headers = {
+            "X-Repo-Commit": found.head or "",
+            "ETag": f'"{git_blob_oid(content)}"',
+            "Content-Length": str(len(content)),
+        }
+        return httpx.Response(200, headers=headers, content=b"" if request.method == "HEAD" else content)
 
     @staticmethod
     def _target(repo: Repo, path_in_repo: str) -> Path | None:

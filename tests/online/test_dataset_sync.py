@@ -113,16 +113,6 @@ def test_a_plain_dataset_folder_is_adopted_and_other_folders_refused(tmp_path):
 REPO = "user/online"
 
 
-@pytest.fixture
-def fake_hub(tmp_path, monkeypatch):
-    """huggingface_hub's HTTP client talks to an in-process fake of the hub (tests/online/fake_hub.py);
-    everything above the transport, LeRobot's push_to_hub included, is the real code."""
-    hub = FakeHub(tmp_path / "remote")
-    with hub.serving(monkeypatch):
-        yield hub
-    assert hub.unexpected == [], "the push path made requests the fake hub does not serve"
-
-
 def assert_hub_holds_the_dataset(hub: FakeHub, local: Path) -> None:
     """The hub's main branch has exactly the dataset's files, byte for byte, plus a dataset card
     describing the same dataset, and LeRobot's codebase-version tag is on the last commit."""
@@ -143,12 +133,12 @@ def assert_hub_holds_the_dataset(hub: FakeHub, local: Path) -> None:
 
 def test_pushed_files_match_the_dataset(tmp_path, fake_hub):
     w = writer(tmp_path / "ds")
-    sync = HubSync(w, every=2, push=lerobot_push(REPO, None), staging=tmp_path / "stage")
+    sync = HubSync.for_dataset(w, every=2, push=lerobot_push(REPO, None), staging=tmp_path / "stage")
     for i in range(4):
-        sync.episode_written(w.write_episode(frames(6, 10 * i)))
+        sync.written(w.write_episode(frames(6, 10 * i)))
     assert sync.flush(4, timeout=60)
     sync.close()
-    assert sync.pushed_episodes == 4 and sync.failures == 0
+    assert sync.pushed == 4 and sync.failures == 0
     assert_hub_holds_the_dataset(fake_hub, tmp_path / "ds")
     # The hub API calls LeRobot's push_to_hub makes, through huggingface_hub, to the fake.
     assert {
@@ -171,9 +161,11 @@ def test_a_failed_push_is_retried_and_nothing_is_lost(tmp_path, fake_hub):
     fake_hub.fail("commit", 503, adding="meta/info.json")
     fake_hub.fail("commit", 503, adding="README.md")
     w = writer(tmp_path / "ds")
-    sync = HubSync(w, every=1, push=lerobot_push(REPO, None), staging=tmp_path / "stage", retry_seconds=0.05)
+    sync = HubSync.for_dataset(
+        w, every=1, push=lerobot_push(REPO, None), staging=tmp_path / "stage", retry_seconds=0.05
+    )
     for i in range(3):
-        sync.episode_written(w.write_episode(frames(6, 10 * i)))  # never blocks on the failing hub
+        sync.written(w.write_episode(frames(6, 10 * i)))  # never blocks on the failing hub
     assert sync.flush(3, timeout=60)
     sync.close()
     assert fake_hub.injected == 3 and sync.failures == 2
@@ -182,4 +174,6 @@ def test_a_failed_push_is_retried_and_nothing_is_lost(tmp_path, fake_hub):
 
 def test_push_every_must_be_positive(tmp_path):
     with pytest.raises(ValueError, match="push_every"):
-        HubSync(writer(tmp_path / "ds"), every=0, push=lambda folder: None, staging=tmp_path / "s")
+        HubSync.for_dataset(
+            writer(tmp_path / "ds"), every=0, push=lambda folder: None, staging=tmp_path / "s"
+        )
