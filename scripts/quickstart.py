@@ -5,7 +5,11 @@ scripted demos -> BC -> seeding with the noisy BC policy -> initial model fit ->
 plot. The same run from the command line:
 
     lerobot-modem-train --env.type=modem_planar_push --env.image_size=64 --policy.type=modem_v2 \
-        --policy.seed_steps=500 ... --output_dir=outputs/quickstart
+        --policy.seed_steps=500 --policy.ensemble_size=4 --policy.num_samples=255 --policy.num_elites=32 \
+        --policy.bc_noise_std=0.03 --policy.model_branch_min_ess=0.9 --policy.actor_pull_target=bc_actor \
+        --policy.actor_bc_floor=0.5 ... --output_dir=outputs/quickstart
+
+(the CPU_REALTIME planner and the SMALL_DATA learning settings of lerobot_modem.policy.presets).
 
 Numbers come from the real run (a few hundred online steps are far fewer than the paper's 200k,
 so expect small differences; the point is the whole pipeline, end to end).
@@ -31,7 +35,7 @@ from lerobot_modem.envs import (  # noqa: E402
 from lerobot_modem.online.config import DemoConfig, EvalConfig, OnlineConfig, ReplayConfig  # noqa: E402
 from lerobot_modem.online.engine import train  # noqa: E402
 from lerobot_modem.policy import ModemV2Config  # noqa: E402
-from lerobot_modem.policy.presets import CPU_REALTIME  # noqa: E402
+from lerobot_modem.policy.presets import CPU_REALTIME, SMALL_DATA  # noqa: E402
 from lerobot_modem.utils.bench import print_keys  # noqa: E402
 
 TASKS = {
@@ -75,6 +79,7 @@ def main() -> None:
             agency_ramp_steps=args.agency_ramp_steps,
             horizon_ramp_steps=max(1, total),
             **CPU_REALTIME,
+            **SMALL_DATA,
         ),
         demos=DemoConfig(num_episodes=10, fraction_steps=total),
         eval=EvalConfig(freq=total, episodes=args.eval_episodes),

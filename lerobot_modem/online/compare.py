@@ -44,7 +44,7 @@ from lerobot_modem.online import engine
 from lerobot_modem.online.config import DemoConfig, EvalConfig, OnlineConfig, ReplayConfig
 from lerobot_modem.policy import ModemV2Config
 from lerobot_modem.policy.configuration_modem_v2 import METHOD_PRESETS, PRESET_FLAGS
-from lerobot_modem.policy.presets import CPU_REALTIME
+from lerobot_modem.policy.presets import CPU_REALTIME, SMALL_DATA
 
 log = logging.getLogger(__name__)
 
@@ -217,24 +217,6 @@ class Scale:
 
 
 _CPU_PLANNER = {k: v for k, v in CPU_REALTIME.items() if k != "ensemble_size"}
-# The BC policy's exploration noise of the CPU scales (seeding and the BC branch's samples): at
-# the official actor_std 0.1 the BC actor's seeding episodes on the planar push never succeed
-# (0.00 vs 0.46 deterministic, 50 episodes) and on the incline push raise ~14 safety violations
-# each; at 0.03 it keeps 0.26 on the planar push.
-_BC_NOISE_STD = 0.03
-# The model branch's trust region (0 = the paper's top-k): on the planar push (state, after 3000
-# env steps, 50 episodes) the model branch alone scored 0.06 without it and 0.56 with ESS >= 0.9.
-_MODEL_BRANCH_MIN_ESS = 0.9
-# The learned actors' anchor: pulled towards the BC actor's action (not the replay's, which are
-# more and more the planner's own as alpha grows), at no less than half the weight after the
-# transfer. Incline push (state, seed 1, alpha 1 at 3000 steps): 0.00 success / 821 eval
-# violations with the replay pull fading to 0, 1.00 / 0 with this; the learned critics' values
-# of their own actors had inflated to 3x the BC critic's while the actors went to the bounds.
-_ACTOR_ANCHOR = dict(actor_pull_target="bc_actor", actor_bc_floor=0.5)
-_CPU_EXPLORATION = dict(
-    bc_noise_std=_BC_NOISE_STD, model_branch_min_ess=_MODEL_BRANCH_MIN_ESS, **_ACTOR_ANCHOR
-)
-
 SCALES: dict[str, Scale] = {
     s.name: s
     for s in (
@@ -259,7 +241,7 @@ SCALES: dict[str, Scale] = {
             eval_freq=1000, eval_episodes=30, demo_fraction_steps=4000, num_demos=10,
             policy_overrides=dict(
                 seed_steps=1000, agency_ramp_steps=3000, horizon_ramp_steps=4000, mlp_dim=256,
-                encoder_dim=128, **_CPU_EXPLORATION, **_CPU_PLANNER,
+                encoder_dim=128, **SMALL_DATA, **_CPU_PLANNER,
             ),
             ensemble_size=int(CPU_REALTIME["ensemble_size"]),
         ),
@@ -270,7 +252,7 @@ SCALES: dict[str, Scale] = {
             total_steps=8000, bc_steps=4000, initial_fit_updates=250, batch_size=64,
             eval_freq=2000, eval_episodes=30, demo_fraction_steps=8000, num_demos=10,
             policy_overrides=dict(
-                seed_steps=1000, agency_ramp_steps=7000, horizon_ramp_steps=8000, **_CPU_EXPLORATION,
+                seed_steps=1000, agency_ramp_steps=7000, horizon_ramp_steps=8000, **SMALL_DATA,
                 **_CPU_PLANNER,
             ),
             ensemble_size=int(CPU_REALTIME["ensemble_size"]),
@@ -282,7 +264,7 @@ SCALES: dict[str, Scale] = {
             total_steps=3000, bc_steps=4000, initial_fit_updates=125, batch_size=64,
             eval_freq=1000, eval_episodes=10, demo_fraction_steps=3000, num_demos=10,
             policy_overrides=dict(
-                seed_steps=500, agency_ramp_steps=2500, horizon_ramp_steps=3000, **_CPU_EXPLORATION,
+                seed_steps=500, agency_ramp_steps=2500, horizon_ramp_steps=3000, **SMALL_DATA,
                 **_CPU_PLANNER,
             ),
             ensemble_size=int(CPU_REALTIME["ensemble_size"]),
@@ -297,7 +279,7 @@ SCALES: dict[str, Scale] = {
             eval_freq=1000, eval_episodes=20, demo_fraction_steps=3000, num_demos=10,
             policy_overrides=dict(
                 seed_steps=500, agency_ramp_steps=2500, horizon_ramp_steps=3000, mlp_dim=256,
-                encoder_dim=128, **_CPU_EXPLORATION, **_CPU_PLANNER,
+                encoder_dim=128, **SMALL_DATA, **_CPU_PLANNER,
             ),
             ensemble_size=int(CPU_REALTIME["ensemble_size"]),
             default_methods=("modem_v2", "modem_v1", "modem_v1_torque_penalty"),

@@ -9,6 +9,24 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 # half the population. Same algorithm, same code path as the paper's configuration.
 CPU_REALTIME: dict[str, object] = dict(ensemble_size=4, num_samples=255, num_elites=32)
 
+# Learning settings for runs of a few thousand env steps (the CPU comparison scales and the
+# quickstart), where the paper's defaults hand the control to an ensemble fitted on too little
+# data. Each was measured (README "The learning path"):
+# * bc_noise_std 0.03: the BC policy's exploration (seeding, the BC branch's samples). At the
+#   official 0.1 the planar push's seeding episodes never succeed (0.00 vs 0.46 deterministic,
+#   50 episodes) and the incline push's raise ~14 safety violations each; at 0.03 0.26.
+# * model_branch_min_ess 0.9: the model branch's trust region; after 3000 env steps (planar push,
+#   state) the model branch alone scored 0.06 with the paper's top-k and 0.56 with it.
+# * actor_pull_target bc_actor, actor_bc_floor 0.5: the learned actors stay anchored to the BC
+#   actor (not to the replay's actions, more and more the planner's own as alpha grows) at no
+#   less than half the weight after the transfer. Incline push (state, alpha 1 at 3000 steps):
+#   0.00 success / 821 eval violations with the replay pull fading to 0, 1.00 / 0 with it; the
+#   learned critics' values of their own actors had inflated to 3x the BC critic's while the
+#   actors went to the action bounds.
+SMALL_DATA: dict[str, object] = dict(
+    bc_noise_std=0.03, model_branch_min_ess=0.9, actor_pull_target="bc_actor", actor_bc_floor=0.5
+)
+
 
 def visual_features(
     cameras: tuple[str, ...] = ("left", "right"),
