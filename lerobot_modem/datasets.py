@@ -29,7 +29,16 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-from lerobot.utils.constants import ACTION, DONE, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE, REWARD, SUCCESS
+from lerobot.utils.constants import (
+    ACTION,
+    DONE,
+    OBS_ENV_STATE,
+    OBS_IMAGE,
+    OBS_IMAGES,
+    OBS_STATE,
+    REWARD,
+    SUCCESS,
+)
 
 from lerobot_modem.control.depth import uint8_to_depth
 
@@ -117,15 +126,21 @@ def is_depth_shape(shape: tuple[int, ...]) -> bool:
 
 
 def observation_images(obs: dict, image_keys: list[str]) -> dict[str, np.ndarray]:
-    """Policy image key -> HWC uint8 frame from a gym observation's `pixels` dict."""
+    """Policy image key -> HWC uint8 frame from a gym observation's `pixels`: a dict of cameras
+    (`observation.images.<cam>`), or one array (LeRobot's single-camera `observation.image`)."""
+    pixels = obs.get("pixels", {})
+    if isinstance(pixels, np.ndarray):
+        if image_keys not in ([], [OBS_IMAGE]):
+            raise ValueError(
+                f"observation: the env gives one camera image ('pixels'); the policy needs {image_keys}"
+            )
+        return {OBS_IMAGE: pixels} if image_keys else {}
     out = {}
     for key in image_keys:
         cam = key.removeprefix(f"{OBS_IMAGES}.")
-        if cam not in obs.get("pixels", {}):
-            raise ValueError(
-                f"observation: the env gives no camera {cam!r} (has {sorted(obs.get('pixels', {}))})"
-            )
-        out[key] = obs["pixels"][cam]
+        if cam not in pixels:
+            raise ValueError(f"observation: the env gives no camera {cam!r} (has {sorted(pixels)})")
+        out[key] = pixels[cam]
     return out
 
 

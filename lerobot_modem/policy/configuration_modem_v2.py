@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, fields
 from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.configs.types import FeatureType
 from lerobot.optim import AdamConfig
-from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGE, OBS_IMAGES, OBS_STATE
 
 # ----------------------------------------------------------------------------------------------
 # Method presets: the paper's comparison table. One code path; presets differ only in these flags.
@@ -71,6 +71,21 @@ PLANNER_DTYPES = ("auto", "float32", "bfloat16")
 DEPTH_UNITS = ("normalized", "m", "mm")
 
 
+# LeRobot's single-camera datasets and envs name their image `observation.image` (OBS_IMAGE);
+# here that camera is called `image`, next to the `observation.images.<cam>` cameras.
+SINGLE_CAMERA = "image"
+
+
+def camera_name(key: str) -> str:
+    """Camera name of an image feature key (`observation.images.left` -> `left`,
+    `observation.image` -> `image`, `observation.image_depth` -> `image_depth`); a name stays."""
+    if key.startswith(f"{OBS_IMAGES}."):
+        return key[len(OBS_IMAGES) + 1 :]
+    if key.startswith(OBS_IMAGE):
+        return SINGLE_CAMERA + key[len(OBS_IMAGE) :]
+    return key
+
+
 @PreTrainedConfig.register_subclass("modem_v2")
 @dataclass
 class ModemV2Config(PreTrainedConfig):
@@ -109,7 +124,8 @@ class ModemV2Config(PreTrainedConfig):
 
     # --- inputs -------------------------------------------------------------------------------
     cameras: list[str] | None = None
-    """Camera names to use (suffix after `observation.images.`); None = every image feature."""
+    """Camera names to use (suffix after `observation.images.`; LeRobot's single-camera key
+    `observation.image` is the camera `image`); None = every image feature."""
     depth_suffix: str = "_depth"
     """An image feature `<cam><depth_suffix>` is fused with `<cam>` into one RGB-D conv stack."""
     frame_stack: int = 2
@@ -376,14 +392,24 @@ class ModemV2Config(PreTrainedConfig):
     @property
     def camera_names(self) -> list[str]:
         """RGB cameras used by the encoder (depth images are attached to their camera)."""
-        all_images = [k.removeprefix(f"{OBS_IMAGES}.") for k in self.image_features]
+        all_images = [camera_name(k) for k in self.image_features]
         rgb = [c for c in all_images if not (self.depth_suffix and c.endswith(self.depth_suffix))]
-        return list(self.cameras) if self.cameras is not None else rgb
+        return [camera_name(c) for c in self.cameras] if self.cameras is not None else rgb
+
+    def camera_feature_key(self, camera: str) -> str:
+        """The feature key of a camera: `observation.images.<camera>`, or LeRobot's single-camera
+        `observation.image` (and `observation.image_depth`) for the camera `image`."""
+        key = f"{OBS_IMAGES}.{camera}"
+        features = self.input_features or {}
+        single = OBS_IMAGE + camera.removeprefix(SINGLE_CAMERA)
+        if key not in features and camera.startswith(SINGLE_CAMERA) and single in features:
+            return single
+        return key
 
     def camera_keys(self, camera: str) -> list[str]:
         """Feature keys fused into one camera's stack: the RGB image, then its depth if present."""
-        keys = [f"{OBS_IMAGES}.{camera}"]
-        depth = f"{OBS_IMAGES}.{camera}{self.depth_suffix}"
+        keys = [self.camera_feature_key(camera)]
+        depth = self.camera_feature_key(f"{camera}{self.depth_suffix}")
         if self.depth_suffix and depth in self.input_features:
             keys.append(depth)
         return keys
@@ -399,10 +425,13 @@ class ModemV2Config(PreTrainedConfig):
     def validate_features(self) -> None:
         """Check that the dataset/env features give everything the model needs (clear errors)."""
         features = self.input_features or {}
-        if OBS_STATE not in features:
+        if not self.state_keys:
+            # The encoder fuses a state vector into every latent: proprioception, or at least
+            # LeRobot's privileged `observation.environment_state` (the state mode).
             raise ValueError(
-                f"input_features: MoDem-V2 needs proprioception '{OBS_STATE}'; the dataset/env provides "
-                f"{sorted(features)}"
+                f"input_features: MoDem-V2 needs a state vector, '{OBS_STATE}' (proprioception) and/or "
+                f"'{OBS_ENV_STATE}'; the dataset/env provides {sorted(features)}. Rename the state "
+                "feature to one of them (lerobot-train --rename_map)"
             )
         if not self.output_features or ACTION not in self.output_features:
             raise ValueError(
@@ -420,9 +449,9 @@ class ModemV2Config(PreTrainedConfig):
                     f"({sorted(features)}); drop --policy.cameras to train on the state alone"
                 )
             return  # state mode: the encoder is the state MLP alone
-        available = [k.removeprefix(f"{OBS_IMAGES}.") for k in images]
+        available = [camera_name(k) for k in images]
         for cam in self.camera_names:
-            if f"{OBS_IMAGES}.{cam}" not in images:
+            if self.camera_feature_key(cam) not in images:
                 raise ValueError(
                     f"cameras: {cam!r} is not an image feature of the dataset/env; available: {available}"
                 )
@@ -437,7 +466,9 @@ class ModemV2Config(PreTrainedConfig):
                         f"input_features['{key}']: expected a (C, H, W) image, got shape {shape}"
                     )
                 sizes[key] = shape[1:]
-                expected_c = 1 if key.endswith(self.depth_suffix) and key != f"{OBS_IMAGES}.{cam}" else 3
+                expected_c = (
+                    1 if key.endswith(self.depth_suffix) and key != self.camera_feature_key(cam) else 3
+                )
                 if shape[0] != expected_c:
                     raise ValueError(
                         f"input_features['{key}']: expected {expected_c} channels, got shape {shape}"

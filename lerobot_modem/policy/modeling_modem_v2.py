@@ -20,7 +20,7 @@ from pathlib import Path
 import torch
 from lerobot.configs.types import FeatureType
 from lerobot.policies.pretrained import PreTrainedPolicy
-from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE, REWARD
+from lerobot.utils.constants import ACTION, OBS_IMAGE, REWARD
 from torch import Tensor
 
 from lerobot_modem.policy.configuration_modem_v2 import ModemV2Config
@@ -211,7 +211,7 @@ class ModemV2Policy(PreTrainedPolicy):
                 ]
             )
         valid = ~batch.get(f"{ACTION}_is_pad", torch.zeros_like(action[..., 0], dtype=torch.bool))
-        for key in self.config.used_image_keys + [OBS_STATE]:
+        for key in self.config.used_image_keys + self.config.state_keys:
             obs_pad = batch.get(f"{key}_is_pad")
             if obs_pad is not None:
                 # Window index cfg.frame_stack - 1 + t + 1 is the observation after action t.
@@ -290,14 +290,12 @@ class ModemV2Policy(PreTrainedPolicy):
         cfg = self.config
         known = set(cfg.input_features)
         unknown = [
-            k
-            for k in batch
-            if k.startswith(f"{OBS_IMAGES}.") and not k.endswith("_is_pad") and k not in known
+            k for k in batch if k.startswith(OBS_IMAGE) and not k.endswith("_is_pad") and k not in known
         ]
         if unknown:
             raise ValueError(
                 f"observation: image key(s) {unknown} are not in the config's input_features "
-                f"{sorted(k for k in known if k.startswith(OBS_IMAGES))}; rename them (rename_map) or retrain."
+                f"{sorted(k for k in known if k.startswith(OBS_IMAGE))}; rename them (rename_map) or retrain."
             )
         needed = cfg.used_image_keys + cfg.state_keys
         missing = [k for k in needed if k not in batch]

@@ -23,16 +23,15 @@ def write_dataset(
     size: int = 32,
     cameras: tuple[str, ...] = ("left", "right"),
     env_state_dim: int = 0,
+    single_camera: bool = False,
 ):
+    """single_camera: one image under LeRobot's `observation.image` instead of `cameras`."""
     from lerobot.datasets import LeRobotDataset
 
+    image_keys = ["observation.image"] if single_camera else [f"observation.images.{cam}" for cam in cameras]
     features = {
-        f"observation.images.{cam}": {
-            "dtype": "image",
-            "shape": (size, size, 3),
-            "names": ["height", "width", "channels"],
-        }
-        for cam in cameras
+        key: {"dtype": "image", "shape": (size, size, 3), "names": ["height", "width", "channels"]}
+        for key in image_keys
     }
     if env_state_dim:
         features["observation.environment_state"] = {
@@ -55,10 +54,7 @@ def write_dataset(
         length = 12
         for t in range(length):
             frame = {
-                **{
-                    f"observation.images.{cam}": rng.integers(0, 255, (size, size, 3), dtype=np.uint8)
-                    for cam in cameras
-                },
+                **{key: rng.integers(0, 255, (size, size, 3), dtype=np.uint8) for key in image_keys},
                 "observation.state": rng.standard_normal(6).astype(np.float32),
                 "action": rng.uniform(-1, 1, 3).astype(np.float32),
                 "next.done": np.array([t == length - 1]),
@@ -143,3 +139,15 @@ def test_lerobot_train_on_a_state_only_dataset(tmp_path, objective):
     obs = {"observation.state": torch.randn(1, 6), "observation.environment_state": torch.randn(1, 5)}
     action = policy.select_action(obs)
     assert action.shape == (1, 3) and torch.isfinite(action).all()
+
+
+def test_lerobot_train_on_a_single_camera_dataset(tmp_path):
+    """LeRobot's single-camera convention, `observation.image`: the camera `image`."""
+    root = tmp_path / "ds"
+    repo_id = write_dataset(root, repo_id="local/single_camera", single_camera=True)
+    proc = train(tmp_path, repo_id, root, "--policy.training_objective=world_model")
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    policy = ModemV2Policy.from_pretrained(tmp_path / "out" / "checkpoints" / "last" / "pretrained_model")
+    assert policy.config.camera_names == ["image"]
+    obs = {"observation.image": torch.rand(1, 3, 32, 32), "observation.state": torch.randn(1, 6)}
+    assert policy.select_action(obs).shape == (1, 3)

@@ -134,6 +134,7 @@ def test_the_bc_policy_and_what_follows_do_not_depend_on_the_ensemble_size(metho
     """Under one seed, modem_v2 (K=4) and the K=2 methods build the same BC encoder, BC actor and
     BC critic, and leave the global RNG in the same state (so BC training draws the same batches
     and shifts): every method of a seed starts from the same BC policy."""
+
     def build(**kw):
         torch.manual_seed(3)
         policy = ModemV2Policy(tiny_config(**kw))

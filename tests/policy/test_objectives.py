@@ -46,7 +46,9 @@ def test_ensemble_min_targets_are_the_min_over_every_learned_critic_at_the_own_a
     heads = 2 * (k - 1)
     for i in range(1, k):
         a_i = model.pi(z[None], slice(i, i + 1))[0]
-        q = target.q(z[None].expand(heads, -1, -1), a_i[None].expand(heads, -1, -1), model.q_heads(slice(1, None)))
+        q = target.q(
+            z[None].expand(heads, -1, -1), a_i[None].expand(heads, -1, -1), model.q_heads(slice(1, None))
+        )
         expected = r + pess.config.discount * q.min(0).values
         assert torch.allclose(y[i], expected, atol=1e-6), i
 
