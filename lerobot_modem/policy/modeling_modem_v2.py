@@ -23,6 +23,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_IMAGE, REWARD
 from torch import Tensor
 
+from lerobot_modem.policy import kernels
 from lerobot_modem.policy.configuration_modem_v2 import ModemV2Config
 from lerobot_modem.policy.layers import default_shift_pad
 from lerobot_modem.policy.objectives import (
@@ -98,6 +99,10 @@ class ModemV2Policy(PreTrainedPolicy):
         self.last_plan_info: PlanInfo | None = None
         self._generator: torch.Generator | None = None
         self.reset()
+        if torch.device(config.device or "cpu").type == "cpu":
+            # Build (~15 s, once per machine) or load the planner's fused CPU kernels now, while
+            # no robot is connected: the first select_action must not wait on a compiler.
+            kernels.available()
 
     # ------------------------------------------------------------------ LeRobot entry points
     def get_optim_params(self) -> list[torch.nn.Parameter]:

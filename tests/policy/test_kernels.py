@@ -218,3 +218,14 @@ def test_the_kernels_can_be_switched_off_and_a_failed_build_falls_back(tmp_path,
         assert not kernels.available() and not kernels.usable(torch.zeros(1))
     with pytest.raises(RuntimeError, match="not available"), kernels.disabled():
         kernels.bias_elu_(torch.zeros(4))
+
+
+def test_the_kernels_are_built_when_the_policy_is_made_not_at_its_first_action(monkeypatch):
+    """A robot run connects after the policy exists: the ~15 s build must be over by then."""
+    calls = []
+    monkeypatch.setattr(kernels, "_state", {})
+    monkeypatch.setattr(kernels, "_build", lambda: calls.append("build") or False)
+    ModemV2Policy(tiny_config())
+    assert calls == ["build"]
+    ModemV2Policy(tiny_config())  # built (or found missing) once per process
+    assert calls == ["build"]
