@@ -27,6 +27,7 @@ import gymnasium as gym  # noqa: E402
 
 from lerobot_modem.envs.experts import EXPERTS, make_expert  # noqa: E402
 from lerobot_modem.envs.registration import gym_id, register_envs  # noqa: E402
+from lerobot_modem.tasks import task as task_spec  # noqa: E402
 
 SIZES = (64, 96, 224)
 
@@ -65,13 +66,6 @@ def bench(task: str, size: int, steps: int, cameras: tuple[str, ...] | None = No
     }
 
 
-def default_cameras(task: str) -> tuple[str, ...]:
-    env = gym.make(gym_id(task), image_size=16, disable_env_checker=True)
-    cams = tuple(env.unwrapped.cameras)
-    env.close()
-    return cams
-
-
 def main(argv: list[str] | None = None) -> dict[tuple[str, int], dict]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=300, help="timed env steps per (task, size)")
@@ -90,7 +84,7 @@ def main(argv: list[str] | None = None) -> dict[tuple[str, int], dict]:
     results = {(task, px): bench(task, px, args.steps) for task in args.tasks for px in args.sizes}
     # The target is for one camera: the two-camera tasks also run with their first camera alone.
     for task in args.tasks:
-        cams = default_cameras(task)
+        cams = task_spec(task).cameras
         if len(cams) > 1 and args.one_camera_px:
             results[task, f"{args.one_camera_px}_1cam"] = bench(
                 task, args.one_camera_px, args.steps, cams[:1]

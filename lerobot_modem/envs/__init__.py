@@ -17,7 +17,7 @@ Observations: {"pixels": {cam: (H, W, 3) uint8 [, f"{cam}_depth": (H, W, 1) uint
 "is_success" and the safety monitor's "safety_*" entries. Scripted experts: `experts.make_expert`.
 """
 
-from lerobot_modem.envs.registration import ENV_ENTRY_POINTS, gym_id, register_envs
+from lerobot_modem.envs.registration import gym_id, register_envs
 
 register_envs()
 
@@ -30,7 +30,6 @@ from lerobot_modem.envs.configs import (  # noqa: E402
 )
 
 __all__ = [
-    "ENV_ENTRY_POINTS",
     "ModemBinPickEnvConfig",
     "ModemEnvConfig",
     "ModemInHandReorientEnvConfig",

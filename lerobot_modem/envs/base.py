@@ -30,6 +30,9 @@ from lerobot_modem.control.franka_limits import GRIPPER_FINGER_TRAVEL, READY_JOI
 from lerobot_modem.envs.ik import DampedLeastSquaresIK, canonical_quat, hand_down_quat, yaw_of_hand
 from lerobot_modem.envs.mjcf import load_model
 from lerobot_modem.envs.safety import SafetyMonitor, StepSafety, safety_info
+from lerobot_modem.tasks import CONTROL_HZ as TASK_CONTROL_HZ
+from lerobot_modem.tasks import CONTROL_PERIOD_S
+from lerobot_modem.tasks import task as task_spec
 
 ARM_JOINTS = tuple(f"joint{i}" for i in range(1, 8))
 ARM_ACTUATORS = tuple(f"act_joint{i}" for i in range(1, 8))
@@ -37,7 +40,7 @@ FINGER_JOINTS = ("finger_left", "finger_right")
 CAMERAS = ("left", "right", "top", "wrist")
 OBS_TYPES = ("pixels", "state", "pixels_state")
 PHYSICS_TIMESTEP = 0.002
-SUBSTEPS = 40  # 40 x 2 ms = 80 ms = 12.5 Hz, as the official envs
+SUBSTEPS = round(CONTROL_PERIOD_S / PHYSICS_TIMESTEP)  # 40 x 2 ms = 80 ms = 12.5 Hz, as the official envs
 
 
 class ControlRate(np.float64):
@@ -59,6 +62,7 @@ class ControlRate(np.float64):
 
 
 CONTROL_HZ = ControlRate(1.0 / (PHYSICS_TIMESTEP * SUBSTEPS))
+assert float(CONTROL_HZ) == TASK_CONTROL_HZ, "the physics substeps must make the registry's control rate"
 # Fingers are driven 1 cm past closed so a grasped object is squeezed rather than just touched.
 FINGER_SQUEEZE = 0.01
 
@@ -129,6 +133,15 @@ class ModemFrankaEnv(gym.Env):
     home_ee_yaw: ClassVar[float]
     default_joint_step_limits: ClassVar[tuple[float, ...]] = (0.15, 0.25, 0.1, 0.25, 0.1, 0.25, 0.2)
     settle_substeps: ClassVar[int] = 25  # physics run at reset so objects come to rest
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        """A task's env class takes its episode length, default cameras and description from the
+        task registry (lerobot_modem.tasks), which robots and the online engine read as well."""
+        super().__init_subclass__(**kwargs)
+        if "task_key" in cls.__dict__:
+            spec = task_spec(cls.task_key)
+            cls.episode_length, cls.default_cameras = spec.episode_length, spec.cameras
+            cls.task_description = spec.description
 
     def __init__(
         self,

@@ -23,11 +23,8 @@ SUCCESS_DISTANCE = 0.075
 
 class BinPickEnv(FreeObjectGoalEnv):
     task_key: ClassVar[str] = "bin_pick"
-    task_description = "Pick the red block out of the bin and lift it high above the bin."
     action_spec = BIN_PICK
     xml_file = "bin_pick.xml"
-    default_cameras = ("left", "right")
-    episode_length = 100
     goal = GOAL
     success_distance = SUCCESS_DISTANCE
     home_ee_position = (0.5, 0.0, 1.05)

@@ -27,12 +27,9 @@ BOTTOM_OFFSET = 0.05
 
 class InHandReorientEnv(ModemFrankaEnv):
     task_key: ClassVar[str] = "in_hand_reorient"
-    task_description = "Stand the bottle upright in the bin, then open the hand and lift it clear."
     action_spec = IN_HAND_REORIENT
     xml_file = "in_hand_reorient.xml"
     end_effector = "dmanus"
-    default_cameras = ("left", "right")
-    episode_length = 150
     object_state_dim = 10  # bottle position (3), quaternion (4), axis direction (3)
     home_ee_position = (0.5, 0.0, 1.05)
     home_ee_yaw = math.pi / 2

@@ -21,11 +21,8 @@ CAPSULE_RADIUS = 0.03
 
 class InclinePushEnv(ModemFrankaEnv):
     task_key: ClassVar[str] = "incline_push"
-    task_description = "Push the yellow capsule up the incline to the top of the bin."
     action_spec = INCLINE_PUSH
     xml_file = "incline_push.xml"
-    default_cameras = ("top",)
-    episode_length = 50
     object_state_dim = 10  # capsule position (3), capsule quaternion (4), goal position (3)
     home_ee_position = (0.5, 0.22, 1.0)
     home_ee_yaw = INCLINE_PUSH.fixed_yaw

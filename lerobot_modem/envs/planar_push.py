@@ -19,11 +19,8 @@ SUCCESS_DISTANCE = 0.05
 
 class PlanarPushEnv(FreeObjectGoalEnv):
     task_key: ClassVar[str] = "planar_push"
-    task_description = "Push the red block across the table to the goal position."
     action_spec = PLANAR_PUSH
     xml_file = "planar_push.xml"
-    default_cameras = ("right",)
-    episode_length = 50
     goal = GOAL
     success_distance = SUCCESS_DISTANCE
     home_ee_position = (0.48, 0.15, 0.92)

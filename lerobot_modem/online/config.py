@@ -17,6 +17,8 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.envs.configs import EnvConfig
 from lerobot.robots.config import RobotConfig
 
+from lerobot_modem.tasks import CONTROL_HZ
+
 REWARD_SOURCES = ("robot", "colour", "drop_check", "upright_check", "none")
 # reward sources that are a post-episode test on the robot, and the task each belongs to
 POST_EPISODE_CHECK_TASKS = {"drop_check": "bin_pick", "upright_check": "in_hand_reorient"}
@@ -91,7 +93,7 @@ class CheckpointHubConfig:
 class ControlConfig:
     """The real-time loop of a `--robot.type` run (a simulated `--env.type` run steps as fast as it can)."""
 
-    fps: float = 12.5
+    fps: float = CONTROL_HZ
     """Control rate (Hz); every step is paced to 1/fps, as the simulated tasks' 12.5 Hz."""
     episode_length: int = 0
     """Control steps per episode; 0 = the task's (docs/tasks.md)."""

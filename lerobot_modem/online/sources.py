@@ -22,7 +22,6 @@ from lerobot.envs.utils import env_to_policy_features
 from lerobot.robots.robot import Robot
 from lerobot.utils.feature_utils import dataset_to_policy_features, hw_to_dataset_features
 
-from lerobot_modem.envs.registration import ENV_ENTRY_POINTS
 from lerobot_modem.online.config import POST_EPISODE_CHECK_TASKS, OnlineConfig
 from lerobot_modem.rewards import (
     ImageDifferenceDetector,
@@ -37,6 +36,7 @@ from lerobot_modem.rewards import (
 )
 from lerobot_modem.rewards.labelling import MCP_NAMES
 from lerobot_modem.robots.gym_env import EpisodeCheck, RobotTaskEnv
+from lerobot_modem.tasks import task as task_spec
 
 log = logging.getLogger(__name__)
 
@@ -115,7 +115,7 @@ def open_source(cfg: OnlineConfig) -> EpisodeSource:
         task=task,
         features=features,
         fps=cfg.control.fps,
-        episode_length=cfg.control.episode_length or ENV_ENTRY_POINTS[task][1],
+        episode_length=cfg.control.episode_length or task_spec(task).episode_length,
         robot_type=cfg.robot.type,
         robot=robot,
         reward_fn=robot_reward(cfg, robot),

@@ -20,7 +20,9 @@ import numpy as np
 from gymnasium import spaces
 from lerobot.robots.robot import Robot
 
-CONTROL_PERIOD_S = 0.08  # 12.5 Hz, as the simulated tasks and the official real-robot loop
+from lerobot_modem.tasks import (
+    CONTROL_PERIOD_S,  # 12.5 Hz, as the simulated tasks and the official real-robot loop
+)
 
 # reward_fn(observation) -> (reward, solved); e.g. the LUV detector on a camera frame (push tasks)
 RewardFn = Callable[[dict[str, Any]], tuple[float, bool]]

@@ -20,7 +20,7 @@ from lerobot_modem.control import EECommand, normalise_command
 from lerobot_modem.control.depth import uint8_to_depth
 from lerobot_modem.rewards import ImageDifferenceDetector, UprightDepthDetector
 from lerobot_modem.robots.franka.geometry import yaw_of_quat_wxyz
-from lerobot_modem.robots.gym_env import CONTROL_PERIOD_S
+from lerobot_modem.tasks import CONTROL_PERIOD_S
 
 
 def tcp_of(observation: dict) -> tuple[np.ndarray, float]:

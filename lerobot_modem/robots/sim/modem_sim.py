@@ -16,7 +16,6 @@ them; the teleoperators restart there), since nobody resets a simulated scene by
 
 from __future__ import annotations
 
-import importlib
 from functools import cached_property
 from typing import Any
 
@@ -25,11 +24,11 @@ import numpy as np
 from lerobot.robots.robot import Robot
 
 from lerobot_modem.control.task_spaces import HAND_JOINT_NAMES, TASK_ACTION_SPACES
-from lerobot_modem.envs.registration import ENV_ENTRY_POINTS
 from lerobot_modem.robots import live
 from lerobot_modem.robots.franka.modem_franka import PROPRIOCEPTION_NAMES
 from lerobot_modem.robots.franka_dmanus.modem_franka_dmanus import arm_hand_proprioception_names
 from lerobot_modem.robots.sim.config_modem_sim import ModemSimConfig
+from lerobot_modem.tasks import task as task_spec
 
 
 class ModemSim(Robot):
@@ -59,8 +58,7 @@ class ModemSim(Robot):
     def camera_names(self) -> tuple[str, ...]:
         if self.config.cameras:
             return tuple(self.config.cameras)
-        module, _, name = ENV_ENTRY_POINTS[self.config.task][0].partition(":")
-        return tuple(getattr(importlib.import_module(module), name).default_cameras)
+        return task_spec(self.config.task).cameras
 
     @cached_property
     def observation_features(self) -> dict[str, type | tuple]:
