@@ -19,7 +19,9 @@ def test_the_sim_env_and_modem_sim_take_the_registrys_facts(key):
 
     spec = task(key)
     env_class = gym.spec(gym_id(key)).entry_point
-    assert env_class == spec.env_entry_point and gym.spec(gym_id(key)).max_episode_steps == spec.episode_length
+    assert (
+        env_class == spec.env_entry_point and gym.spec(gym_id(key)).max_episode_steps == spec.episode_length
+    )
     module, _, name = env_class.partition(":")
     cls = getattr(__import__(module, fromlist=[name]), name)
     assert (cls.episode_length, cls.default_cameras, cls.task_description) == (
@@ -32,7 +34,7 @@ def test_the_sim_env_and_modem_sim_take_the_registrys_facts(key):
 
 
 def test_one_control_rate_everywhere():
-    assert float(CONTROL_HZ) == 12.5 and PHYSICS_TIMESTEP * SUBSTEPS == pytest.approx(CONTROL_PERIOD_S)
+    assert float(CONTROL_HZ) == 12.5 and pytest.approx(CONTROL_PERIOD_S) == PHYSICS_TIMESTEP * SUBSTEPS
     default = inspect.signature(RobotTaskEnv.__init__).parameters["control_period_s"].default
     assert default == CONTROL_PERIOD_S and ControlConfig().fps == 12.5
 

@@ -190,6 +190,27 @@ def normalise_command(command: EECommand, spec: ActionSpaceSpec) -> np.ndarray:
     return np.clip(np.concatenate(parts), -1.0, 1.0).astype(np.float32)
 
 
+def normalise_target(
+    spec: ActionSpaceSpec,
+    position: np.ndarray,
+    yaw: float | None = None,
+    gripper: float | None = None,
+    hand: np.ndarray | None = None,
+    default_hand: np.ndarray | None = None,
+) -> np.ndarray:
+    """The normalised action of an absolute EE target (scripted experts, teleoperators): what
+    is not given is the task's fixed value (yaw, gripper closure) or `default_hand` (zeros)."""
+    if hand is None:
+        hand = np.zeros(len(spec.hand_joint_names)) if default_hand is None else default_hand
+    command = EECommand(
+        position=np.asarray(position, dtype=np.float64),
+        yaw=spec.fixed_yaw if yaw is None else float(yaw),
+        gripper=spec.gripper_fixed_closure if gripper is None else float(gripper),
+        hand=np.asarray(hand, dtype=np.float64),
+    )
+    return normalise_command(command, spec)
+
+
 def clip_to_workspace(position: np.ndarray, spec: ActionSpaceSpec) -> np.ndarray:
     return np.clip(np.asarray(position, dtype=np.float64), spec.position_low, spec.position_high)
 

@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from lerobot_modem.control import ActionPipeline, ActionSpaceSpec, EECommand, normalise_command
+from lerobot_modem.control import ActionPipeline, ActionSpaceSpec, EECommand, normalise_target
 from lerobot_modem.control.depth import depth_to_uint8
 from lerobot_modem.control.franka_limits import GRIPPER_FINGER_TRAVEL, READY_JOINT_POSITIONS
 from lerobot_modem.envs.ik import DampedLeastSquaresIK, canonical_quat, hand_down_quat, yaw_of_hand
@@ -330,14 +330,8 @@ class ModemFrankaEnv(gym.Env):
         hand: np.ndarray | None = None,
     ) -> np.ndarray:
         """Normalised action for an absolute EE target (for experts and teleoperators)."""
-        spec = self.action_spec
-        command = EECommand(
-            position=np.asarray(position, dtype=np.float64),
-            yaw=spec.fixed_yaw if yaw is None else float(yaw),
-            gripper=spec.gripper_fixed_closure if gripper is None else float(gripper),
-            hand=np.asarray(self.home_hand_positions if hand is None else hand, dtype=np.float64),
-        )
-        return normalise_command(command, spec)
+        home_hand = np.asarray(self.home_hand_positions, dtype=np.float64)
+        return normalise_target(self.action_spec, position, yaw, gripper, hand, default_hand=home_hand)
 
     # ----------------------------------------------------------------- internals
     def _solve_home_posture(self) -> np.ndarray:

@@ -1,7 +1,7 @@
 """Demonstrations: load any demo LeRobotDataset (ours or `lerobot-record`'s) into replay episodes.
 
 The dataset format itself (features, rows, scripted-expert recording) lives one layer down in
-`lerobot_modem.datasets`, so envs/ can record without importing online/; it is re-exported here.
+`lerobot_modem.datasets`, so envs/ can record without importing online/.
 """
 
 from __future__ import annotations
@@ -13,27 +13,7 @@ import torch
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE, REWARD
 
 from lerobot_modem.control.depth import depth_to_uint8
-from lerobot_modem.datasets import (
-    BRANCH,
-    BRANCH_CODES,
-    SAFETY,
-    dataset_features,
-    observation_images,
-    record,
-    step_frame,
-)
 from lerobot_modem.online.replay import Episode
-
-__all__ = [
-    "BRANCH",
-    "BRANCH_CODES",
-    "SAFETY",
-    "dataset_features",
-    "load_demo_episodes",
-    "observation_images",
-    "record",
-    "step_frame",
-]
 
 
 def load_demo_episodes(

@@ -33,15 +33,10 @@ from lerobot.envs.utils import preprocess_observation
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE, REWARD, SUCCESS
 from tqdm import tqdm
 
+from lerobot_modem.datasets import dataset_features, observation_images, record, step_frame
 from lerobot_modem.online.config import OnlineConfig
 from lerobot_modem.online.dataset_sync import EpisodeDatasetWriter, HubSync, lerobot_push
-from lerobot_modem.online.demos import (
-    dataset_features,
-    load_demo_episodes,
-    observation_images,
-    record,
-    step_frame,
-)
+from lerobot_modem.online.demos import load_demo_episodes
 from lerobot_modem.online.learner import Learner
 from lerobot_modem.online.model_hub import hub_model_push, snapshot_checkpoint
 from lerobot_modem.online.replay import Episode, EpisodeReplay

@@ -47,8 +47,3 @@ def planning_horizon(step: int, start: int, end: int, ramp_steps: int) -> int:
 def demo_fraction(step: int, start: float = 0.75, end: float = 0.25, ramp_steps: int = 50_000) -> float:
     """Fraction of each batch drawn from the demonstrations (0.75 -> 0.25, then held)."""
     return linear(start, end, step, 0, ramp_steps)
-
-
-def exploration_std(step: int, start: float, end: float, ramp_steps: int = 12_500) -> float:
-    """Lower clamp of the final exploration noise (flat at 0.1 with the paper's settings)."""
-    return linear(start, end, step, 0, ramp_steps)

@@ -46,7 +46,3 @@ class SafetyLog:
             self.recoveries += 1
         logger.warning("safety violation #%d (%s): %s", self.safety_violations, kind, detail)
         return fault
-
-    def since(self, count: int) -> list[FaultRecord]:
-        """Faults recorded after the first `count` (a step's or an episode's share)."""
-        return self.faults[count:]

@@ -11,8 +11,8 @@ import httpx
 import numpy as np
 import pytest
 
+from lerobot_modem.datasets import BRANCH, dataset_features, step_frame
 from lerobot_modem.online.dataset_sync import EpisodeDatasetWriter, HubSync, lerobot_push
-from lerobot_modem.online.demos import BRANCH, dataset_features, step_frame
 from tests.online.fake_hub import FakeHub
 
 KEY = "observation.images.right"

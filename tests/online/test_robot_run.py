@@ -13,10 +13,10 @@ from lerobot.datasets import LeRobotDataset
 from lerobot.envs.utils import env_to_policy_features
 from lerobot.utils.constants import ACTION
 
+from lerobot_modem.datasets import record
 from lerobot_modem.envs import ModemPlanarPushEnvConfig
 from lerobot_modem.envs.experts import make_expert
 from lerobot_modem.online.config import ControlConfig, DemoConfig, EvalConfig, OnlineConfig
-from lerobot_modem.online.demos import record
 from lerobot_modem.online.engine import train
 from lerobot_modem.policy import ModemV2Config
 from lerobot_modem.robots import ModemSim, ModemSimConfig, SafetyStopError

@@ -51,7 +51,7 @@ def test_provoked_reflex_is_counted_and_recovered(franka_sim_host, tmp_path):
         before = robot.safety_violations
         here, _ = tcp(robot.get_observation())
         run_at_12hz(robot, [normalised(here + [0.0, 0.0, -0.03], math.pi / 4)] * 15)
-        later = robot.safety.since(before)  # at most a rare timing-jitter reflex (test_franka_sim.py)
+        later = robot.safety.faults[before:]  # at most a rare timing-jitter reflex (test_franka_sim.py)
         assert len(later) <= JITTER_FAULTS and all(f.recovered for f in later)
         assert tcp(robot.get_observation())[0][2] < here[2] - 0.01
     finally:

@@ -23,7 +23,7 @@ def franka_at_home(homed_franka):
     """The homed robot; afterwards, the faults of the test must be few and all recovered."""
     before = homed_franka.safety_violations
     yield homed_franka
-    faults = homed_franka.safety.since(before)
+    faults = homed_franka.safety.faults[before:]
     assert len(faults) <= JITTER_FAULTS and all(f.recovered for f in faults), faults
 
 

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from lerobot.datasets import LeRobotDataset
 
+from lerobot_modem.datasets import record
 from lerobot_modem.envs.experts import make_expert
 from lerobot_modem.online.config import ControlConfig, DemoConfig, EvalConfig, OnlineConfig, RobotRewardConfig
-from lerobot_modem.online.demos import record
 from lerobot_modem.online.engine import train
 from lerobot_modem.robots import ModemFranka
 from tests.online.helpers import tiny_online_policy

@@ -21,7 +21,7 @@ import numpy as np
 from lerobot.teleoperators.teleoperator import Teleoperator
 from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
 
-from lerobot_modem.control import EECommand, action_space_for, normalise_command
+from lerobot_modem.control import action_space_for, normalise_target
 from lerobot_modem.envs.experts import make_expert
 from lerobot_modem.robots.franka.geometry import yaw_of_quat_wxyz
 from lerobot_modem.robots.live import live_robot
@@ -74,14 +74,7 @@ class RobotTaskView:
             self.object_position = self.ee_position + self._grasp_offset
 
     def normalise(self, position, yaw=None, gripper=None, hand=None) -> np.ndarray:
-        spec = self.action_spec
-        command = EECommand(
-            position=np.asarray(position, dtype=np.float64),
-            yaw=spec.fixed_yaw if yaw is None else float(yaw),
-            gripper=spec.gripper_fixed_closure if gripper is None else float(gripper),
-            hand=np.zeros(len(spec.hand_joint_names)) if hand is None else np.asarray(hand, dtype=np.float64),
-        )
-        return normalise_command(command, spec)
+        return normalise_target(self.action_spec, position, yaw, gripper, hand)
 
 
 class ModemScriptedExpert(Teleoperator):
