@@ -4,8 +4,6 @@ and the teleoperators that fit it (`modem_scripted_expert`, `modem_ee_delta`) dr
 
 from __future__ import annotations
 
-import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -22,25 +20,12 @@ from lerobot_modem.teleoperators import (
     ModemScriptedExpert,
     ModemScriptedExpertConfig,
 )
+from tests.cli import checkout_env, run_cli
 from tests.teleoperators.config_fake_deltas import FakeDeltasConfig  # registers modem_test_deltas
 from tests.teleoperators.fake_deltas import FakeDeltas
 
 BIN = Path(sys.executable).parent
 TCP_X, TCP_Z = PROPRIOCEPTION_NAMES.index("tcp.x"), PROPRIOCEPTION_NAMES.index("tcp.z")
-
-
-def subprocess_env(tmp_path) -> dict[str, str]:
-    """This checkout first on the path (the installed plugin may point elsewhere), no network."""
-    root = str(Path(__file__).resolve().parents[2])
-    path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
-    return {
-        **os.environ,
-        "PYTHONPATH": path,
-        "HF_HUB_OFFLINE": "1",
-        "HF_LEROBOT_HOME": str(tmp_path / "hf_lerobot"),
-        "HF_LEROBOT_CALIBRATION": str(tmp_path / "calibration"),
-        "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
-    }
 
 
 def table(root: Path, repo_id: str):
@@ -177,34 +162,29 @@ def test_lerobot_record_and_replay_scripted_demos_on_modem_sim(tmp_path):
     """The command a user without a Franka tries first, then lerobot-replay of its episodes."""
     fps, steps, reset = 10, 55, 2
     root = tmp_path / "pick_demos"
-    env = subprocess_env(tmp_path)
-    done = subprocess.run(
-        [
-            str(BIN / "lerobot-record"),
-            "--robot.type=modem_sim",
-            "--robot.task=bin_pick",
-            "--robot.image_size=32",
-            f"--robot.episode_steps={steps}",
-            f"--robot.reset_steps={reset}",
-            "--teleop.type=modem_scripted_expert",
-            "--teleop.task=bin_pick",
-            "--dataset.repo_id=local/modem_sim_pick",
-            f"--dataset.root={root}",
-            "--dataset.no_stamp=true",
-            f"--dataset.fps={fps}",
-            "--dataset.num_episodes=2",
-            f"--dataset.episode_time_s={steps / fps}",
-            f"--dataset.reset_time_s={reset / fps}",
-            "--dataset.video=false",
-            "--dataset.push_to_hub=false",
-            "--dataset.single_task=Pick the block out of the bin and lift it.",
-            "--play_sounds=false",
-        ],
+    env = checkout_env(tmp_path)
+    done = run_cli(
+        "lerobot-record",
+        "--robot.type=modem_sim",
+        "--robot.task=bin_pick",
+        "--robot.image_size=32",
+        f"--robot.episode_steps={steps}",
+        f"--robot.reset_steps={reset}",
+        "--teleop.type=modem_scripted_expert",
+        "--teleop.task=bin_pick",
+        "--dataset.repo_id=local/modem_sim_pick",
+        f"--dataset.root={root}",
+        "--dataset.no_stamp=true",
+        f"--dataset.fps={fps}",
+        "--dataset.num_episodes=2",
+        f"--dataset.episode_time_s={steps / fps}",
+        f"--dataset.reset_time_s={reset / fps}",
+        "--dataset.video=false",
+        "--dataset.push_to_hub=false",
+        "--dataset.single_task=Pick the block out of the bin and lift it.",
+        "--play_sounds=false",
         env=env,
-        capture_output=True,
-        text=True,
         timeout=300,
-        stdin=subprocess.DEVNULL,
     )
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-5000:]
     dataset, episode, state, action = table(root, "local/modem_sim_pick")
@@ -229,23 +209,18 @@ def test_lerobot_record_and_replay_scripted_demos_on_modem_sim(tmp_path):
             robot.disconnect()
         assert action[episode == index][:, -1].max() > 0  # it closed the gripper
 
-    replay = subprocess.run(
-        [
-            str(BIN / "lerobot-replay"),
-            "--robot.type=modem_sim",
-            "--robot.task=bin_pick",
-            "--robot.image_size=32",
-            "--robot.seed=1",
-            "--dataset.repo_id=local/modem_sim_pick",
-            f"--dataset.root={root}",
-            "--dataset.episode=1",
-            f"--dataset.fps={fps}",
-            "--play_sounds=false",
-        ],
+    replay = run_cli(
+        "lerobot-replay",
+        "--robot.type=modem_sim",
+        "--robot.task=bin_pick",
+        "--robot.image_size=32",
+        "--robot.seed=1",
+        "--dataset.repo_id=local/modem_sim_pick",
+        f"--dataset.root={root}",
+        "--dataset.episode=1",
+        f"--dataset.fps={fps}",
+        "--play_sounds=false",
         env=env,
-        capture_output=True,
-        text=True,
         timeout=120,
-        stdin=subprocess.DEVNULL,
     )
     assert replay.returncode == 0, replay.stdout[-3000:] + replay.stderr[-5000:]

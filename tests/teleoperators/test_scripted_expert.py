@@ -4,11 +4,7 @@ from __future__ import annotations
 
 import logging
 import math
-import os
-import subprocess
-import sys
 from dataclasses import dataclass
-from pathlib import Path
 
 import draccus
 import numpy as np
@@ -18,6 +14,7 @@ from lerobot.teleoperators.config import TeleoperatorConfig
 from lerobot_modem.envs.ik import hand_down_quat
 from lerobot_modem.robots import live
 from lerobot_modem.teleoperators import ModemScriptedExpert, ModemScriptedExpertConfig, RobotTaskView
+from tests.cli import checkout_env, run_cli
 
 
 def observation(position, yaw: float = math.pi / 4) -> dict[str, float]:
@@ -136,27 +133,15 @@ def test_a_refused_cli_value_is_logged_where_draccus_hides_it(caplog):
 
 
 def test_lerobot_record_prints_why_a_teleop_config_is_refused(tmp_path):
-    root = str(Path(__file__).resolve().parents[2])
-    env = {
-        **os.environ,
-        "PYTHONPATH": os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p),
-        "HF_HUB_OFFLINE": "1",
-        "HF_LEROBOT_HOME": str(tmp_path / "hf_lerobot"),
-    }
-    done = subprocess.run(
-        [
-            str(Path(sys.executable).with_name("lerobot-record")),
-            "--robot.type=modem_sim",
-            "--teleop.type=modem_scripted_expert",
-            "--teleop.task=stacking",
-            "--dataset.repo_id=local/refused",
-            "--dataset.single_task=none",
-        ],
-        env=env,
-        capture_output=True,
-        text=True,
+    done = run_cli(
+        "lerobot-record",
+        "--robot.type=modem_sim",
+        "--teleop.type=modem_scripted_expert",
+        "--teleop.task=stacking",
+        "--dataset.repo_id=local/refused",
+        "--dataset.single_task=none",
+        env=checkout_env(tmp_path),
         timeout=120,
-        stdin=subprocess.DEVNULL,
     )
     assert done.returncode != 0
     assert "invalid ModemScriptedExpertConfig: task must be one of" in done.stderr, done.stderr[-3000:]
