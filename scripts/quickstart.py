@@ -18,6 +18,7 @@ so expect small differences; the point is the whole pipeline, end to end).
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import shutil
 import time
@@ -37,6 +38,7 @@ from lerobot_modem.online.engine import train  # noqa: E402
 from lerobot_modem.policy import ModemV2Config  # noqa: E402
 from lerobot_modem.policy.presets import CPU_REALTIME, SMALL_DATA  # noqa: E402
 from lerobot_modem.utils.bench import print_keys  # noqa: E402
+from lerobot_modem.utils.console import quiet_library_noise  # noqa: E402
 
 TASKS = {
     "planar_push": ModemPlanarPushEnvConfig,
@@ -65,6 +67,8 @@ def main() -> None:
     parser.add_argument("--image-size", type=int, default=64)
     parser.add_argument("--task", default="planar_push", choices=sorted(TASKS), help="the simulated task")
     args = parser.parse_args()
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    quiet_library_noise()
 
     start = time.time()
     out = Path(args.output_dir)

@@ -32,6 +32,7 @@ from lerobot_modem.datasets import (
 )
 from lerobot_modem.envs.configs import ModemEnvConfig
 from lerobot_modem.envs.experts import make_expert
+from lerobot_modem.utils.console import quiet_library_noise
 
 log = logging.getLogger(__name__)
 
@@ -178,6 +179,7 @@ def run(cfg: RecordConfig) -> None:
 
 def main() -> None:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(asctime)s %(name)s: %(message)s")
+    quiet_library_noise()
     run()
 
 

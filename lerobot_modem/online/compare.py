@@ -45,6 +45,7 @@ from lerobot_modem.online.config import DemoConfig, EvalConfig, OnlineConfig, Re
 from lerobot_modem.policy import ModemV2Config
 from lerobot_modem.policy.configuration_modem_v2 import METHOD_PRESETS, PRESET_FLAGS
 from lerobot_modem.policy.presets import CPU_REALTIME, SMALL_DATA
+from lerobot_modem.utils.console import quiet_library_noise
 
 log = logging.getLogger(__name__)
 
@@ -897,6 +898,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         print(f"{PROGRAM}: error: {error}", file=sys.stderr)
         raise SystemExit(2) from None
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(asctime)s %(name)s: %(message)s")
+    quiet_library_noise()
     output_dir = args.output_dir or Path("outputs/compare") / scale.name
     command = shlex.join([PROGRAM, *args_list])
     try:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE, REWARD
+from lerobot.utils.constants import ACTION, HF_LEROBOT_HOME, OBS_ENV_STATE, OBS_STATE, REWARD
 
 from lerobot_modem.control.depth import depth_to_uint8
 from lerobot_modem.online.replay import Episode
@@ -22,8 +22,24 @@ def load_demo_episodes(
     """Episodes first .. first+num_episodes-1 (uint8 frames) and the stats of a LeRobotDataset,
     offline from `root`. Clear errors for what the world model needs: rewards and every camera
     the policy uses."""
+    from huggingface_hub import constants
     from lerobot.datasets import LeRobotDataset
 
+    if root is not None and not (Path(root) / "meta" / "info.json").is_file():
+        raise FileNotFoundError(
+            f"demos.root: no LeRobot dataset at {root} (no meta/info.json); pass the folder that "
+            "lerobot-record / lerobot-modem-record wrote, or leave out --demos.repo_id to record "
+            "scripted-expert demos (simulated tasks)"
+        )
+    if (
+        root is None
+        and constants.HF_HUB_OFFLINE
+        and not (HF_LEROBOT_HOME / repo_id / "meta" / "info.json").is_file()
+    ):
+        raise FileNotFoundError(
+            f"demos.root: offline (HF_HUB_OFFLINE=1), and {repo_id} is not under {HF_LEROBOT_HOME}; "
+            "pass --demos.root=<the dataset folder>"
+        )
     ds = LeRobotDataset(repo_id, root=root, return_uint8=True, video_backend="pyav", depth_output_unit="m")
     missing = [k for k in [*image_keys, OBS_STATE, ACTION, REWARD] if k not in ds.meta.features]
     if missing:
@@ -47,15 +63,27 @@ def load_demo_episodes(
         env_state = None
         if OBS_ENV_STATE in ds.meta.features:
             env_state = np.stack([item[OBS_ENV_STATE].numpy() for item in items]).astype(np.float32)
-        episodes.append(
-            Episode(
-                images=images,
-                state=np.stack([item[OBS_STATE].numpy() for item in items]).astype(np.float32),
-                action=np.stack([item[ACTION].numpy() for item in items]).astype(np.float32),
-                reward=np.array([float(item[REWARD]) for item in items], dtype=np.float32),
-                env_state=env_state,
-            )
+        episode = Episode(
+            images=images,
+            state=np.stack([item[OBS_STATE].numpy() for item in items]).astype(np.float32),
+            action=np.stack([item[ACTION].numpy() for item in items]).astype(np.float32),
+            reward=np.array([float(item[REWARD]) for item in items], dtype=np.float32),
+            env_state=env_state,
         )
+        arrays = {
+            OBS_STATE: episode.state,
+            ACTION: episode.action,
+            REWARD: episode.reward,
+            OBS_ENV_STATE: env_state,
+        }
+        for key, values in arrays.items():
+            if values is not None and not np.isfinite(values).all():
+                step = int(np.flatnonzero(~np.isfinite(values).reshape(len(values), -1).all(1))[0])
+                raise ValueError(
+                    f"demos {repo_id}: '{key}' of episode {int(ep)} is not finite at step {step} (NaN or inf); "
+                    "fix or drop that episode (the world model and the BC loss would train on it)"
+                )
+        episodes.append(episode)
     return episodes, ds.meta.stats
 
 

@@ -378,14 +378,30 @@ class CollectedEpisode:
     seconds: float
 
 
+# A start that failed before its first episode (a bad path, a missing feature) leaves at most
+# these in the output folder: a fresh start then removes them instead of refusing the folder, and
+# keeps the scripted-expert demos it may have recorded (they are reused). Anything else (a
+# train log, checkpoints, the online dataset) means the run started: --resume=true or a new folder.
+FAILED_START_LEFTOVERS = ("run_config.json", "replay", ".hub_staging", ".hub_staging_model", "wandb")
+REUSED_AFTER_A_FAILED_START = ("demos",)
+
+
 def train(cfg: OnlineConfig) -> dict:
     cfg.validate()
     out = cfg.output_dir
     last = out / "checkpoints" / "last"
     if out.exists() and not cfg.resume and any(out.iterdir()):
-        raise FileExistsError(
-            f"output_dir {out} exists; pass --resume=true to continue that run, or a new folder"
-        )
+        known = FAILED_START_LEFTOVERS + REUSED_AFTER_A_FAILED_START
+        if any(p.name not in known for p in out.iterdir()):
+            raise FileExistsError(
+                f"output_dir {out} exists; pass --resume=true to continue that run, or a new folder"
+            )
+        for name in FAILED_START_LEFTOVERS:  # a start that failed before its first episode
+            path = out / name
+            if path.is_dir():
+                shutil.rmtree(path)
+            elif path.exists():
+                path.unlink()
     if cfg.resume and not cfg.replay.on_disk:
         raise ValueError(
             "resume: needs --replay.on_disk=true (an in-memory replay does not survive the stop)"

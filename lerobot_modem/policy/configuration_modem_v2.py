@@ -16,6 +16,8 @@ from lerobot.configs.types import FeatureType
 from lerobot.optim import AdamConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGE, OBS_IMAGES, OBS_STATE
 
+from lerobot_modem.utils.config_errors import shows_config_errors
+
 # ----------------------------------------------------------------------------------------------
 # Method presets: the paper's comparison table. One code path; presets differ only in these flags.
 # ----------------------------------------------------------------------------------------------
@@ -87,6 +89,7 @@ def camera_name(key: str) -> str:
 
 
 @PreTrainedConfig.register_subclass("modem_v2")
+@shows_config_errors
 @dataclass
 class ModemV2Config(PreTrainedConfig):
     """MoDem-V2 (Lancaster et al.) policy configuration.

@@ -406,7 +406,16 @@ class ModemV2Policy(PreTrainedPolicy):
     def from_pretrained(cls, pretrained_name_or_path: str | Path, *, strict: bool = True, **kwargs):
         """As LeRobot's, but strict by default: a checkpoint whose weights do not fit this
         architecture is an error, not a silently half-loaded policy."""
-        return super().from_pretrained(pretrained_name_or_path, strict=strict, **kwargs)
+        try:
+            return super().from_pretrained(pretrained_name_or_path, strict=strict, **kwargs)
+        except Exception as error:
+            if type(error).__name__ != "SafetensorError":
+                raise
+            raise ValueError(
+                f"policy.path: the weights in {pretrained_name_or_path} cannot be read ({error}): the "
+                "checkpoint is truncated or corrupt (a run killed while saving?); load another one, "
+                "e.g. checkpoints/<an earlier step>/pretrained_model"
+            ) from error
 
 
 def _check_dataset(config: ModemV2Config, dataset_stats, dataset_meta) -> None:
