@@ -33,7 +33,15 @@ from lerobot.envs.utils import preprocess_observation
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE, REWARD, SUCCESS
 from tqdm import tqdm
 
-from lerobot_modem.datasets import dataset_features, observation_images, record, step_frame
+from lerobot_modem.datasets import (
+    BRANCH,
+    BRANCH_CODES,
+    SAFETY,
+    dataset_features,
+    observation_images,
+    record,
+    step_frame,
+)
 from lerobot_modem.online.config import OnlineConfig
 from lerobot_modem.online.dataset_sync import EpisodeDatasetWriter, HubSync, lerobot_push
 from lerobot_modem.online.demos import load_demo_episodes
@@ -715,13 +723,76 @@ def resume(run: Run) -> None:
             on_disk - state.dataset_episodes,
             first=state.dataset_episodes,
         )
-        for episode in extra:
+        summaries = recovered_summaries(writer, state.dataset_episodes, on_disk)
+        logged = logged_steps(run.train_log)
+        for episode, summary in zip(extra, summaries, strict=True):
             run.online.add_episode(episode)
             fill_bc_features(run, run.online, len(run.online) - len(episode), len(run.online))
+            start = state.env_step
             state.env_step += len(episode)
             state.episodes += 1
+            state.train_violations += summary["violations"]
+            if state.env_step not in logged:  # killed between its dataset write and its log row
+                log_recovered_episode(run, start, summary)
         state.dataset_episodes = on_disk
     log.info("resumed %s at env step %d (%d episodes)", cfg.output_dir, state.env_step, state.episodes)
+
+
+def recovered_summaries(writer: EpisodeDatasetWriter, first: int, stop: int) -> list[dict]:
+    """What the train log records of online-dataset episodes first .. stop-1, from their rows:
+    the task's return (its sparse reward is the success flag), success (ours and official),
+    safety violations and the model branch's share of the steps."""
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(sorted((writer.root / "data").rglob("*.parquet")))
+    columns = {
+        name: np.asarray(table.column(name).to_pylist())
+        for name in ("episode_index", SUCCESS, SAFETY, BRANCH)
+    }
+    out = []
+    for index in range(first, stop):
+        rows = columns["episode_index"] == index
+        solved = [bool(np.ravel(s)[0]) for s in columns[SUCCESS][rows]]
+        out.append(
+            {
+                "return": float(sum(solved)),
+                "success": solved[-1],
+                "success_official": official_success(solved),
+                "violations": int(sum(bool(np.ravel(v)[0]) for v in columns[SAFETY][rows])),
+                "model_branch_fraction": float(
+                    np.mean([np.ravel(b)[0] == BRANCH_CODES["model"] for b in columns[BRANCH][rows]])
+                ),
+            }
+        )
+    return out
+
+
+def logged_steps(train_log: Path) -> set[int]:
+    if not train_log.exists():
+        return set()
+    with train_log.open() as f:
+        return {int(row["env_step"]) for row in csv.DictReader(f)}
+
+
+def log_recovered_episode(run: Run, start: int, summary: dict) -> None:
+    """The train-log row of an episode recovered from the online dataset on resume (no losses:
+    its updates were lost with the process), so curves and violation counts skip nothing."""
+    state, policy = run.state, run.policy
+    policy.set_env_step(start)  # alpha and horizon as they were for the episode
+    settings = policy.plan_settings(explore=True)
+    row = {
+        "env_step": state.env_step,
+        "episode": state.episodes,
+        "phase": "seeding" if start < policy.config.seed_steps else "online",
+        **{k: (round(v, 3) if k == "model_branch_fraction" else v) for k, v in summary.items()},
+        "alpha": settings.alpha,
+        "horizon": settings.horizon,
+        "updates": state.updates,
+    }
+    append_csv(run.train_log, row)
+    log.info(
+        "logged episode %d recovered from the online dataset (env step %d)", state.episodes, state.env_step
+    )
 
 
 def collect_episode(run: Run) -> CollectedEpisode:

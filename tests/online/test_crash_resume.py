@@ -54,6 +54,14 @@ def test_sigkill_mid_run_then_resume_loses_nothing(tmp_path):
     saved = json.loads((out / "checkpoints" / "last" / "training_state" / "run_state.json").read_text())
     assert saved["dataset_episodes"] < written  # episodes reached the dataset after the checkpoint
 
+    # The kill lands between an episode's dataset write and its train-log row: the last episode
+    # in the dataset has no row (drop it, if the kill came just after it was written).
+    log_file = out / "train_log.csv"
+    lines = log_file.read_text().splitlines(keepends=True)
+    if int(lines[-1].split(",")[0]) == 50 * written:
+        log_file.write_text("".join(lines[:-1]))
+    assert int(log_file.read_text().splitlines()[-1].split(",")[0]) < 50 * written
+
     total = 50 * (written + 2)
     done = subprocess.run(
         command(out, total, resume=True), env=env, capture_output=True, text=True, timeout=600
@@ -64,6 +72,12 @@ def test_sigkill_mid_run_then_resume_loses_nothing(tmp_path):
     assert final["dataset_episodes"] == dataset_episodes(out) == written + 2
     replay = np.load(out / "checkpoints" / "last" / "training_state" / "replay_online.npz")
     assert int(replay["size"]) == total  # every written episode is in the replay, none twice
-    with (out / "train_log.csv").open() as f:
-        steps = [int(line.split(",")[0]) for line in f.readlines()[1:]]
-    assert steps == sorted(set(steps)) or steps[-1] == total
+    import csv
+
+    with log_file.open() as f:
+        rows = list(csv.DictReader(f))
+    # one row per episode, the recovered ones included, and the violations of every episode counted
+    assert [int(r["env_step"]) for r in rows] == list(range(50, total + 1, 50))
+    ds = LeRobotDataset("local/modem_planar_push_online", root=out / "online_dataset", video_backend="pyav")
+    in_dataset = int(np.asarray(ds.hf_dataset["safety_violation"]).sum())
+    assert sum(int(r["violations"]) for r in rows) == final["train_violations"] == in_dataset
