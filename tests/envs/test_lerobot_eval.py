@@ -21,12 +21,16 @@ REPO = Path(__file__).resolve().parents[2]
 IMAGE = 32
 
 
-def small_checkpoint(path: Path, env_type: str, steps: int = 16, bc_updates: int = 30) -> float:
+def small_checkpoint(
+    path: Path, env_type: str, steps: int = 16, bc_updates: int = 30, rename: dict[str, str] | None = None
+) -> float:
     """A small BC checkpoint: behaviour cloning of the task's scripted expert on `steps` env
     steps of its own rollout (what a user's demos would give), saved with its processors.
+    `rename`: env feature key -> the checkpoint's (a dataset written in another convention).
     Returns the BC loss before / after the updates, so the test can see that it learnt."""
+    rename = rename or {}
     env_cfg = EnvConfig.get_choice_class(env_type)(image_size=IMAGE)
-    features = env_to_policy_features(env_cfg)
+    features = {rename.get(k, k): f for k, f in env_to_policy_features(env_cfg).items()}
     cfg = ModemV2Config(
         input_features={k: f for k, f in features.items() if k != "action"},
         output_features={"action": features["action"]},
@@ -47,7 +51,8 @@ def small_checkpoint(path: Path, env_type: str, steps: int = 16, bc_updates: int
     frames, actions = [], []
     for _ in range(steps):
         action = expert.act(env)
-        frames.append(preprocess_observation({k: _batched(v) for k, v in obs.items()}))
+        frame = preprocess_observation({k: _batched(v) for k, v in obs.items()})
+        frames.append({rename.get(k, k): v for k, v in frame.items()})
         actions.append(torch.from_numpy(action))
         obs, *_ = env.step(action)
     env.close()
@@ -121,3 +126,24 @@ def test_lerobot_eval_runs_our_env_type(tmp_path, env_type):
     # eval videos at the 12.5 Hz control rate (written by a thread that fails silently on a bad fps)
     videos = list((out / "videos").rglob("*.mp4"))
     assert videos and all(v.stat().st_size > 0 for v in videos)
+
+
+@pytest.mark.slow
+def test_lerobot_eval_runs_a_single_camera_checkpoint(tmp_path):
+    """A policy trained on LeRobot's single-camera `observation.image`, evaluated on our planar
+    push (camera `right`) through lerobot-eval's own --rename_map."""
+    ckpt = tmp_path / "checkpoint"
+    small_checkpoint(ckpt, "modem_planar_push", rename={"observation.images.right": "observation.image"})
+    assert ModemV2Policy.from_pretrained(ckpt).config.camera_names == ["image"]
+    out = tmp_path / "eval"
+    env = {**os.environ, "PYTHONPATH": str(REPO), "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1"}
+    cmd = [
+        str(Path(sys.executable).with_name("lerobot-eval")),
+        f"--policy.path={ckpt}", "--env.type=modem_planar_push", f"--env.image_size={IMAGE}",
+        "--env.episode_length=8", "--eval.n_episodes=1", "--eval.batch_size=1", "--eval.use_async_envs=false",
+        "--policy.device=cpu", f"--output_dir={out}",
+        '--rename_map={"observation.images.right": "observation.image"}',
+    ]  # fmt: skip
+    result = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    assert json.loads((out / "eval_info.json").read_text())["overall"]["n_episodes"] == 1
