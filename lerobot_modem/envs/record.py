@@ -32,7 +32,7 @@ from lerobot_modem.datasets import (
 )
 from lerobot_modem.envs.configs import ModemEnvConfig
 from lerobot_modem.envs.experts import make_expert
-from lerobot_modem.utils.console import quiet_library_noise
+from lerobot_modem.utils.console import exit_on_user_error, quiet_library_noise
 
 log = logging.getLogger(__name__)
 
@@ -172,7 +172,7 @@ def record_dataset(cfg: RecordConfig) -> Path:
 
 @parser.wrap()
 def run(cfg: RecordConfig) -> None:
-    root = record_dataset(cfg)
+    root = exit_on_user_error("lerobot-modem-record", record_dataset, cfg)
     total = read_recording_summary(root)
     print(f"dataset {cfg.repo_id} at {root}: {len(total.kept_seeds)} episodes ({total.attempts} attempts)")
 

@@ -11,6 +11,9 @@ the run's own progress bar. `quiet_library_noise()` keeps the one line that matt
 from __future__ import annotations
 
 import logging
+import sys
+from collections.abc import Callable
+from typing import Any
 
 _DROPPED_PREFIXES = ("Device 'None' is not available", "No accelerated backend detected")
 _TORCHCODEC_FALLBACK = "'torchcodec' is installed but cannot be loaded"
@@ -40,3 +43,18 @@ def quiet_library_noise() -> None:
     for target in targets:
         if _FILTER not in target.filters:
             target.addFilter(_FILTER)
+
+
+# What a wrong path, value or file raises: one line on stderr and exit status 2, no traceback
+# (LOGLEVEL=DEBUG logs it). Anything else is a bug and keeps its traceback.
+USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, NotADirectoryError, PermissionError)
+
+
+def exit_on_user_error(program: str, fn: Callable[..., Any], *args: Any) -> Any:
+    """fn(*args); a user error becomes `<program>: error: <message>` and SystemExit(2)."""
+    try:
+        return fn(*args)
+    except USER_ERRORS as error:
+        logging.getLogger("lerobot_modem").debug("the error in full", exc_info=True)
+        print(f"{program}: error: {error}", file=sys.stderr)
+        raise SystemExit(2) from None

@@ -130,6 +130,70 @@ CASES = [
 ]  # fmt: skip
 
 
+def run_record(monkeypatch, capsys, *args: str) -> tuple[int, str]:
+    """lerobot-modem-record <args>: (exit status, stderr)."""
+    from lerobot_modem.envs import record
+
+    monkeypatch.setattr(sys, "argv", ["lerobot-modem-record", *args])
+    try:
+        record.main()
+        status = 0
+    except SystemExit as stop:
+        status = stop.code if isinstance(stop.code, int) else 1
+    return status, capsys.readouterr().err
+
+
+RECORD_CASES = [
+    ("no env", lambda t: ["--repo_id=local/x", f"--root={t / 'x'}"], "env: expected --env.type=modem_<task>"),
+    ("state obs", lambda t: ["--env.type=modem_planar_push", "--env.obs_type=state", "--repo_id=local/x",
+                             f"--root={t / 'x'}"], "env.obs_type: the recorder writes camera datasets"),
+    ("bad repo id", lambda t: ["--env.type=modem_planar_push", "--repo_id=noslash", f"--root={t / 'x'}"],
+     "repo_id: expected <owner>/<name>"),
+    ("zero episodes", lambda t: ["--env.type=modem_planar_push", "--repo_id=local/x", "--num_episodes=0",
+                                 f"--root={t / 'x'}"], "num_episodes: expected >= 1"),
+    ("existing root", lambda t: ["--env.type=modem_planar_push", "--repo_id=local/x", f"--root={t}"],
+     "already exists; pass --resume=true"),
+    ("push a local id", lambda t: ["--env.type=modem_planar_push", "--repo_id=local/x", "--push_to_hub=true",
+                                   f"--root={t / 'x'}"], "push_to_hub: repo_id 'local/x' is a local id"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("args", "message"), [c[1:] for c in RECORD_CASES], ids=[c[0] for c in RECORD_CASES])
+def test_a_bad_recorder_input_is_one_line_naming_the_field(tmp_path, monkeypatch, capsys, args, message):
+    monkeypatch.chdir(tmp_path)
+    status, err = run_record(monkeypatch, capsys, *args(tmp_path))
+    assert status == 2 and "Traceback" not in err, err[-3000:]
+    assert any(message in line for line in err.splitlines() if "error:" in line), err[-3000:]
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--robot.type=modem_sim", "--robot.task=stacking"], "invalid ModemSimConfig: task"),
+        (
+            ["--robot.type=modem_sim", "--robot.task=bin_pick"],
+            "demos.repo_id: a robot run learns from recorded demos",
+        ),
+        (
+            ["--robot.type=modem_franka", "--robot.task=bin_pick", "--robot.gripper_force=500"],
+            "gripper_force must be in (0, 70] N",
+        ),
+    ],
+    ids=["sim task", "robot run without demos", "franka gripper force"],
+)
+def test_a_bad_robot_config_names_the_field(tmp_path, monkeypatch, capsys, caplog, args, message):
+    """Robot configs refuse bad values in __post_init__, where draccus would hide the message:
+    it reaches the user as a logged error line (and the run never connects anything)."""
+    monkeypatch.chdir(tmp_path)
+    status, err = run_train(monkeypatch, capsys, *without_env(with_base(tmp_path / "o")), *args)
+    assert status != 0
+    assert message in err + caplog.text, (err + caplog.text)[-3000:]
+
+
+def without_env(args: list[str]) -> list[str]:
+    return [a for a in args if not a.startswith("--env.")]
+
+
 def tdmpc_checkpoint(folder: Path) -> None:
     from lerobot.policies.tdmpc.configuration_tdmpc import TDMPCConfig
 
