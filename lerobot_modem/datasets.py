@@ -54,7 +54,7 @@ branch of the planner, 2 the model branch, 3 a scripted expert (demos)."""
 BRANCH_CODES = {"actor": 0, "bc": 1, "model": 2, "expert": 3}
 RECORDING_INFO = "meta/modem_recording.json"
 """Our sidecar in a recorded dataset: seeds of the kept demos, attempts, next free seed."""
-CARDS_DIR = Path(__file__).resolve().parents[1] / "datasets_cards"
+CARDS_DIR = Path(__file__).resolve().parent / "datasets_cards"  # package data: ships in the wheel
 
 
 def dataset_features(

@@ -5,7 +5,7 @@
 
 Writes camera images (PNG in parquet), `observation.state`, `action`, `next.reward`, `next.done`,
 `next.success`, the safety flags and `policy_branch` (3 = expert), and the task's dataset card
-(datasets_cards/<task>/README.md plus a section on this recording) as the dataset's README.md.
+(lerobot_modem/datasets_cards/<task>/README.md plus a section on this recording) as the dataset's README.md.
 Failed expert episodes are not kept (the paper's 10 demos are successful ones).
 
 (No `from __future__ import annotations` here: LeRobot's `parser.wrap` reads the config class
