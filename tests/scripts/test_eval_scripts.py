@@ -1,0 +1,51 @@
+"""The checkpoint diagnostics in scripts/ run on a small state-mode checkpoint and end with their keys."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+pytestmark = pytest.mark.slow
+SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
+
+
+def state_checkpoint(path: Path) -> None:
+    from lerobot.envs.utils import env_to_policy_features
+
+    from lerobot_modem.envs import ModemInclinePushEnvConfig
+    from lerobot_modem.policy import ModemV2Policy, make_modem_v2_pre_post_processors
+    from tests.policy.conftest import tiny_config
+
+    features = env_to_policy_features(ModemInclinePushEnvConfig(obs_type="state"))
+    cfg = tiny_config(
+        input_features={k: f for k, f in features.items() if k != "action"},
+        output_features={"action": features["action"]},
+        ensemble_size=3,
+    )
+    torch.manual_seed(0)
+    policy = ModemV2Policy(cfg)
+    policy.initialize_learned_from_bc()
+    pre, post = make_modem_v2_pre_post_processors(cfg, dataset_stats=None)
+    policy.save_pretrained(path)
+    pre.save_pretrained(path)
+    post.save_pretrained(path)
+
+
+def test_eval_learned_actors_reports_every_actor_and_the_critics(tmp_path):
+    state_checkpoint(tmp_path / "ckpt")
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPTS / "eval_learned_actors.py"), str(tmp_path / "ckpt"),
+         "--env.type", "modem_incline_push", "--episodes", "1"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    keys = dict(line.split("=", 1) for line in proc.stdout.splitlines() if "=" in line and " " not in line)
+    assert set(keys) == {f"success_actor_{i}" for i in range(3)} | {
+        "q_bc_of_pi0",
+        "q_learned_of_pi0",
+        "q_learned_of_own_actor",
+    }
+    # right after the copy the learned actors are the BC actor: the same episode, the same outcome
+    assert keys["success_actor_1"] == keys["success_actor_2"] == keys["success_actor_0"]
