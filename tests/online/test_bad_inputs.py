@@ -24,15 +24,19 @@ BASE = [
 ]  # fmt: skip
 
 
-def run_train(monkeypatch, capsys, *args: str) -> tuple[int, str]:
-    """lerobot-modem-train <args>: (exit status, stderr)."""
-    monkeypatch.setattr(sys, "argv", ["lerobot-modem-train", *args])
+def run_main(monkeypatch, capsys, program: str, main, *args: str) -> tuple[int, str]:
+    """`program <args>` through its console-script entry point `main`: (exit status, stderr)."""
+    monkeypatch.setattr(sys, "argv", [program, *args])
     try:
-        cli.main()
+        main()
         status = 0
     except SystemExit as stop:
         status = stop.code if isinstance(stop.code, int) else 1
     return status, capsys.readouterr().err
+
+
+def run_train(monkeypatch, capsys, *args: str) -> tuple[int, str]:
+    return run_main(monkeypatch, capsys, "lerobot-modem-train", cli.main, *args)
 
 
 def with_base(out: Path, *overrides: str) -> list[str]:
@@ -131,16 +135,9 @@ CASES = [
 
 
 def run_record(monkeypatch, capsys, *args: str) -> tuple[int, str]:
-    """lerobot-modem-record <args>: (exit status, stderr)."""
     from lerobot_modem.envs import record
 
-    monkeypatch.setattr(sys, "argv", ["lerobot-modem-record", *args])
-    try:
-        record.main()
-        status = 0
-    except SystemExit as stop:
-        status = stop.code if isinstance(stop.code, int) else 1
-    return status, capsys.readouterr().err
+    return run_main(monkeypatch, capsys, "lerobot-modem-record", record.main, *args)
 
 
 RECORD_CASES = [
