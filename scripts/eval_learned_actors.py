@@ -22,7 +22,9 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("checkpoint", help="a pretrained_model folder of a state-mode run")
     parser.add_argument("--env.type", dest="env_type", default="modem_planar_push")
     parser.add_argument("--episodes", type=int, default=10)
@@ -65,11 +67,16 @@ def main() -> None:
                 while not done:
                     z_bc, z, a0, a_learned = actions(obs)
                     if actor == 0:  # the critics along the BC actor's own states
-                        heads, zz = model.q_heads(learned), z[None].expand(k - 1, -1, -1).repeat_interleave(2, 0)
+                        heads, zz = (
+                            model.q_heads(learned),
+                            z[None].expand(k - 1, -1, -1).repeat_interleave(2, 0),
+                        )
                         a0s = a0[None].expand(k - 1, -1, -1).repeat_interleave(2, 0)
                         values.append(
                             [
-                                model.q(z_bc[None].expand(2, -1, -1), a0[None].expand(2, -1, -1), slice(0, 2)).min(),
+                                model.q(
+                                    z_bc[None].expand(2, -1, -1), a0[None].expand(2, -1, -1), slice(0, 2)
+                                ).min(),
                                 model.q(zz, a0s, heads).mean(),
                                 model.q(zz, a_learned.repeat_interleave(2, 0), heads).mean(),
                             ]
@@ -79,7 +86,10 @@ def main() -> None:
                     done = terminated or truncated
                 solved.append(bool(info["is_success"]))
             success[actor] = float(np.mean(solved))
-            print(f"{'BC actor' if actor == 0 else f'learned actor {actor}'}: success {success[actor]:.2f}", flush=True)
+            print(
+                f"{'BC actor' if actor == 0 else f'learned actor {actor}'}: success {success[actor]:.2f}",
+                flush=True,
+            )
     q = np.asarray([[float(v) for v in row] for row in values]).mean(0)
     print(f"along the BC actor's states: Q_0(pi_0) {q[0]:.2f}, Q_i(pi_0) {q[1]:.2f}, Q_i(pi_i) {q[2]:.2f}")
     print_keys(

@@ -123,13 +123,6 @@ def policy_observation(obs: dict, preprocessor) -> dict[str, torch.Tensor]:
     return preprocessor(batch)
 
 
-def last_branch(policy: ModemV2Policy, explore: bool) -> str:
-    """Which part of the agent chose the last action (recorded with every online step)."""
-    if policy.plan_settings(explore).mode == "actor":
-        return "actor"
-    return "model" if bool(policy.last_plan_info.used_model[0]) else "bc"
-
-
 def act(policy: ModemV2Policy, obs: dict, preprocessor, postprocessor, explore: bool) -> np.ndarray:
     with torch.no_grad():
         action = policy.select_action(policy_observation(obs, preprocessor), explore=explore)
@@ -814,7 +807,7 @@ def collect_episode(run: Run) -> CollectedEpisode:
     done, t0 = False, time.perf_counter()
     while not done:
         action = act(policy, obs, run.pre, run.post, explore=True)
-        branches.append(last_branch(policy, explore=True))
+        branches.append(policy.last_plan_info.branch())
         next_obs, reward, terminated, truncated, info = env.step(action)
         done = terminated or truncated
         images = observation_images(obs, keys)

@@ -66,6 +66,8 @@ class PlannerState:
 class PlanInfo:
     used_model: Tensor
     """(B,) bool: which rows took the model branch."""
+    actor_only: bool = False
+    """The BC actor acted alone (seeding, the `bc` method): no planning branch ran."""
     nan_fallbacks: int = 0
     """Rows whose planned action was non-finite and were replaced by the BC action."""
     candidates: Tensor | None = None
@@ -77,6 +79,13 @@ class PlanInfo:
     values: dict[str, Tensor] = field(default_factory=dict)
     rescored: int = 0
     """Trajectories re-evaluated in float32 at the elite boundary (bf16 planning, see `plan`)."""
+
+    def branch(self, row: int = 0) -> str:
+        """Which part of the agent chose row `row`'s action: 'actor', 'bc' or 'model' (the
+        online dataset's `policy_branch`)."""
+        if self.actor_only:
+            return "actor"
+        return "model" if bool(self.used_model[row]) else "bc"
 
 
 def float32_parts(model: WorldModel) -> tuple[str, ...]:
@@ -144,13 +153,13 @@ def plan(
         use_model = torch.zeros(batch, dtype=torch.bool, device=device)
     else:
         use_model = torch.rand(batch, device=device, generator=generator) < settings.alpha
-    info = PlanInfo(used_model=use_model)
+    info = PlanInfo(used_model=use_model, actor_only=settings.mode == "actor" or not cfg.use_planner)
     new_state = PlannerState(mean=planner_state.mean)
 
     if (~use_model).any():
         rows = ~use_model
         z_bc = model.encode(*_rows(images, state, rows), which="bc")
-        if settings.mode == "actor" or not cfg.use_planner:
+        if info.actor_only:
             std = 0.0 if settings.deterministic else bc_noise_std(cfg)
             action[rows] = model.pi(z_bc[None], slice(0, 1), std, generator)[0].float()
         else:

@@ -122,6 +122,22 @@ def test_alpha_one_never_takes_the_bc_branch():
     assert info.used_model.all() and action.shape == (3, 4)
 
 
+@pytest.mark.parametrize(
+    ("settings", "use_planner", "branch"),
+    [
+        (PlanSettings(mode="actor"), True, "actor"),
+        (PlanSettings(alpha=0.5), False, "actor"),  # the `bc` method
+        (PlanSettings(alpha=0.0, horizon=3), True, "bc"),
+        (PlanSettings(alpha=1.0, horizon=3), True, "model"),
+    ],
+)
+def test_the_plan_info_says_which_branch_acted(settings, use_planner, branch):
+    policy = make(use_planner=use_planner)
+    images, state = inputs(policy, batch=2)
+    _, _, info = plan(policy.model, images, state, settings)
+    assert [info.branch(row) for row in range(2)] == [branch, branch]
+
+
 def test_intermediate_alpha_mixes_branches_per_row():
     policy = make()
     images, state = inputs(policy, batch=64)
