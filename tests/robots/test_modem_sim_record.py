@@ -28,6 +28,16 @@ BIN = Path(sys.executable).parent
 TCP_X, TCP_Z = PROPRIOCEPTION_NAMES.index("tcp.x"), PROPRIOCEPTION_NAMES.index("tcp.z")
 
 
+def episode_length(episode: np.ndarray, steps: int) -> int:
+    """The two recorded episodes hold `steps` frames each. LeRobot's recorder runs
+    episode_time_s of wall time at fps, so a tick late on a loaded machine may drop the last
+    frame (seen once with three experiments on two cores): allow that one, and return the
+    length both episodes share."""
+    counts = np.bincount(episode)
+    assert len(counts) == 2 and all(steps - 1 <= c <= steps for c in counts), counts.tolist()
+    return int(counts.min())
+
+
 def table(root: Path, repo_id: str):
     dataset = LeRobotDataset(repo_id, root=root)
     frames = dataset.hf_dataset.with_format("numpy")
@@ -148,11 +158,11 @@ def test_lerobot_record_with_ee_deltas_on_modem_sim(tmp_path):
     dataset, episode, state, action = table(tmp_path / "demos", "local/modem_sim_demos")
     assert dataset.meta.robot_type == "modem_sim" and dataset.num_episodes == 2
     assert dataset.meta.features["observation.images.left"]["shape"] == (32, 32, 3)
-    assert list(np.bincount(episode)) == [steps, steps]
+    n = episode_length(episode, steps)
     first, second = episode == 0, episode == 1
     assert np.allclose(state[first][0], state[second][0], atol=1e-4)  # the arm at home again
     # the normalised x target grows by the same step in both episodes: re-anchored at home
-    assert np.allclose(action[first][:, 0], action[second][:, 0], atol=1e-4)
+    assert np.allclose(action[first][:n, 0], action[second][:n, 0], atol=1e-4)
     assert np.all(np.diff(action[first][:, 0]) > 0)
     assert state[first][-1, TCP_X] > state[first][0, TCP_X] + 0.02  # the arm followed
 
@@ -188,7 +198,8 @@ def test_lerobot_record_and_replay_scripted_demos_on_modem_sim(tmp_path):
     )
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-5000:]
     dataset, episode, state, action = table(root, "local/modem_sim_pick")
-    assert dataset.meta.robot_type == "modem_sim" and list(np.bincount(episode)) == [steps, steps]
+    assert dataset.meta.robot_type == "modem_sim"
+    episode_length(episode, steps)
     assert dataset.meta.features["observation.state"]["names"] == list(PROPRIOCEPTION_NAMES)
     assert dataset.meta.features["action"]["names"] == ["x", "y", "z", "yaw_cos", "yaw_sin", "gripper"]
 
