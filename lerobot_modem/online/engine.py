@@ -410,16 +410,16 @@ def train(cfg: OnlineConfig) -> dict:
     if cfg.resume and not last.exists():
         raise FileNotFoundError(f"resume: no checkpoint under {out / 'checkpoints'}")
     out.mkdir(parents=True, exist_ok=True)
-    config_file = out / "run_config.json"
+    config_file, config_json = out / "run_config.json", run_config_json(cfg)
     if cfg.resume:
-        saved, current = json.loads(config_file.read_text()), run_config_json(cfg)
-        if saved != current:
-            diff = sorted(k for k in set(saved) | set(current) if saved.get(k) != current.get(k))
+        saved = json.loads(config_file.read_text())
+        if saved != config_json:
+            diff = sorted(k for k in set(saved) | set(config_json) if saved.get(k) != config_json.get(k))
             raise ValueError(
                 f"resume: {out} was run with another config (differs in {diff}); use a new output_dir"
             )
     else:
-        config_file.write_text(json.dumps(run_config_json(cfg), indent=1))
+        config_file.write_text(json.dumps(config_json, indent=1))
 
     random.seed(cfg.seed)
     torch.manual_seed(cfg.seed)
@@ -428,7 +428,7 @@ def train(cfg: OnlineConfig) -> dict:
     source = open_source(cfg)  # a robot is created here but connected only after every check below
     try:
         run = build_run(cfg, source, rng)
-        run.wandb = wandb_logger(cfg, run_config_json(cfg))
+        run.wandb = wandb_logger(cfg, config_json)
         return run_training(run)
     except BaseException as error:
         if source.is_robot and source.robot.is_connected:
@@ -752,8 +752,9 @@ def recovered_summaries(writer: EpisodeDatasetWriter, first: int, stop: int) -> 
                 "success": solved[-1],
                 "success_official": official_success(solved),
                 "violations": int(sum(bool(np.ravel(v)[0]) for v in columns[SAFETY][rows])),
-                "model_branch_fraction": float(
-                    np.mean([np.ravel(b)[0] == BRANCH_CODES["model"] for b in columns[BRANCH][rows]])
+                "model_branch_fraction": round(
+                    float(np.mean([np.ravel(b)[0] == BRANCH_CODES["model"] for b in columns[BRANCH][rows]])),
+                    3,
                 ),
             }
         )
@@ -777,7 +778,7 @@ def log_recovered_episode(run: Run, start: int, summary: dict) -> None:
         "env_step": state.env_step,
         "episode": state.episodes,
         "phase": "seeding" if start < policy.config.seed_steps else "online",
-        **{k: (round(v, 3) if k == "model_branch_fraction" else v) for k, v in summary.items()},
+        **summary,
         "alpha": settings.alpha,
         "horizon": settings.horizon,
         "updates": state.updates,

@@ -462,16 +462,14 @@ class ModemV2Config(PreTrainedConfig):
             raise ValueError(f"cameras: no camera selected; available: {available}")
         sizes = {}
         for cam in self.camera_names:
-            for key in self.camera_keys(cam):
+            for index, key in enumerate(self.camera_keys(cam)):
                 shape = tuple(images[key].shape)
                 if len(shape) != 3:
                     raise ValueError(
                         f"input_features['{key}']: expected a (C, H, W) image, got shape {shape}"
                     )
                 sizes[key] = shape[1:]
-                expected_c = (
-                    1 if key.endswith(self.depth_suffix) and key != self.camera_feature_key(cam) else 3
-                )
+                expected_c = 3 if index == 0 else 1  # the RGB image, then its depth
                 if shape[0] != expected_c:
                     raise ValueError(
                         f"input_features['{key}']: expected {expected_c} channels, got shape {shape}"

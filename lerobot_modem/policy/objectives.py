@@ -103,23 +103,22 @@ def td_targets(
     `cfg.critic_target == "ensemble_min"` critic i >= 1 bootstraps on the min over the heads of
     *every* learned critic at pi_i's action: where the data do not pin the value down the
     critics disagree and the target takes the lowest, so an actor that leaves the data cannot
-    raise its own critic's target (the learned critics otherwise inflate as the actors chase
-    them: measured in `docs/results/learning_path_checks.csv`)."""
+    raise its own critic's target alone. (Tried against the learned critics' inflation measured
+    in `docs/results/actor_collapse_checks.csv`; it did not prevent the collapse on the incline
+    push: `docs/results/tuning_runs.csv`.)"""
     cfg = model.cfg
     k, b = cfg.ensemble_size, reward.shape[0]
     z = torch.cat([z_bc_next[None], z_next[None].expand(k - 1, -1, -1)], 0)  # (K, B, L)
     a = model.pi(z, slice(None), cfg.actor_std, generator)  # actor i on latent i
-    q = (
-        target.q(z.repeat_interleave(2, 0), a.repeat_interleave(2, 0)).reshape(k, 2, b).min(1).values
-    )  # (K, B)
-    if cfg.critic_target == "ensemble_min" and k > 2:
-        kl = k - 1  # every learned head on every learned actor's action: (2 Kl, Kl * B) -> (Kl, B)
-        heads = model.q_heads(slice(1, None))
-        z_all = z_next.repeat(kl, 1)[None].expand(2 * kl, -1, -1)
-        a_all = a[1:].reshape(1, kl * b, -1).expand(2 * kl, -1, -1)
-        q_learned = target.q(z_all, a_all, heads).reshape(2 * kl, kl, b).min(0).values
-        q = torch.cat([q[:1], q_learned], 0)
-    return reward[None] + cfg.discount * q
+    if cfg.critic_target != "ensemble_min" or k <= 2:
+        q = target.q(z.repeat_interleave(2, 0), a.repeat_interleave(2, 0)).reshape(k, 2, b).min(1).values
+        return reward[None] + cfg.discount * q  # (K, B)
+    q_bc = target.q(z[:1].expand(2, -1, -1), a[:1].expand(2, -1, -1), heads=slice(0, 2)).min(0).values
+    kl = k - 1  # every learned head on every learned actor's action: (2 Kl, Kl * B) -> (Kl, B)
+    z_all = z_next.repeat(kl, 1)[None].expand(2 * kl, -1, -1)
+    a_all = a[1:].reshape(1, kl * b, -1).expand(2 * kl, -1, -1)
+    q_learned = target.q(z_all, a_all, model.q_heads(slice(1, None))).reshape(2 * kl, kl, b).min(0).values
+    return reward[None] + cfg.discount * torch.cat([q_bc[None], q_learned], 0)
 
 
 def world_model_loss(

@@ -99,7 +99,7 @@ class WorldModel(nn.Module):
         # augmentation), are then the same whatever K is, so methods with different ensemble
         # sizes start from the same BC policy under one seed.
         base = int(torch.randint(0, 2**40, ()))
-        members = 2 * k  # seeds of one layer's members never reach the next layer's
+        members = 2 * k  # critic heads, two per critic
         # K actors (member 0 = BC actor).
         self.pi1 = EnsembleLinear(k, latent, hidden, seed=base)
         self.pi2 = EnsembleLinear(k, hidden, hidden, seed=base + 1 * _MAX_MEMBERS)
