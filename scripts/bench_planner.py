@@ -41,7 +41,8 @@ from lerobot.policies.tdmpc.modeling_tdmpc import TDMPCPolicy  # noqa: E402
 
 from lerobot_modem.policy import ModemV2Config, ModemV2Policy, kernels  # noqa: E402
 from lerobot_modem.policy.flops import planner_flops  # noqa: E402
-from lerobot_modem.policy.planner import PlanSettings, plan, planning_copy  # noqa: E402
+from lerobot_modem.policy.planner import PlanSettings, plan  # noqa: E402
+from lerobot_modem.policy.planning_model import planning_copy  # noqa: E402
 from lerobot_modem.policy.presets import CPU_REALTIME, visual_features  # noqa: E402
 from lerobot_modem.utils.bench import interleaved_best_ms, matmul_gflops, print_keys  # noqa: E402
 from lerobot_modem.utils.cpu import MATMUL_FLAGS, cpu_features  # noqa: E402

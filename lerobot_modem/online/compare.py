@@ -67,7 +67,7 @@ RESULT_COLUMNS = (
 )  # fmt: skip
 CURVE_COLUMNS = (
     "method", "seed", "env_step", "phase", "success", "violations_eval", "violations_train_cumulative",
-    "alpha", "planner",
+    "alpha", "planner", "gate_success", "agency_cap",
 )  # fmt: skip
 
 # The paper's names of the methods (the presets' keys stay in the CSVs).
@@ -242,7 +242,7 @@ SCALES: dict[str, Scale] = {
             eval_freq=1000, eval_episodes=30, demo_fraction_steps=4000, num_demos=10,
             policy_overrides=dict(
                 seed_steps=1000, agency_ramp_steps=3000, horizon_ramp_steps=4000, mlp_dim=256,
-                encoder_dim=128, **SMALL_DATA, **_CPU_PLANNER,
+                encoder_dim=128, agency_gate_step=1000 / 3000, **SMALL_DATA, **_CPU_PLANNER,
             ),
             ensemble_size=int(CPU_REALTIME["ensemble_size"]),
         ),
@@ -498,6 +498,8 @@ def curve_rows(method: str, seed: int, logs: RunLogs) -> list[dict]:
             "violations_train_cumulative": int(c),
             "alpha": e.get("alpha", ""),
             "planner": e.get("planner", ""),
+            "gate_success": e.get("gate_success", ""),
+            "agency_cap": e.get("agency_cap", ""),
         }
         for e, step, c in zip(logs.evals, steps, cumulative, strict=True)
     ]

@@ -59,6 +59,10 @@ class EvalConfig:
     episodes: int = 30
     seed: int = 10_000
     """Evaluation episodes use seeds seed, seed+1, ... (the same every round)."""
+    gate_seed: int = 60_000
+    """With a success-gated alpha (`--policy.agency_gate_step`), each evaluation is followed by
+    as many gate episodes from this seed on: the gate moves alpha on those, never on the
+    reported evaluation's episodes."""
 
 
 @dataclass
@@ -207,6 +211,12 @@ class OnlineConfig:
             raise ValueError(f"wandb.mode: expected online, offline or disabled, got {self.wandb.mode!r}")
         if self.eval.freq <= 0 or self.eval.episodes <= 0:
             raise ValueError("eval: expected freq > 0 and episodes > 0")
+        ev = self.eval
+        if self.policy.agency_gate_step > 0 and abs(ev.gate_seed - ev.seed) < ev.episodes:
+            raise ValueError(
+                f"eval.gate_seed: the gate's episodes (seeds {ev.gate_seed}..{ev.gate_seed + ev.episodes - 1}) "
+                f"must not overlap the evaluation's ({ev.seed}..{ev.seed + ev.episodes - 1})"
+            )
         if self.replay.bc_feature_cache not in ("auto", "on", "off"):
             raise ValueError(
                 f"replay.bc_feature_cache: expected auto, on or off, got {self.replay.bc_feature_cache!r}"

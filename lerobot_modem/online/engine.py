@@ -953,6 +953,19 @@ def record_eval(run: Run) -> dict:
     result.update(
         evaluate(run.source.eval_env, run.policy, run.pre, run.post, run.cfg.eval.episodes, run.cfg.eval.seed)
     )
+    policy = run.policy
+    if policy.agency_gated:
+        # The gate reads its own episodes, so the evaluation above (the one reported) never
+        # selects the alpha it is then run at.
+        gate_eval = evaluate(
+            run.source.eval_env, policy, run.pre, run.post, run.cfg.eval.episodes, run.cfg.eval.gate_seed
+        )
+        gate = policy.record_gate_evaluation(gate_eval["success_rate"])
+        result.update(
+            gate_success=gate_eval["success_rate"],
+            gate_violations=gate_eval["violations_total"],
+            agency_cap=gate.cap,
+        )
     state.evals.append(result)
     run.eval_log.write_text(json.dumps(state.evals, indent=1))
     if run.wandb is not None:
@@ -961,5 +974,10 @@ def record_eval(run: Run) -> dict:
     tqdm.write(
         f"eval @ {state.env_step}: success {result['success_rate']:.2f} (official {result['success_rate_official']:.2f}), "
         f"violations {result['violations_total']} ({result['planner']}, alpha {result['alpha']:.2f})"
+        + (
+            f"; gate: success {result['gate_success']:.2f}, alpha cap -> {result['agency_cap']:.2f}"
+            if "agency_cap" in result
+            else ""
+        )
     )
     return result

@@ -264,6 +264,15 @@ class ModemV2Config(PreTrainedConfig):
     """Seeding steps with the noisy BC policy (7500 for in-hand reorientation)."""
     agency_ramp_steps: int = 100_000
     """alpha ramps 0 -> 1 linearly over this many steps after seeding (25k for sim incline push)."""
+    agency_gate_step: float = 0.0
+    """Success-gated agency transfer (the official code's `limit_mix_sched`, its setting for the
+    real robot; 0 = off, the paper's simulated runs). With agency transfer, alpha is also capped:
+    the cap starts at 0, and after each gate evaluation (the online engine runs one beside every
+    periodic evaluation, on its own episode seeds) it becomes that evaluation's alpha + this step
+    when its success is at least the best gate success so far, else the alpha of that best
+    evaluation. So the planner gets more agency only while it does no worse than the agent did
+    before, and gives back what it lost (official: +0.05 per such evaluation, never back).
+    `schedules.gated_agency_cap`."""
     horizon_start: int = 1
     horizon_ramp_steps: int = 25_000
     """Planning horizon ramps horizon_start -> horizon over this many env steps."""
@@ -351,6 +360,12 @@ class ModemV2Config(PreTrainedConfig):
         need(0.0 < self.target_tau <= 1.0, "target_tau", "a float in (0, 1]")
         need(self.seed_steps >= 0, "seed_steps", "an int >= 0")
         need(self.agency_ramp_steps >= 1, "agency_ramp_steps", "an int >= 1")
+        need(0.0 <= self.agency_gate_step <= 1.0, "agency_gate_step", "a float in [0, 1] (0 = no gate)")
+        need(
+            self.agency_gate_step == 0.0 or self.eval_agency_alpha is None,
+            "eval_agency_alpha",
+            "None when agency_gate_step > 0 (the gate's evaluations must run at the gated alpha)",
+        )
         need(self.horizon_ramp_steps >= 1, "horizon_ramp_steps", "an int >= 1")
         need(self.max_conv_layers >= 2, "max_conv_layers", "an int >= 2")
         need(

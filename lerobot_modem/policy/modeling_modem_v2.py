@@ -33,8 +33,15 @@ from lerobot_modem.policy.objectives import (
     bc_loss,
     world_model_loss,
 )
-from lerobot_modem.policy.planner import PlanInfo, PlannerState, PlanSettings, plan, planning_copy
-from lerobot_modem.policy.schedules import actor_pull_weight, agency_alpha, planning_horizon
+from lerobot_modem.policy.planner import PlanInfo, PlannerState, PlanSettings, plan
+from lerobot_modem.policy.planning_model import planning_copy
+from lerobot_modem.policy.schedules import (
+    AgencyGate,
+    actor_pull_weight,
+    agency_alpha,
+    gated_agency_cap,
+    planning_horizon,
+)
 from lerobot_modem.policy.world_model import WorldModel
 from lerobot_modem.utils import cpu
 
@@ -92,6 +99,10 @@ class ModemV2Policy(PreTrainedPolicy):
         self.register_buffer("env_step", torch.zeros((), dtype=torch.long))
         self.register_buffer("update_count", torch.zeros((), dtype=torch.long))
         self.register_buffer("nan_fallbacks", torch.zeros((), dtype=torch.long))
+        # The success-gated alpha cap (`agency_gate_step`): (cap, best success, best alpha), kept
+        # in the checkpoint so a resumed run continues with the agency it had earned.
+        gate = AgencyGate()
+        self.register_buffer("agency_gate", torch.tensor([gate.cap, gate.best_success, gate.best_alpha]))
         # The objective forward() optimises: the config's, until the online engine changes phase.
         self.objective = config.training_objective
         self.train_encoder = True
@@ -118,10 +129,38 @@ class ModemV2Policy(PreTrainedPolicy):
         """The online engine tells the policy the env step that drives alpha and the horizon."""
         self.env_step.fill_(int(step))
 
+    @property
+    def agency_gated(self) -> bool:
+        """Whether alpha is success-gated (`agency_gate_step` > 0 with agency transfer)."""
+        return self.config.agency_gate_step > 0 and bool(self.config.agency_transfer)
+
+    def alpha(self) -> float:
+        """Algorithm 1's alpha at the stored env step: the agency schedule, under the gate's cap."""
+        cfg = self.config
+        alpha = agency_alpha(int(self.env_step), cfg.seed_steps, cfg.agency_ramp_steps, cfg.agency_transfer)
+        return min(alpha, float(self.agency_gate[0])) if self.agency_gated else alpha
+
+    def record_gate_evaluation(self, success: float) -> AgencyGate:
+        """The online engine's gate evaluation (deterministic, at `alpha()`) scored `success`:
+        move the alpha cap (`schedules.gated_agency_cap`). Returns the new gate state."""
+        if not self.agency_gated:
+            raise RuntimeError(
+                "record_gate_evaluation: the policy's alpha is not gated (agency_gate_step = 0)"
+            )
+        cap, best_success, best_alpha = (float(v) for v in self.agency_gate)
+        gate = gated_agency_cap(
+            AgencyGate(cap, best_success, best_alpha),
+            float(success),
+            self.alpha(),
+            self.config.agency_gate_step,
+        )
+        self.agency_gate.copy_(torch.tensor([gate.cap, gate.best_success, gate.best_alpha]))
+        return gate
+
     def plan_settings(self, explore: bool) -> PlanSettings:
         """Schedules at the stored env step -> the planner's settings."""
         cfg, step = self.config, int(self.env_step)
-        alpha = agency_alpha(step, cfg.seed_steps, cfg.agency_ramp_steps, cfg.agency_transfer)
+        alpha = self.alpha()
         mode = "actor" if (not cfg.use_planner or step < cfg.seed_steps) else "plan"
         if not explore and cfg.eval_agency_alpha is not None and cfg.use_planner:
             alpha, mode = cfg.eval_agency_alpha, "plan"
@@ -224,7 +263,7 @@ class ModemV2Policy(PreTrainedPolicy):
         seq = Sequence(images, state, action.transpose(0, 1), reward.transpose(0, 1), valid.transpose(0, 1))
         # The BC critic's latents come from the same random-shifted frames as the learned ones
         # (official): cached un-augmented latents would let Q_0 memorise a thousand fixed inputs.
-        alpha = agency_alpha(int(self.env_step), cfg.seed_steps, cfg.agency_ramp_steps, cfg.agency_transfer)
+        alpha = self.alpha()
         loss, info = world_model_loss(
             self.model,
             self.model_target,

@@ -21,20 +21,20 @@ exploration_std); in deterministic mode they return the weighted elite mean (the
 pi_0 plus the weights' shift of the samples' mean). Non-finite values never win and a
 non-finite action is replaced by the BC actor's action (counted in `info.nan_fallbacks`).
 
-Precision: `planning_copy` makes a bf16 model to plan with; given the float32 model as `reference`,
+Precision: `planning_model.planning_copy` makes a bf16 model to plan with; given the float32 model as `reference`,
 the trajectories ranked around the elite boundary are re-evaluated in float32 with the same noise
 (`cfg.planner_rescore`, policy-centred sampling), so the elite set is the float32 planner's.
 """
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor
 
 from lerobot_modem.policy.layers import truncated_noise_action
+from lerobot_modem.policy.planning_model import terminal_q
 from lerobot_modem.policy.world_model import WorldModel
 
 # Values that are not finite are replaced by this (finite, so softmax stays defined).
@@ -86,33 +86,6 @@ class PlanInfo:
         if self.actor_only:
             return "actor"
         return "model" if bool(self.used_model[row]) else "bc"
-
-
-def float32_parts(model: WorldModel) -> tuple[str, ...]:
-    """Submodules a lower-precision planning copy keeps in float32 (see `planning_copy`)."""
-    return ("q3", f"reward.{len(model.reward) - 1}", "q1", "q1_norm", "encoder", "encoder_bc")
-
-
-def planning_copy(model: WorldModel, dtype: torch.dtype) -> WorldModel:
-    """The model to plan with in `dtype`: the model itself for float32, else a frozen copy whose
-    weights are cast once (cheaper than autocast, which casts every weight at every call).
-
-    Some layers keep the original float32 weights (copied, not round-tripped through `dtype`):
-    * the scalar outputs (critics' and reward's last layers): rounding a value to bf16 (8 bits)
-      would reorder near-tied trajectories; a negligible share of the FLOPs;
-    * the critics' first layer (latent + action inputs, ~2% of the FLOPs) and its LayerNorm, see
-      `WorldModel.q_terminal`;
-    * the encoders (one observation per call, ~5% of the FLOPs): a bf16 latent carries bf16's
-      error into every trajectory at once; the float32 latent is also what the float32 re-score
-      of the elite boundary starts from (see `plan`)."""
-    if dtype == model.dtype:
-        return model
-    low = copy.deepcopy(model).to(dtype).requires_grad_(False)
-    low.cfg = model.cfg  # one config: a planner setting changed later applies to both
-    for name in float32_parts(model):
-        part = low.get_submodule(name).float()
-        part.load_state_dict(model.get_submodule(name).state_dict())
-    return low
 
 
 def _rows(images: dict[str, Tensor], state: Tensor, rows: Tensor) -> tuple[dict[str, Tensor], Tensor]:
@@ -333,8 +306,8 @@ def _terminal_estimates(
             [[j for j in range(kl) if j != i] for i in range(kl)], dtype=torch.long, device=z_h.device
         )
     a_heads = a[others].repeat_interleave(2, dim=0)  # (2Kl, J, M, A): heads 2i, 2i+1 -> critic i
-    q = model.q_terminal(
-        z_h, a_heads, model.q_heads(slice(1, None)), cfg.planner_chunk_rows
+    q = terminal_q(
+        model, z_h, a_heads, model.q_heads(slice(1, None)), cfg.planner_chunk_rows
     ).float()  # (2Kl, J, M)
     return returns[None] + discount_h * q.max(dim=1).values  # (2Kl, M)
 

@@ -6,6 +6,8 @@ checkpoint that stores the step reproduces every schedule value on resume.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 
 def linear(start: float, end: float, step: int, begin: int, duration: int) -> float:
     """Linear ramp from `start` at step `begin` to `end` at `begin + duration`, held outside."""
@@ -26,6 +28,26 @@ def agency_alpha(step: int, seed_steps: int, ramp_steps: int, agency_transfer: b
     if not agency_transfer:
         return 1.0
     return linear(0.0, 1.0, step, seed_steps, ramp_steps)
+
+
+@dataclass(frozen=True)
+class AgencyGate:
+    """State of the success-gated alpha cap (`gated_agency_cap`)."""
+
+    cap: float = 0.0
+    best_success: float = -1.0
+    """Best gate-evaluation success so far (-1: none yet)."""
+    best_alpha: float = 0.0
+    """The alpha that best evaluation ran at."""
+
+
+def gated_agency_cap(gate: AgencyGate, success: float, alpha: float, step: float) -> AgencyGate:
+    """After a gate evaluation at `alpha` that scored `success`: at least as good as the best so
+    far -> that is the new best, and the cap moves one `step` beyond its alpha; worse -> the cap
+    falls back to the best evaluation's alpha (what the agent was doing when it last did best)."""
+    if success >= gate.best_success:
+        return AgencyGate(min(1.0, alpha + step), success, alpha)
+    return AgencyGate(gate.best_alpha, gate.best_success, gate.best_alpha)
 
 
 def actor_pull_weight(weight: float, alpha: float, floor: float, agency_transfer: bool) -> float:

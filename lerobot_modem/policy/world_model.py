@@ -18,7 +18,6 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 from torch import Tensor, nn
 
-from lerobot_modem.policy import kernels
 from lerobot_modem.policy.configuration_modem_v2 import ModemV2Config
 from lerobot_modem.policy.layers import (
     EnsembleLayerNorm,
@@ -36,8 +35,6 @@ from lerobot_modem.policy.layers import (
 
 # Seeds per ensemble layer (see WorldModel.__init__): more members than any ensemble has.
 _MAX_MEMBERS = 1 << 16
-# Rows per head up to which `q_terminal` evaluates all heads in one batched pass.
-_SMALL_Q_ROWS = 256
 
 
 class Encoder(nn.Module):
@@ -177,94 +174,7 @@ class WorldModel(nn.Module):
 
         With `detach_params` the critic weights are used as constants, so a loss through Q
         reaches only the inputs (the actor losses)."""
-        return self._q_from_hidden(self._q1_input(z, a, heads, detach_params), heads, detach_params)
-
-    @torch.no_grad()
-    def q_terminal(self, z: Tensor, a: Tensor, heads: slice, chunk_rows: int = 1024) -> Tensor:
-        """Planner form: every head scores several actions at the same latent.
-
-        z: (N, latent); a: (E, J, N, A) -> (E, J, N). This is the planner's largest cost
-        (2(K-1) heads x (K-2) actions x N samples through a 512-512 MLP), so it runs head by head
-        in row blocks whose activations stay in the CPU cache, with in-place activations, and
-        the first layer's latent part z @ W_z is computed once per head, not once per action."""
-        latent = z.shape[-1]
-        e_count, j_count, n, _ = a.shape
-        if j_count * n <= _SMALL_Q_ROWS:
-            return self._q_terminal_batched(z, a, heads)
-        out = torch.empty(e_count, j_count, n, dtype=self.q3.weight.dtype, device=z.device)
-        block = max(1, chunk_rows // max(n, 1))  # actions per block
-        # Each layer runs in its weights' dtype: a bf16 planning copy keeps the first layer,
-        # its LayerNorm and tanh in float32 (small matmuls; float32 tanh is ~4x faster than
-        # bf16's on CPU and keeps the values more exact) and only the 512x512 layer in bf16.
-        w_dtype = self.q1.weight.dtype
-        z = z.to(w_dtype)
-        if self._fused_q_terminal(z):
-            return self._q_terminal_fused(z, a, heads, block)
-        for e, m in enumerate(range(heads.start, heads.stop)):
-            w1 = self.q1.weight[m]
-            zw = torch.addmm(self.q1.bias[m, 0], z, w1[:latent])  # (N, H)
-            for j0 in range(0, j_count, block):
-                aj = a[e, j0 : j0 + block].to(w_dtype)  # (jb, N, A)
-                h = torch.matmul(aj, w1[latent:]).add_(zw)  # (jb, N, H)
-                h = F.layer_norm(
-                    h, (h.shape[-1],), self.q1_norm.weight[m, 0], self.q1_norm.bias[m, 0]
-                ).tanh_()
-                h = h.reshape(-1, h.shape[-1]).to(self.q2.weight.dtype)
-                h = torch.addmm(self.q2.bias[m, 0], h, self.q2.weight[m])
-                # ELU after the cast: the float32 ELU is faster than bf16's and exact
-                h = elu(h.to(self.q3.weight.dtype))
-                q = torch.addmm(self.q3.bias[m, 0], h, self.q3.weight[m])
-                out[e, j0 : j0 + block] = q.reshape(aj.shape[0], n)
-        return out
-
-    def _fused_q_terminal(self, z: Tensor) -> bool:
-        """The fused CPU kernels apply: float32 first layer, LayerNorm and output layer (always
-        so in float32 and in a bf16 planning copy, see planner.float32_parts)."""
-        f32 = torch.float32
-        return (
-            self.q1.weight.dtype == f32
-            and self.q1_norm.weight.dtype == f32
-            and self.q3.weight.dtype == f32
-            and self.q2.weight.dtype in (f32, torch.bfloat16)  # (the kernels' storage types)
-            and kernels.usable(z)
-        )
-
-    def _q_terminal_fused(self, z: Tensor, a: Tensor, heads: slice, block: int) -> Tensor:
-        """`q_terminal` with the fused kernels: per block, one pass for a @ W_a + zw, LayerNorm,
-        tanh and the cast to the 512x512 layer's dtype, that layer's matmul, and one pass for
-        its bias, ELU and the scalar output layer (float32 arithmetic in both passes)."""
-        latent = z.shape[-1]
-        e_count, j_count, n, a_dim = a.shape
-        out = torch.empty(e_count, j_count, n, dtype=torch.float32, device=z.device)
-        hidden = self.q1.weight.shape[-1]
-        buf = torch.empty(min(block, j_count) * n, hidden, dtype=self.q2.weight.dtype, device=z.device)
-        eps = 1e-5  # F.layer_norm's default, as EnsembleLayerNorm and _q_from_hidden use
-        b3 = self.q3.bias[heads, 0, 0].tolist()
-        # z @ W_z once per head (its bias is added in the kernel), all before the first head's
-        # kernels (one (N, E*H) matmul was slower on CPU: MKL's small-K float32 path)
-        zws = [torch.mm(z, self.q1.weight[m, :latent]) for m in range(heads.start, heads.stop)]
-        for e, m in enumerate(range(heads.start, heads.stop)):
-            zw = zws[e]
-            w_a, b1 = self.q1.weight[m, latent:], self.q1.bias[m, 0]
-            ln_w, ln_b = self.q1_norm.weight[m, 0], self.q1_norm.bias[m, 0]
-            w3 = self.q3.weight[m, :, 0].contiguous()
-            for j0 in range(0, j_count, block):
-                aj = a[e, j0 : j0 + block].reshape(-1, a_dim).float().contiguous()  # (jb*N, A)
-                h = kernels.critic_hidden(aj, zw, b1, w_a, ln_w, ln_b, eps, buf[: len(aj)])
-                h = torch.mm(h, self.q2.weight[m])  # its bias is added in elu_dot
-                out[e, j0 : j0 + block] = kernels.elu_dot(h, self.q2.bias[m, 0], w3, b3[e]).view(-1, n)
-        return out
-
-    def _q_terminal_batched(self, z: Tensor, a: Tensor, heads: slice) -> Tensor:
-        """`q_terminal` for few rows per head (the float32 re-score): all heads in one batched
-        pass, as op launches, not FLOPs, dominate there; same FLOPs (z @ W_z once per head)."""
-        latent = z.shape[-1]
-        e_count, j_count, n, a_dim = a.shape
-        w1 = self.q1.weight[heads]
-        zw = torch.baddbmm(self.q1.bias[heads], z.to(w1.dtype)[None].expand(e_count, -1, -1), w1[:, :latent])
-        h = torch.bmm(a.reshape(e_count, j_count * n, a_dim).to(w1.dtype), w1[:, latent:])
-        h = h.view(e_count, j_count, n, -1).add_(zw[:, None]).view(e_count, j_count * n, -1)
-        return self._q_from_hidden(h, heads, detach=False).view(e_count, j_count, n)
+        return self.q_tail(self._q1_input(z, a, heads, detach_params), heads, detach_params)
 
     def _q1_input(self, z: Tensor, a: Tensor, heads: slice, detach: bool) -> Tensor:
         w, b = self.q1.weight[heads], self.q1.bias[heads]
@@ -272,13 +182,17 @@ class WorldModel(nn.Module):
             w, b = w.detach(), b.detach()
         return torch.baddbmm(b, torch.cat([z, a], dim=-1).to(w.dtype), w)
 
-    def _q_from_hidden(self, x: Tensor, heads: slice, detach: bool) -> Tensor:
+    def q_tail(self, x: Tensor, heads: slice, detach_params: bool = False) -> Tensor:
+        """Critic heads after their first Linear: x (E, N, hidden), the first layer's output ->
+        (E, N). (`q` is the first layer then this; the planner's terminal scoring computes the
+        first layer its own way, see planning_model.terminal_q.)"""
+
         def p(t: Tensor) -> Tensor:
-            return t.detach() if detach else t
+            return t.detach() if detach_params else t
 
         x = F.layer_norm(x, (x.shape[-1],)) * p(self.q1_norm.weight[heads]) + p(self.q1_norm.bias[heads])
         # (.to: a planning copy runs these layers in different dtypes, the ELU after the float32
-        # cast as in q_terminal; no-ops otherwise)
+        # cast as in planning_model.terminal_q; no-ops otherwise)
         x = torch.tanh(x).to(self.q2.weight.dtype)
         x = torch.baddbmm(p(self.q2.bias[heads]), x, p(self.q2.weight[heads])).to(self.q3.weight.dtype)
         x = elu(x)

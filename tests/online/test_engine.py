@@ -182,3 +182,42 @@ def test_replay_caches_the_bc_encoders_features_of_every_stored_row(run):
     images = torch.from_numpy(frames[stack]).permute(0, 1, 4, 2, 3).float() / 255
     fresh = policy.bc_camera_features({"observation.images.right": images})
     np.testing.assert_allclose(cached[rows], fresh.numpy(), rtol=1e-4, atol=1e-5)
+
+
+def test_a_gated_alpha_moves_on_the_gate_episodes_only(tmp_path, monkeypatch):
+    """agency_gate_step: each evaluation is followed by one on the gate's own seeds; its success
+    moves the alpha cap, which the next episodes act under, and the checkpoint keeps it."""
+    from lerobot_modem.online import engine
+
+    scripted = iter([0.5, 0.5, 0.5, 0.0, 0.5])  # gate successes at steps 0, 50, 100, 150, 200
+    seeds, real = [], engine.evaluate
+
+    def evaluate(env, policy, pre, post, episodes, seed):
+        seeds.append(seed)
+        result = real(env, policy, pre, post, episodes, seed)
+        return {**result, "success_rate": next(scripted)} if seed == 60_000 else result
+
+    monkeypatch.setattr(engine, "evaluate", evaluate)
+    out = tmp_path / "run"
+    cfg = tiny(out, total=200)
+    cfg.env = ModemPlanarPushEnvConfig(obs_type="state")
+    cfg.policy = tiny_online_policy(seed_steps=100, agency_gate_step=0.5)
+    cfg.eval = EvalConfig(freq=50, episodes=1)
+    train(cfg)
+    assert seeds == [10_000, 60_000] * 5
+    evals = json.loads((out / "eval_log.json").read_text())
+    assert [e["agency_cap"] for e in evals] == [0.5, 0.5, 0.5, 0.0, 0.5]
+    assert [e["gate_success"] for e in evals] == [0.5, 0.5, 0.5, 0.0, 0.5]
+    # the schedule says 0 for the episode from step 100 and 0.5 from 150; the gate's cap after
+    # the evaluation at 150 (0.0) takes that back
+    assert [float(r["alpha"]) for r in read_log(out)] == [0.0, 0.0, 0.0, 0.0]
+    policy = ModemV2Policy.from_pretrained(out / "checkpoints" / "last" / "pretrained_model")
+    assert policy.agency_gate.tolist() == [0.5, 0.5, 0.0]
+
+
+def test_a_gate_whose_episodes_overlap_the_evaluation_is_refused(tmp_path):
+    cfg = tiny(tmp_path / "run")
+    cfg.policy = tiny_online_policy(seed_steps=100, agency_gate_step=0.5)
+    cfg.eval = EvalConfig(freq=50, episodes=30, seed=10_000, gate_seed=10_020)
+    with pytest.raises(ValueError, match="eval.gate_seed"):
+        cfg.validate()

@@ -11,7 +11,8 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 
 from lerobot_modem.policy import ModemV2Policy, kernels
-from lerobot_modem.policy.planner import PlanSettings, plan, planning_copy
+from lerobot_modem.policy.planner import PlanSettings, plan
+from lerobot_modem.policy.planning_model import planning_copy
 from tests.policy.conftest import observation, tiny_config
 
 # Where no compiler is installed the kernels cannot exist (the planner falls back, see the last

@@ -13,7 +13,7 @@ from lerobot_modem.policy.layers import (
     random_shift_steps,
 )
 from lerobot_modem.policy.objectives import augment, augment_steps
-from lerobot_modem.policy.planner import float32_parts, planning_copy
+from lerobot_modem.policy.planning_model import float32_parts, planning_copy, terminal_q
 from tests.policy.conftest import tiny_config, training_batch
 
 
@@ -192,7 +192,7 @@ def test_terminal_critic_forms_equal_the_training_critic(rows, fused):
     with torch.no_grad(), contextlib.ExitStack() as stack:
         if not fused:
             stack.enter_context(kernels.disabled())
-        got = model.q_terminal(z, a, heads, chunk_rows=700)
+        got = terminal_q(model, z, a, heads, chunk_rows=700)
         zs = z[None].expand(10, -1, -1)
         expected = torch.stack([model.q(zs, a[:, j], heads) for j in range(4)], 1)
     assert torch.allclose(got, expected, atol=1e-5, rtol=1e-5)

@@ -150,3 +150,34 @@ def test_the_bc_policy_and_what_follows_do_not_depend_on_the_ensemble_size(metho
     for layer in ("q1", "q2"):
         assert torch.equal(getattr(a, layer).weight[:2], getattr(b, layer).weight[:2]), layer
     assert not torch.equal(a.pi1.weight[1], a.pi1.weight[2])  # members still differ
+
+
+def test_a_gated_alpha_stays_under_its_cap_and_the_cap_survives_a_checkpoint(tmp_path):
+    cfg = tiny_config(seed_steps=0, agency_ramp_steps=100, agency_gate_step=0.25)
+    policy = ModemV2Policy(cfg)
+    policy.set_env_step(80)  # the schedule says 0.8
+    assert policy.agency_gated and policy.alpha() == 0.0  # nothing earned before an evaluation
+    policy.record_gate_evaluation(0.5)
+    assert policy.alpha() == 0.25 and policy.plan_settings(explore=True).alpha == 0.25
+    policy.record_gate_evaluation(0.5)
+    assert policy.alpha() == 0.5
+    policy.record_gate_evaluation(0.1)  # worse than the best (0.5, at alpha 0.25): back to 0.25
+    assert policy.alpha() == 0.25
+    policy.save_pretrained(tmp_path)
+    assert ModemV2Policy.from_pretrained(tmp_path).alpha() == 0.25
+    policy.set_env_step(10)
+    assert policy.alpha() == pytest.approx(0.1)  # the schedule, where it is below the cap
+
+
+@pytest.mark.parametrize("method", ["modem_v1", "bc"])
+def test_methods_without_agency_transfer_are_never_gated(method):
+    policy = ModemV2Policy(tiny_config(method, seed_steps=0, agency_gate_step=0.25))
+    policy.set_env_step(10)
+    assert not policy.agency_gated and policy.alpha() == 1.0
+    with pytest.raises(RuntimeError, match="not gated"):
+        policy.record_gate_evaluation(1.0)
+
+
+def test_a_gate_with_a_fixed_evaluation_alpha_is_refused():
+    with pytest.raises(ValueError, match="eval_agency_alpha"):
+        tiny_config(agency_gate_step=0.25, eval_agency_alpha=1.0)

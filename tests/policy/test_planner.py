@@ -3,8 +3,9 @@ import logging
 import pytest
 import torch
 
-from lerobot_modem.policy import ModemV2Policy
-from lerobot_modem.policy.planner import PlannerState, PlanSettings, _rank, _select, plan, planning_copy
+from lerobot_modem.policy import ModemV2Policy, planner
+from lerobot_modem.policy.planner import PlannerState, PlanSettings, _rank, _select, plan
+from lerobot_modem.policy.planning_model import planning_copy
 from tests.policy.conftest import observation, tiny_config
 
 
@@ -170,19 +171,19 @@ def test_policy_centred_samples_split_evenly_over_learned_actors():
 
 
 @pytest.mark.parametrize("method, expect_own", [("modem_v2", False), ("centering", True)])
-def test_terminal_scoring_excludes_the_own_actor(method, expect_own):
+def test_terminal_scoring_excludes_the_own_actor(method, expect_own, monkeypatch):
     policy = make(method, actor_std=0.0)
     k = policy.config.num_learned
     codes = [0.0] + [0.1 * (i + 1) for i in range(k)]
     set_constant_actors(policy.model, [[c] * 4 for c in codes])
     seen = {}
-    original = policy.model.q_terminal
+    original = planner.terminal_q
 
-    def spy(z, a, heads, chunk_rows):
+    def spy(model, z, a, heads, chunk_rows):
         seen["a"], seen["heads"] = a.clone(), heads
-        return original(z, a, heads, chunk_rows)
+        return original(model, z, a, heads, chunk_rows)
 
-    policy.model.q_terminal = spy
+    monkeypatch.setattr(planner, "terminal_q", spy)
     images, state = inputs(policy)
     plan(policy.model, images, state, PlanSettings(alpha=1.0, horizon=1, deterministic=True))
     a = seen["a"][..., 0]  # (2(K-1), J, M): the action code each head scored

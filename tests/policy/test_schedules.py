@@ -1,9 +1,11 @@
 import pytest
 
 from lerobot_modem.policy.schedules import (
+    AgencyGate,
     actor_pull_weight,
     agency_alpha,
     demo_fraction,
+    gated_agency_cap,
     linear,
     planning_horizon,
 )
@@ -49,3 +51,21 @@ def test_actor_pull_fades_with_alpha_down_to_its_floor_only_with_agency_transfer
     assert actor_pull_weight(2.5, 1.0, 0.4, True) == 1.0  # the floor keeps the actors anchored
     assert actor_pull_weight(2.5, 1.0, 0.0, True) == 0.0
     assert actor_pull_weight(2.5, 1.0, 0.4, False) == 0.0  # v1 presets: the paper's actor loss
+
+
+def test_the_agency_gate_hands_over_one_step_beyond_each_evaluation_that_does_no_worse():
+    gate = AgencyGate()  # no evaluation yet: cap 0, the BC branch alone
+    gate = gated_agency_cap(gate, success=0.6, alpha=0.0, step=0.25)
+    assert gate == AgencyGate(cap=0.25, best_success=0.6, best_alpha=0.0)
+    gate = gated_agency_cap(gate, success=0.6, alpha=0.25, step=0.25)  # a tie counts as no worse
+    assert gate == AgencyGate(cap=0.5, best_success=0.6, best_alpha=0.25)
+    gate = gated_agency_cap(gate, success=0.9, alpha=0.875, step=0.25)
+    assert gate.cap == 1.0  # never above 1
+
+
+def test_the_agency_gate_gives_back_the_agency_an_evaluation_lost():
+    gate = AgencyGate(cap=0.75, best_success=0.7, best_alpha=0.5)
+    worse = gated_agency_cap(gate, success=0.4, alpha=0.75, step=0.25)
+    assert worse == AgencyGate(cap=0.5, best_success=0.7, best_alpha=0.5)
+    again = gated_agency_cap(worse, success=0.7, alpha=0.5, step=0.25)  # as good again: retry
+    assert again.cap == 0.75
