@@ -49,13 +49,12 @@ def main() -> None:
         parser.error("the checkpoint reads cameras; this check is for state-mode runs")
     pre, _ = make_pre_post_processors(policy.config, pretrained_path=args.checkpoint)
     model, k = policy.model, policy.config.ensemble_size
-    learned = slice(1, None)
 
     def actions(obs) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         batch = pre(preprocess_observation(obs))
         state = torch.cat([batch[key] for key in policy.config.state_keys], dim=-1)
         z_bc, z = model.encode({}, state, "bc"), model.encode({}, state, "learned")
-        return z_bc, z, model.pi(z_bc[None], slice(0, 1))[0], model.pi(z[None].expand(k - 1, -1, -1), learned)
+        return z_bc, z, model.pi_bc(z_bc), model.pi_learned(z[None].expand(k - 1, -1, -1))
 
     success, values = {}, []
     with torch.no_grad():
@@ -67,18 +66,13 @@ def main() -> None:
                 while not done:
                     z_bc, z, a0, a_learned = actions(obs)
                     if actor == 0:  # the critics along the BC actor's own states
-                        heads, zz = (
-                            model.q_heads(learned),
-                            z[None].expand(k - 1, -1, -1).repeat_interleave(2, 0),
-                        )
+                        zz = z[None].expand(k - 1, -1, -1).repeat_interleave(2, 0)
                         a0s = a0[None].expand(k - 1, -1, -1).repeat_interleave(2, 0)
                         values.append(
                             [
-                                model.q(
-                                    z_bc[None].expand(2, -1, -1), a0[None].expand(2, -1, -1), slice(0, 2)
-                                ).min(),
-                                model.q(zz, a0s, heads).mean(),
-                                model.q(zz, a_learned.repeat_interleave(2, 0), heads).mean(),
+                                model.q_bc(z_bc, a0).min(),
+                                model.q_learned(zz, a0s).mean(),
+                                model.q_learned(zz, a_learned.repeat_interleave(2, 0)).mean(),
                             ]
                         )
                     act = a0 if actor == 0 else a_learned[actor - 1]

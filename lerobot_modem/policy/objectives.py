@@ -82,7 +82,7 @@ def bc_loss(
 ) -> Tensor:
     """images[cam]: (B, F*C, H, W) augmented; state (B, D); action (B, A); valid (B,)."""
     z = model.encode(images, state, which="bc")
-    a = model.pi(z[None], slice(0, 1))[0]
+    a = model.pi_bc(z)
     per_sample = F.mse_loss(a, action, reduction="none").mean(-1)
     return (per_sample * valid).sum() / valid.sum().clamp_min(1)
 
@@ -113,11 +113,11 @@ def td_targets(
     if cfg.critic_target != "ensemble_min" or k <= 2:
         q = target.q(z.repeat_interleave(2, 0), a.repeat_interleave(2, 0)).reshape(k, 2, b).min(1).values
         return reward[None] + cfg.discount * q  # (K, B)
-    q_bc = target.q(z[:1].expand(2, -1, -1), a[:1].expand(2, -1, -1), heads=slice(0, 2)).min(0).values
+    q_bc = target.q_bc(z[0], a[0]).min(0).values
     kl = k - 1  # every learned head on every learned actor's action: (2 Kl, Kl * B) -> (Kl, B)
     z_all = z_next.repeat(kl, 1)[None].expand(2 * kl, -1, -1)
     a_all = a[1:].reshape(1, kl * b, -1).expand(2 * kl, -1, -1)
-    q_learned = target.q(z_all, a_all, model.q_heads(slice(1, None))).reshape(2 * kl, kl, b).min(0).values
+    q_learned = target.q_learned(z_all, a_all).reshape(2 * kl, kl, b).min(0).values
     return reward[None] + cfg.discount * torch.cat([q_bc[None], q_learned], 0)
 
 
@@ -162,13 +162,9 @@ def world_model_loss(
     rows = horizon * b
     a = seq.action.reshape(1, rows, -1)
     n_heads = 2 * (k - 1)
-    q_bc = model.q(
-        z_bc[:horizon].reshape(1, rows, -1).expand(2, -1, -1), a.expand(2, -1, -1), heads=slice(0, 2)
-    )
-    q_learned = model.q(
-        z_roll[:horizon].reshape(1, rows, -1).expand(n_heads, -1, -1),
-        a.expand(n_heads, -1, -1),
-        heads=model.q_heads(slice(1, None)),
+    q_bc = model.q_bc(z_bc[:horizon].reshape(rows, -1), a[0])
+    q_learned = model.q_learned(
+        z_roll[:horizon].reshape(1, rows, -1).expand(n_heads, -1, -1), a.expand(n_heads, -1, -1)
     )
     q = torch.cat([q_bc, q_learned], 0).reshape(k, 2, horizon, b)
     y = td_targets(
@@ -203,7 +199,7 @@ def world_model_loss(
         pull_to = seq.action
         if cfg.actor_pull_target == "bc_actor":  # the frozen BC actor's action at each window state
             with torch.no_grad():
-                pull_to = model.pi(z_bc[:horizon].reshape(1, rows, -1), slice(0, 1)).reshape(seq.action.shape)
+                pull_to = model.pi_bc(z_bc[:horizon].reshape(rows, -1)).reshape(seq.action.shape)
         pi = actor_loss(model, z_roll.detach(), pull_to, seq.valid, actor_bc_weight)
         info["pi_loss"] = pi.detach()
         loss = loss + pi
@@ -234,20 +230,15 @@ def actor_loss(
     cfg = model.cfg
     kl, t, b = cfg.num_learned, zs.shape[0], zs.shape[1]
     z = zs.reshape(1, t * b, -1).expand(kl, -1, -1)
-    a = model.pi(z, slice(1, None), cfg.actor_std)  # (Kl, T*B, A)
-    q = model.q(
-        z.repeat_interleave(2, 0),
-        a.repeat_interleave(2, 0),
-        model.q_heads(slice(1, None)),
-        detach_params=True,
-    )
+    a = model.pi_learned(z, cfg.actor_std)  # (Kl, T*B, A)
+    q = model.q_learned(z.repeat_interleave(2, 0), a.repeat_interleave(2, 0), detach_params=True)
     q = q.reshape(kl, 2, t, b).min(1).values  # (Kl, T, B)
     rho = cfg.rho ** torch.arange(t, device=zs.device, dtype=q.dtype)
     if bc_weight <= 0.0 or actions is None:
         return -(rho[None, :, None] * q).mean(-1).sum()
     scale = q.detach().abs().mean((1, 2), keepdim=True).clamp_min(1e-3)  # per actor
     h = actions.shape[0]
-    mu = model.pi(z[:, : h * b], slice(1, None)).reshape(kl, h, b, -1)  # noise-free proposals
+    mu = model.pi_learned(z[:, : h * b]).reshape(kl, h, b, -1)  # noise-free proposals
     mask = (valid if valid is not None else torch.ones_like(actions[..., 0], dtype=torch.bool)).to(q.dtype)
     pull = ((mu - actions[None]) ** 2).sum(-1) * mask[None]  # (Kl, H, B)
     pull = pull.sum(-1) / mask.sum(-1).clamp_min(1.0)[None]  # (Kl, H)

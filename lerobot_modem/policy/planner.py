@@ -28,6 +28,7 @@ the trajectories ranked around the elite boundary are re-evaluated in float32 wi
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import torch
@@ -134,7 +135,7 @@ def plan(
         z_bc = model.encode(*_rows(images, state, rows), which="bc")
         if info.actor_only:
             std = 0.0 if settings.deterministic else bc_noise_std(cfg)
-            action[rows] = model.pi(z_bc[None], slice(0, 1), std, generator)[0].float()
+            action[rows] = model.pi_bc(z_bc, std, generator).float()
         else:
             action[rows] = _bc_branch(model, z_bc, settings, generator, info)
     if use_model.any():
@@ -161,7 +162,7 @@ def plan(
     if bad.any():
         # The BC actor is the safe fallback: it is what the agent started from.
         z_bc = model.encode(*_rows(images, state, bad), which="bc")
-        action[bad] = model.pi(z_bc[None], slice(0, 1))[0].float()
+        action[bad] = model.pi_bc(z_bc).float()
         info.nan_fallbacks = int(bad.sum())
         if not torch.isfinite(action).all():
             raise FloatingPointError(
@@ -201,13 +202,12 @@ def _select(
     cfg = model.cfg
     values = _sanitize(values, first)
     k = min(cfg.num_elites if num_elites is None else num_elites, values.shape[1])
-    elite_v, elite_i = values.topk(k, dim=1)
-    elite_a = first.gather(1, elite_i[..., None].expand(-1, -1, first.shape[-1])).float()
+    elite_v, elite_a = _elites(values, first.float(), k)
     temperature = cfg.temperature
     if min_ess > 0.0:
         temperature = trust_region_temperature(elite_v, cfg.temperature, min_ess)
     w = torch.softmax(temperature * (elite_v - elite_v[:, :1]), dim=1)
-    mean = (w[..., None] * elite_a).sum(1)
+    mean, std = _weighted_mean_std(w, elite_a, cfg)
     invalid_rows = (elite_v[:, 0] <= _INVALID_VALUE) | ~torch.isfinite(mean).all(-1)
     if settings.deterministic:
         out = mean if centre is None else centre.float() + mean - first.float().mean(1)
@@ -215,11 +215,26 @@ def _select(
         pick = torch.multinomial(w, 1, generator=generator).squeeze(1)
         out = elite_a[torch.arange(out_rows := elite_a.shape[0], device=first.device), pick]
         if final_noise:
-            std = ((w[..., None] * (elite_a - mean[:, None]) ** 2).sum(1)).sqrt()
-            std = std.clamp(cfg.exploration_std, cfg.prior_std)
             out = out + std * torch.randn(out_rows, first.shape[-1], device=first.device, generator=generator)
     # Rows with no valid candidate are handed to the NaN fallback of plan().
     return _invalidate(out.clamp(-1.0, 1.0), invalid_rows)
+
+
+def _elites(values: Tensor, candidates: Tensor, k: int) -> tuple[Tensor, Tensor]:
+    """The top-k values (b, N) -> (b, k) and their candidates (b, N, ...) -> (b, k, ...)."""
+    elite_v, elite_i = values.topk(k, dim=1)
+    trailing = candidates.shape[2:]
+    index = elite_i.reshape(*elite_i.shape, *(1,) * len(trailing)).expand(*elite_i.shape, *trailing)
+    return elite_v, candidates.gather(1, index)
+
+
+def _weighted_mean_std(w: Tensor, elite_a: Tensor, cfg) -> tuple[Tensor, Tensor]:
+    """Weights w (b, k) over elites (b, k, ...) -> their weighted mean and std (b, ...), the std
+    clamped to [exploration_std, prior_std] (the spread of the final noise / the next MPPI fit)."""
+    w = w.reshape(*w.shape, *(1,) * (elite_a.dim() - 2))
+    mean = (w * elite_a).sum(1)
+    std = ((w * (elite_a - mean[:, None]) ** 2).sum(1)).sqrt().clamp(cfg.exploration_std, cfg.prior_std)
+    return mean, std
 
 
 def effective_sample_size(w: Tensor) -> Tensor:
@@ -269,12 +284,11 @@ def _bc_branch(model: WorldModel, z_bc: Tensor, settings: PlanSettings, generato
     i.e. pi_0's own action; a Q_0 that has learned differences moves the action by them."""
     cfg = model.cfg
     b, n = z_bc.shape[0], cfg.num_samples
-    pi0 = model.pi(z_bc[None], slice(0, 1))[0]
+    pi0 = model.pi_bc(z_bc)
     samples = truncated_noise_action(
         pi0[:, None].expand(b, n, -1), bc_noise_std(cfg), cfg.noise_clip, generator
     )
-    z = z_bc[:, None].expand(b, n, -1).reshape(1, b * n, -1).expand(2, -1, -1)
-    q = model.q(z, samples.reshape(1, b * n, -1).expand(2, -1, -1), heads=slice(0, 2)).float()
+    q = model.q_bc(z_bc[:, None].expand(b, n, -1).reshape(b * n, -1), samples.reshape(b * n, -1)).float()
     values = q.min(0).values.reshape(b, n)
     info.candidates, info.values["bc"] = samples.float(), values
     k = n if cfg.bc_branch_elites is None else cfg.bc_branch_elites
@@ -298,7 +312,7 @@ def _terminal_estimates(
     `noise` (Kl, M, A): the actors' exploration noise, instead of drawing it from `generator`."""
     cfg = model.cfg
     kl = cfg.num_learned
-    a = model.pi(z_h[None].expand(kl, -1, -1), slice(1, None), cfg.actor_std, generator, noise)  # (Kl, M, A)
+    a = model.pi_learned(z_h[None].expand(kl, -1, -1), cfg.actor_std, generator, noise)  # (Kl, M, A)
     if kl == 1:
         others = torch.zeros(1, 1, dtype=torch.long, device=z_h.device)
     else:
@@ -306,9 +320,7 @@ def _terminal_estimates(
             [[j for j in range(kl) if j != i] for i in range(kl)], dtype=torch.long, device=z_h.device
         )
     a_heads = a[others].repeat_interleave(2, dim=0)  # (2Kl, J, M, A): heads 2i, 2i+1 -> critic i
-    q = terminal_q(
-        model, z_h, a_heads, model.q_heads(slice(1, None)), cfg.planner_chunk_rows
-    ).float()  # (2Kl, J, M)
+    q = terminal_q(model, z_h, a_heads, model.learned_heads, cfg.planner_chunk_rows).float()  # (2Kl, J, M)
     return returns[None] + discount_h * q.max(dim=1).values  # (2Kl, M)
 
 
@@ -337,21 +349,19 @@ def _policy_branch(
     cfg = model.cfg
     b, kl, latent, a_dim = z.shape[0], cfg.num_learned, z.shape[-1], model.action_dim
     n = cfg.num_samples // kl
-    z_t = z[None, :, None].expand(kl, b, n, latent).reshape(kl, b * n, latent)
-    returns = torch.zeros(kl * b * n, device=z.device)
-    discount, first, noise = 1.0, None, []
-    for t in range(settings.horizon):
+    z_0 = z[None, :, None].expand(kl, b, n, latent).reshape(kl * b * n, latent)  # actor-major rows
+    noise, actions = [], []
+
+    def learned_actors(t: int, z_t: Tensor) -> Tensor:
         # The noise is drawn here (as pi would draw it) and kept, so a re-score can replay it.
         noise.append(_actor_noise((kl, b * n, a_dim), z.device, generator, cfg.actor_std))
-        a = model.pi(z_t, slice(1, None), cfg.actor_std, noise=noise[-1])  # (Kl, b*n, A)
-        if t == 0:
-            first = a
-        z_next, r = model.next(z_t.reshape(-1, latent), a.reshape(-1, a_dim))
-        returns += discount * r.float()
-        discount *= cfg.discount
-        z_t = z_next.reshape(kl, b * n, latent)
+        actions.append(model.pi_learned(z_t.view(kl, b * n, latent), cfg.actor_std, noise=noise[-1]))
+        return actions[-1].reshape(-1, a_dim)
+
+    z_h, returns, discount = _discounted_rollout(model, z_0, settings.horizon, learned_actors)
+    first = actions[0]  # (Kl, b*n, A)
     noise.append(_actor_noise((kl, kl * b * n, a_dim), z.device, generator, cfg.actor_std))
-    estimates = _terminal_estimates(model, z_t.reshape(-1, latent), returns, discount, None, noise[-1])
+    estimates = _terminal_estimates(model, z_h, returns, discount, None, noise[-1])
     # Samples are actor-major (Kl, b, n); the selection wants (b, Kl * n).
     values = _rank(model, estimates).reshape(kl, b, n).permute(1, 0, 2).reshape(b, kl * n)
     if rescore is not None:
@@ -360,7 +370,7 @@ def _policy_branch(
     info.candidates, info.values["model"] = first.float(), values
     if cfg.model_branch_min_ess > 0:
         # soft selection within a trust region around the learned actors' own (noise-free) mean
-        centre = model.pi(z[None].expand(kl, -1, -1), slice(1, None)).float().mean(0)
+        centre = model.pi_learned(z[None].expand(kl, -1, -1)).float().mean(0)
         return _select(values, first, settings, model, generator, kl * n, cfg.model_branch_min_ess, centre)
     return _select(values, first, settings, model, generator)
 
@@ -387,34 +397,41 @@ def _rescore_boundary(
     actor, row = (idx // n).reshape(-1), (torch.arange(b, device=z.device)[:, None] * n + idx % n).reshape(-1)
     m = len(actor)
     pick = torch.arange(m, device=z.device)
-    z_t = z.float()[row // n]
-    returns = torch.zeros(m, device=z.device)
-    discount = 1.0
-    for t in range(horizon):
+
+    def own_actor(t: int, z_t: Tensor) -> Tensor:
         # every learned actor on every row, then each row's own actor (5x a small actor pass
         # instead of one weight gather per row)
-        mu = reference.pi(z_t[None].expand(kl, -1, -1), slice(1, None))[actor, pick]
+        mu = reference.pi_learned(z_t[None].expand(kl, -1, -1))[actor, pick]
         eps = None if noise[t] is None else noise[t][actor, row]
-        a = truncated_noise_action(mu, cfg.actor_std, cfg.noise_clip, noise=eps)
-        z_t, r = reference.next(z_t, a)
-        returns += discount * r
-        discount *= cfg.discount
+        return truncated_noise_action(mu, cfg.actor_std, cfg.noise_clip, noise=eps)
+
+    z_t, returns, discount = _discounted_rollout(reference, z.float()[row // n], horizon, own_actor)
     term = None if noise[-1] is None else noise[-1][:, actor * (b * n) + row]
     new = _rank(reference, _terminal_estimates(reference, z_t, returns, discount, None, term))
     info.rescored = m
     return values.scatter(1, idx, new.reshape(b, w).to(values.dtype))
 
 
-def _rollout_given(model: WorldModel, z: Tensor, actions: Tensor, generator) -> Tensor:
-    """Value of given action sequences. z: (M, latent); actions: (M, h, A) -> (M,) ranking value."""
-    cfg = model.cfg
+def _discounted_rollout(
+    model: WorldModel, z: Tensor, horizon: int, action_at: Callable[[int, Tensor], Tensor]
+) -> tuple[Tensor, Tensor, float]:
+    """Roll latents z (M, latent) through d for `horizon` steps with a_t = action_at(t, z_t):
+    -> (z_H, the discounted reward sum_t gamma^t R(z_t, a_t) (M,) in float32, gamma^H)."""
     returns = torch.zeros(z.shape[0], device=z.device)
     discount = 1.0
-    for t in range(actions.shape[1]):
-        z, r = model.next(z, actions[:, t].to(z.dtype))
+    for t in range(horizon):
+        z, r = model.next(z, action_at(t, z))
         returns += discount * r.float()
-        discount *= cfg.discount
-    return _rank(model, _terminal_estimates(model, z, returns, discount, generator))
+        discount *= model.cfg.discount
+    return z, returns, discount
+
+
+def _rollout_given(model: WorldModel, z: Tensor, actions: Tensor, generator) -> Tensor:
+    """Value of given action sequences. z: (M, latent); actions: (M, h, A) -> (M,) ranking value."""
+    z_h, returns, discount = _discounted_rollout(
+        model, z, actions.shape[1], lambda t, z_t: actions[:, t].to(z_t.dtype)
+    )
+    return _rank(model, _terminal_estimates(model, z_h, returns, discount, generator))
 
 
 def _gaussian_branch(
@@ -425,12 +442,14 @@ def _gaussian_branch(
     b, latent, a_dim, h = z.shape[0], z.shape[-1], model.action_dim, settings.horizon
     n_prior, n_pol = cfg.num_prior_samples, cfg.num_policy_samples
     # Policy trajectories are drawn once per step; only the prior samples are refit.
-    z_t = z[:, None].expand(b, n_pol, latent).reshape(b * n_pol, latent)
     pol = []
-    for _ in range(h):
-        a = model.pi(z_t[None], slice(1, 2), cfg.actor_std, generator)[0]
-        pol.append(a.float())
-        z_t, _ = model.next(z_t, a)
+
+    def pi_1(t: int, z_t: Tensor) -> Tensor:  # the first learned actor (v1 has one)
+        pol.append(model.pi(z_t[None], slice(1, 2), cfg.actor_std, generator)[0])
+        return pol[-1]
+
+    _discounted_rollout(model, z[:, None].expand(b, n_pol, latent).reshape(b * n_pol, latent), h, pi_1)
+    pol = [a.float() for a in pol]
     pol_actions = torch.stack(pol, 1).reshape(b, n_pol, h, a_dim)
 
     mean = torch.zeros(b, h, a_dim, device=z.device)
@@ -447,14 +466,9 @@ def _gaussian_branch(
         actions = torch.cat([prior, pol_actions], dim=1)  # (b, N, h, A)
         values = _rollout_given(model, z_all, actions.reshape(-1, h, a_dim), generator).reshape(b, -1)
         values = _sanitize(values, actions)
-        k = min(cfg.num_elites, values.shape[1])
-        elite_v, elite_i = values.topk(k, dim=1)
-        elite_a = actions.gather(1, elite_i[:, :, None, None].expand(-1, -1, h, a_dim))
-        w = torch.softmax(cfg.temperature * (elite_v - elite_v[:, :1]), dim=1)[:, :, None, None]
-        new_mean = (w * elite_a).sum(1)
-        std = (
-            ((w * (elite_a - new_mean[:, None]) ** 2).sum(1)).sqrt().clamp(cfg.exploration_std, cfg.prior_std)
-        )
+        elite_v, elite_a = _elites(values, actions, min(cfg.num_elites, values.shape[1]))
+        w = torch.softmax(cfg.temperature * (elite_v - elite_v[:, :1]), dim=1)
+        new_mean, std = _weighted_mean_std(w, elite_a, cfg)
         mean = cfg.momentum * mean + (1.0 - cfg.momentum) * new_mean
     info.candidates = actions[:, :, 0]
     info.prior_mask = torch.arange(cfg.num_samples, device=z.device) < n_prior
@@ -462,7 +476,7 @@ def _gaussian_branch(
     if settings.deterministic:
         out = mean[:, 0]
     else:
-        pick = torch.multinomial(w[:, :, 0, 0], 1, generator=generator).squeeze(1)
+        pick = torch.multinomial(w, 1, generator=generator).squeeze(1)
         out = elite_a[torch.arange(b, device=z.device), pick, 0]
         out = out + std[:, 0] * torch.randn(b, a_dim, device=z.device, generator=generator)
     return _invalidate(out.clamp(-1.0, 1.0), elite_v[:, 0] <= _INVALID_VALUE), mean

@@ -33,6 +33,11 @@ from lerobot_modem.policy.layers import (
     truncated_noise_action,
 )
 
+# Member roles in the actor and critic ensembles: member 0 is the BC pair (pi_bc on the BC latent,
+# frozen after BC, and Q_bc, the value of the BC policy), members 1.. the learned ensemble.
+BC = slice(0, 1)
+LEARNED = slice(1, None)
+
 # Seeds per ensemble layer (see WorldModel.__init__): more members than any ensemble has.
 _MAX_MEMBERS = 1 << 16
 
@@ -162,7 +167,34 @@ class WorldModel(nn.Module):
         mu = torch.tanh(self.pi3(x, members))
         return truncated_noise_action(mu, std, self.cfg.noise_clip, generator, noise)
 
+    def pi_bc(self, z_bc: Tensor, std: float = 0.0, generator: torch.Generator | None = None) -> Tensor:
+        """The BC actor pi_0 on BC latents: (N, latent) -> (N, A)."""
+        return self.pi(z_bc[None], BC, std, generator)[0]
+
+    def pi_learned(
+        self,
+        z: Tensor,
+        std: float = 0.0,
+        generator: torch.Generator | None = None,
+        noise: Tensor | None = None,
+    ) -> Tensor:
+        """The learned actors, actor i on z[i]: (K-1, N, latent) -> (K-1, N, A)."""
+        return self.pi(z, LEARNED, std, generator, noise)
+
     # --- Q -------------------------------------------------------------------------------------
+    def q_bc(self, z_bc: Tensor, a: Tensor) -> Tensor:
+        """The BC critic's two heads on (z_bc, a): (N, latent), (N, A) -> (2, N)."""
+        return self.q(z_bc[None].expand(2, -1, -1), a[None].expand(2, -1, -1), self.q_heads(BC))
+
+    def q_learned(self, z: Tensor, a: Tensor, detach_params: bool = False) -> Tensor:
+        """The learned critics' heads, head m on (z[m], a[m]): (2(K-1), N, ...) -> (2(K-1), N)."""
+        return self.q(z, a, self.learned_heads, detach_params)
+
+    @property
+    def learned_heads(self) -> slice:
+        """Head members of the learned critics (heads 2i, 2i+1 belong to critic i)."""
+        return self.q_heads(LEARNED)
+
     def q_heads(self, critics: slice) -> slice:
         """Head members of critics `critics` (a slice over critic indices, step 1)."""
         start = 0 if critics.start is None else critics.start
