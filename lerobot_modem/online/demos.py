@@ -22,6 +22,13 @@ def load_demo_episodes(
     """Episodes first .. first+num_episodes-1 (uint8 frames) and the stats of a LeRobotDataset,
     offline from `root`. Clear errors for what the world model needs: rewards and every camera
     the policy uses."""
+    ds = open_episode_dataset(repo_id, root, image_keys)
+    return read_episodes(ds, image_keys, num_episodes, first), ds.meta.stats
+
+
+def open_episode_dataset(repo_id: str, root: str | Path | None, image_keys: list[str]):
+    """The LeRobotDataset (uint8 frames, depth in metres), checked for the features the world
+    model needs."""
     from huggingface_hub import constants
     from lerobot.datasets import LeRobotDataset
 
@@ -47,9 +54,17 @@ def load_demo_episodes(
             f"demos {repo_id}: missing features {missing} (has {sorted(ds.meta.features)}); MoDem-V2 needs "
             f"the policy's cameras, '{OBS_STATE}', '{ACTION}' and '{REWARD}' (sparse rewards) in the demos"
         )
-    if ds.meta.total_episodes < num_episodes:
+    return ds
+
+
+def read_episodes(ds, image_keys: list[str], num_episodes: int, first: int = 0) -> list[Episode]:
+    """Episodes first .. first+num_episodes-1 of an `open_episode_dataset`, refusing non-finite
+    values."""
+    repo_id = ds.repo_id
+    if ds.meta.total_episodes < first + num_episodes:
         raise ValueError(
             f"demos.num_episodes: {num_episodes} requested, {repo_id} has {ds.meta.total_episodes}"
+            + (f" (from episode {first} on)" if first else "")
         )
     columns = ds.hf_dataset.with_format(None)
     episode_index = np.asarray(columns["episode_index"])
@@ -84,7 +99,7 @@ def load_demo_episodes(
                     "fix or drop that episode (the world model and the BC loss would train on it)"
                 )
         episodes.append(episode)
-    return episodes, ds.meta.stats
+    return episodes
 
 
 def _hwc_uint8(image: torch.Tensor, depth: bool = False) -> np.ndarray:

@@ -44,7 +44,7 @@ from lerobot_modem.datasets import (
 )
 from lerobot_modem.online.config import OnlineConfig
 from lerobot_modem.online.dataset_sync import EpisodeDatasetWriter, HubSync, lerobot_push
-from lerobot_modem.online.demos import load_demo_episodes
+from lerobot_modem.online.demos import load_demo_episodes, open_episode_dataset, read_episodes
 from lerobot_modem.online.learner import Learner
 from lerobot_modem.online.model_hub import hub_model_push, snapshot_checkpoint
 from lerobot_modem.online.replay import Episode, EpisodeReplay
@@ -709,14 +709,12 @@ def resume(run: Run) -> None:
         json.loads((writer.root / "meta" / "info.json").read_text())["total_episodes"] if writer.exists else 0
     )
     if on_disk > state.dataset_episodes:
-        extra, _ = load_demo_episodes(
-            writer.repo_id,
-            writer.root,
-            run.image_keys,
-            on_disk - state.dataset_episodes,
-            first=state.dataset_episodes,
+        # one read of the written episodes: their frames for the replay, their flags for the log
+        dataset = open_episode_dataset(writer.repo_id, writer.root, run.image_keys)
+        extra = read_episodes(
+            dataset, run.image_keys, on_disk - state.dataset_episodes, state.dataset_episodes
         )
-        summaries = recovered_summaries(writer, state.dataset_episodes, on_disk)
+        summaries = recovered_summaries(dataset.hf_dataset.with_format(None), state.dataset_episodes, on_disk)
         logged = logged_steps(run.train_log)
         for episode, summary in zip(extra, summaries, strict=True):
             run.online.add_episode(episode)
@@ -731,17 +729,12 @@ def resume(run: Run) -> None:
     log.info("resumed %s at env step %d (%d episodes)", cfg.output_dir, state.env_step, state.episodes)
 
 
-def recovered_summaries(writer: EpisodeDatasetWriter, first: int, stop: int) -> list[dict]:
-    """What the train log records of online-dataset episodes first .. stop-1, from their rows:
-    the task's return (its sparse reward is the success flag), success (ours and official),
-    safety violations and the model branch's share of the steps."""
-    import pyarrow.parquet as pq
-
-    table = pq.read_table(sorted((writer.root / "data").rglob("*.parquet")))
-    columns = {
-        name: np.asarray(table.column(name).to_pylist())
-        for name in ("episode_index", SUCCESS, SAFETY, BRANCH)
-    }
+def recovered_summaries(rows, first: int, stop: int) -> list[dict]:
+    """What the train log records of online-dataset episodes first .. stop-1, from their rows
+    (the dataset's `hf_dataset` without a format): the task's return (its sparse reward is the
+    success flag), success (ours and official), safety violations and the model branch's share
+    of the steps."""
+    columns = {name: np.asarray(rows[name]) for name in ("episode_index", SUCCESS, SAFETY, BRANCH)}
     out = []
     for index in range(first, stop):
         rows = columns["episode_index"] == index
