@@ -242,7 +242,7 @@ SCALES: dict[str, Scale] = {
             eval_freq=1000, eval_episodes=30, demo_fraction_steps=4000, num_demos=10,
             policy_overrides=dict(
                 seed_steps=1000, agency_ramp_steps=3000, horizon_ramp_steps=4000, mlp_dim=256,
-                encoder_dim=128, agency_gate_step=1000 / 3000, **SMALL_DATA, **_CPU_PLANNER,
+                encoder_dim=128, agency_gate_step=1000 / 3000, **SMALL_DATA, **_CPU_PLANNER,  # gate: one eval interval
             ),
             ensemble_size=int(CPU_REALTIME["ensemble_size"]),
         ),
@@ -253,8 +253,8 @@ SCALES: dict[str, Scale] = {
             total_steps=8000, bc_steps=4000, initial_fit_updates=250, batch_size=64,
             eval_freq=2000, eval_episodes=30, demo_fraction_steps=8000, num_demos=10,
             policy_overrides=dict(
-                seed_steps=1000, agency_ramp_steps=7000, horizon_ramp_steps=8000, **SMALL_DATA,
-                **_CPU_PLANNER,
+                seed_steps=1000, agency_ramp_steps=7000, horizon_ramp_steps=8000, agency_gate_step=2000 / 7000,
+                **SMALL_DATA, **_CPU_PLANNER,
             ),
             ensemble_size=int(CPU_REALTIME["ensemble_size"]),
         ),

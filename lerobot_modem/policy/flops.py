@@ -8,6 +8,7 @@ FlopCounterMode on the real planner, so the count cannot drift from the code.
 from __future__ import annotations
 
 from lerobot_modem.policy.configuration_modem_v2 import ModemV2Config
+from lerobot_modem.policy.layers import conv_geometry
 
 
 def _mlp(rows: int, dims: list[int]) -> int:
@@ -18,14 +19,9 @@ def encoder_flops(cfg: ModemV2Config, batch: int = 1) -> int:
     """One encoder (BC or learned) on `batch` observations."""
     total = 0
     for cam in cfg.camera_names:
-        size = cfg.image_size[0]
         c_in = sum(cfg.input_features[k].shape[0] for k in cfg.camera_keys(cam)) * cfg.frame_stack
-        s = size
-        specs = [(7, 2), (5, 2)] + [(3, 2)] * (cfg.max_conv_layers - 2)
-        for i, (k, stride) in enumerate(specs):
-            out = (s - k) // stride + 1
-            if out < 2 and i >= 2:
-                break
+        s = cfg.image_size[0]
+        for k, _, out in conv_geometry(cfg.image_size[0], cfg.max_conv_layers):
             total += 2 * batch * out * out * cfg.num_channels * c_in * k * k
             s, c_in = out, cfg.num_channels
         total += 2 * batch * cfg.num_channels * s * s * cfg.latent_dim

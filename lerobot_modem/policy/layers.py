@@ -132,20 +132,30 @@ class EnsembleLayerNorm(nn.Module):
         return F.layer_norm(x, (self.dim,)) * self.weight[members] + self.bias[members]
 
 
-def conv_stack(
-    in_channels: int, channels: int, image_size: int, max_layers: int
-) -> tuple[nn.Sequential, int]:
-    """Per-camera conv stack of the official encoder: k7 s2, k5 s2, then k3 s2 while the feature
-    map stays >= 2 px (109-53-26-12-5-2 at 224 px). Returns the stack and its flat output size."""
+def conv_geometry(image_size: int, max_layers: int) -> list[tuple[int, int, int]]:
+    """(kernel, stride, output size) of each layer of the official encoder's conv stack: k7 s2,
+    k5 s2, then k3 s2 while the feature map stays >= 2 px (109-53-26-12-5-2 at 224 px)."""
     specs = [(7, 2), (5, 2)] + [(3, 2)] * (max_layers - 2)
-    layers: list[nn.Module] = []
-    size, c_in = image_size, in_channels
+    layers, size = [], image_size
     for i, (k, s) in enumerate(specs):
         out = (size - k) // s + 1
         if out < 2 and i >= 2:
             break
         if out < 1:
             raise ValueError(f"image_size {image_size} is too small for the conv stack (layer {i})")
+        layers.append((k, s, out))
+        size = out
+    return layers
+
+
+def conv_stack(
+    in_channels: int, channels: int, image_size: int, max_layers: int
+) -> tuple[nn.Sequential, int]:
+    """Per-camera conv stack (`conv_geometry`), ReLU after each conv. Returns the stack and its
+    flat output size."""
+    layers: list[nn.Module] = []
+    size, c_in = image_size, in_channels
+    for k, s, out in conv_geometry(image_size, max_layers):
         layers += [nn.Conv2d(c_in, channels, k, s), nn.ReLU()]
         size, c_in = out, channels
     net = nn.Sequential(*layers, nn.Flatten())
