@@ -102,7 +102,10 @@ class ModemV2Policy(PreTrainedPolicy):
         # The success-gated alpha cap (`agency_gate_step`): (cap, best success, best alpha), kept
         # in the checkpoint so a resumed run continues with the agency it had earned.
         gate = AgencyGate()
-        self.register_buffer("agency_gate", torch.tensor([gate.cap, gate.best_success, gate.best_alpha]))
+        # float64: a success rate such as 24/30 must compare equal to itself after a round trip
+        self.register_buffer(
+            "agency_gate", torch.tensor([gate.cap, gate.best_success, gate.best_alpha], dtype=torch.float64)
+        )
         # The objective forward() optimises: the config's, until the online engine changes phase.
         self.objective = config.training_objective
         self.train_encoder = True
@@ -154,7 +157,7 @@ class ModemV2Policy(PreTrainedPolicy):
             self.alpha(),
             self.config.agency_gate_step,
         )
-        self.agency_gate.copy_(torch.tensor([gate.cap, gate.best_success, gate.best_alpha]))
+        self.agency_gate.copy_(torch.tensor([gate.cap, gate.best_success, gate.best_alpha], dtype=torch.float64))
         return gate
 
     def plan_settings(self, explore: bool) -> PlanSettings:

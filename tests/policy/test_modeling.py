@@ -181,3 +181,12 @@ def test_methods_without_agency_transfer_are_never_gated(method):
 def test_a_gate_with_a_fixed_evaluation_alpha_is_refused():
     with pytest.raises(ValueError, match="eval_agency_alpha"):
         tiny_config(agency_gate_step=0.25, eval_agency_alpha=1.0)
+
+
+def test_an_evaluation_that_ties_the_best_counts_as_no_worse_after_the_state_round_trip():
+    """24/30 = 0.8 is not exactly representable: the stored best must compare equal to it."""
+    policy = ModemV2Policy(tiny_config(seed_steps=0, agency_ramp_steps=100, agency_gate_step=0.25))
+    policy.set_env_step(100)
+    policy.record_gate_evaluation(24 / 30)
+    policy.record_gate_evaluation(24 / 30)
+    assert policy.alpha() == 0.5
