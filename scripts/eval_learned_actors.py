@@ -9,7 +9,11 @@ early and collapse as alpha -> 1 while their critics' values of their own action
     python scripts/eval_learned_actors.py <run>/checkpoints/000002000/pretrained_model \\
         --env.type modem_incline_push --episodes 10 --seed 90000
 
-Ends with key=value lines: success_actor_<i>, q_bc_of_pi0, q_learned_of_pi0, q_learned_of_own_actor.
+Also along those states: how far the learned actors act from the BC actor (mean |pi_i - pi_0|)
+and how far pi_0's own weights act on the learned encoder's latent (the encoder's drift alone).
+
+Ends with key=value lines: success_actor_<i>, q_bc_of_pi0, q_learned_of_pi0, q_learned_of_own_actor,
+action_gap_learned, action_gap_encoder_drift.
 """
 
 from __future__ import annotations
@@ -73,6 +77,11 @@ def main() -> None:
                                 model.q_bc(z_bc, a0).min(),
                                 model.q_learned(zz, a0s).mean(),
                                 model.q_learned(zz, a_learned.repeat_interleave(2, 0)).mean(),
+                                # how far the learned actors act from the BC actor, and how much of
+                                # that the learned encoder's drift alone makes (pi_0's weights on
+                                # the learned latent)
+                                (a_learned - a0[None]).abs().mean(),
+                                (model.pi_bc(z) - a0).abs().mean(),
                             ]
                         )
                     act = a0 if actor == 0 else a_learned[actor - 1]
@@ -86,12 +95,15 @@ def main() -> None:
             )
     q = np.asarray([[float(v) for v in row] for row in values]).mean(0)
     print(f"along the BC actor's states: Q_0(pi_0) {q[0]:.2f}, Q_i(pi_0) {q[1]:.2f}, Q_i(pi_i) {q[2]:.2f}")
+    print(f"mean |pi_i - pi_0| {q[3]:.3f} (normalised action units), of which encoder drift alone {q[4]:.3f}")
     print_keys(
         {
             **{f"success_actor_{i}": s for i, s in success.items()},
             "q_bc_of_pi0": q[0],
             "q_learned_of_pi0": q[1],
             "q_learned_of_own_actor": q[2],
+            "action_gap_learned": q[3],
+            "action_gap_encoder_drift": q[4],
         }
     )
 

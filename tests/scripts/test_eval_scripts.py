@@ -46,6 +46,9 @@ def test_eval_learned_actors_reports_every_actor_and_the_critics(tmp_path):
         "q_bc_of_pi0",
         "q_learned_of_pi0",
         "q_learned_of_own_actor",
+        "action_gap_learned",
+        "action_gap_encoder_drift",
     }
     # right after the copy the learned actors are the BC actor: the same episode, the same outcome
     assert keys["success_actor_1"] == keys["success_actor_2"] == keys["success_actor_0"]
+    assert float(keys["action_gap_learned"]) == float(keys["action_gap_encoder_drift"]) == 0.0
