@@ -35,8 +35,11 @@ _SMALL_Q_ROWS = 256
 
 
 def float32_parts(model: WorldModel) -> tuple[str, ...]:
-    """Submodules a lower-precision planning copy keeps in float32 (see `planning_copy`)."""
-    return ("q3", f"reward.{len(model.reward) - 1}", "q1", "q1_norm", "encoder", "encoder_bc")
+    """Names of the submodules a lower-precision planning copy keeps in float32 (see
+    `planning_copy`): the critics' first layer, its LayerNorm and their scalar output layer, the
+    reward's output layer and both encoders."""
+    kept = (model.q1, model.q1_norm, model.q3, model.reward[-1], model.encoder, model.encoder_bc)
+    return tuple(name for name, module in model.named_modules() if any(module is k for k in kept))
 
 
 def planning_copy(model: WorldModel, dtype: torch.dtype) -> WorldModel:
