@@ -212,7 +212,7 @@ class OnlineConfig:
         if self.eval.freq <= 0 or self.eval.episodes <= 0:
             raise ValueError("eval: expected freq > 0 and episodes > 0")
         ev = self.eval
-        if self.policy.agency_gate_step > 0 and abs(ev.gate_seed - ev.seed) < ev.episodes:
+        if self.policy.agency_gated and abs(ev.gate_seed - ev.seed) < ev.episodes:
             raise ValueError(
                 f"eval.gate_seed: the gate's episodes (seeds {ev.gate_seed}..{ev.gate_seed + ev.episodes - 1}) "
                 f"must not overlap the evaluation's ({ev.seed}..{ev.seed + ev.episodes - 1})"

@@ -729,12 +729,12 @@ def resume(run: Run) -> None:
     log.info("resumed %s at env step %d (%d episodes)", cfg.output_dir, state.env_step, state.episodes)
 
 
-def recovered_summaries(rows, first: int, stop: int) -> list[dict]:
+def recovered_summaries(dataset_rows, first: int, stop: int) -> list[dict]:
     """What the train log records of online-dataset episodes first .. stop-1, from their rows
     (the dataset's `hf_dataset` without a format): the task's return (its sparse reward is the
     success flag), success (ours and official), safety violations and the model branch's share
     of the steps."""
-    columns = {name: np.asarray(rows[name]) for name in ("episode_index", SUCCESS, SAFETY, BRANCH)}
+    columns = {name: np.asarray(dataset_rows[name]) for name in ("episode_index", SUCCESS, SAFETY, BRANCH)}
     out = []
     for index in range(first, stop):
         rows = columns["episode_index"] == index

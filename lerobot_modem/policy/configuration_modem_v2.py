@@ -499,6 +499,12 @@ class ModemV2Config(PreTrainedConfig):
             raise ValueError(f"input_features: images must be at least 16x16 pixels, got {h}x{w}")
 
     @property
+    def agency_gated(self) -> bool:
+        """Whether alpha is success-gated: `agency_gate_step` > 0 with agency transfer (without
+        it alpha is 1 from the first online step, with nothing to gate)."""
+        return self.agency_gate_step > 0 and bool(self.agency_transfer)
+
+    @property
     def uses_images(self) -> bool:
         """False in state mode (no camera among the inputs)."""
         return bool(self.used_image_keys)

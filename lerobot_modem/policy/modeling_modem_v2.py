@@ -101,11 +101,9 @@ class ModemV2Policy(PreTrainedPolicy):
         self.register_buffer("nan_fallbacks", torch.zeros((), dtype=torch.long))
         # The success-gated alpha cap (`agency_gate_step`): (cap, best success, best alpha), kept
         # in the checkpoint so a resumed run continues with the agency it had earned.
-        gate = AgencyGate()
         # float64: a success rate such as 24/30 must compare equal to itself after a round trip
-        self.register_buffer(
-            "agency_gate", torch.tensor([gate.cap, gate.best_success, gate.best_alpha], dtype=torch.float64)
-        )
+        self.register_buffer("agency_gate", torch.zeros(3, dtype=torch.float64))
+        self._store_gate(AgencyGate())
         # The objective forward() optimises: the config's, until the online engine changes phase.
         self.objective = config.training_objective
         self.train_encoder = True
@@ -134,14 +132,23 @@ class ModemV2Policy(PreTrainedPolicy):
 
     @property
     def agency_gated(self) -> bool:
-        """Whether alpha is success-gated (`agency_gate_step` > 0 with agency transfer)."""
-        return self.config.agency_gate_step > 0 and bool(self.config.agency_transfer)
+        """Whether alpha is success-gated (`ModemV2Config.agency_gated`)."""
+        return self.config.agency_gated
+
+    def _gate(self) -> AgencyGate:
+        cap, best_success, best_alpha = self.agency_gate.tolist()
+        return AgencyGate(cap, best_success, best_alpha)
+
+    def _store_gate(self, gate: AgencyGate) -> None:
+        self.agency_gate.copy_(
+            torch.tensor([gate.cap, gate.best_success, gate.best_alpha], dtype=torch.float64)
+        )
 
     def alpha(self) -> float:
         """Algorithm 1's alpha at the stored env step: the agency schedule, under the gate's cap."""
         cfg = self.config
         alpha = agency_alpha(int(self.env_step), cfg.seed_steps, cfg.agency_ramp_steps, cfg.agency_transfer)
-        return min(alpha, float(self.agency_gate[0])) if self.agency_gated else alpha
+        return min(alpha, self._gate().cap) if self.agency_gated else alpha
 
     def record_gate_evaluation(self, success: float) -> AgencyGate:
         """The online engine's gate evaluation (deterministic, at `alpha()`) scored `success`:
@@ -150,14 +157,8 @@ class ModemV2Policy(PreTrainedPolicy):
             raise RuntimeError(
                 "record_gate_evaluation: the policy's alpha is not gated (agency_gate_step = 0)"
             )
-        cap, best_success, best_alpha = (float(v) for v in self.agency_gate)
-        gate = gated_agency_cap(
-            AgencyGate(cap, best_success, best_alpha),
-            float(success),
-            self.alpha(),
-            self.config.agency_gate_step,
-        )
-        self.agency_gate.copy_(torch.tensor([gate.cap, gate.best_success, gate.best_alpha], dtype=torch.float64))
+        gate = gated_agency_cap(self._gate(), float(success), self.alpha(), self.config.agency_gate_step)
+        self._store_gate(gate)
         return gate
 
     def plan_settings(self, explore: bool) -> PlanSettings:

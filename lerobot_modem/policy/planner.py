@@ -202,7 +202,8 @@ def _select(
     cfg = model.cfg
     values = _sanitize(values, first)
     k = min(cfg.num_elites if num_elites is None else num_elites, values.shape[1])
-    elite_v, elite_a = _elites(values, first.float(), k)
+    elite_v, elite_a = _elites(values, first, k)
+    elite_a = elite_a.float()
     temperature = cfg.temperature
     if min_ess > 0.0:
         temperature = trust_region_temperature(elite_v, cfg.temperature, min_ess)
