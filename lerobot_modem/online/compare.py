@@ -218,6 +218,20 @@ class Scale:
 
 
 _CPU_PLANNER = {k: v for k, v in CPU_REALTIME.items() if k != "ensemble_size"}
+_SAFETY_INCLINE_STATE = Scale(
+    name="safety_incline_state",
+    description="incline push from proprioception + object state: the safety comparison where the BC policy "
+    "succeeds (at 64 px it does not at CPU scale), 3k steps",
+    task="modem_incline_push", obs_type="state", image_size=64,
+    total_steps=3000, bc_steps=4000, initial_fit_updates=250, batch_size=128,
+    eval_freq=1000, eval_episodes=20, demo_fraction_steps=3000, num_demos=10,
+    policy_overrides=dict(
+        seed_steps=500, agency_ramp_steps=2500, horizon_ramp_steps=3000, mlp_dim=256,
+        encoder_dim=128, **SMALL_DATA, **_CPU_PLANNER,
+    ),
+    ensemble_size=int(CPU_REALTIME["ensemble_size"]),
+    default_methods=("modem_v2", "modem_v1", "modem_v1_torque_penalty"),
+)  # fmt: skip
 SCALES: dict[str, Scale] = {
     s.name: s
     for s in (
@@ -271,19 +285,14 @@ SCALES: dict[str, Scale] = {
             ensemble_size=int(CPU_REALTIME["ensemble_size"]),
             default_methods=("modem_v2", "modem_v1", "modem_v1_torque_penalty"),
         ),
-        Scale(
-            name="safety_incline_state",
-            description="incline push from proprioception + object state: the safety comparison where the BC policy "
-            "succeeds (at 64 px it does not at CPU scale), 3k steps",
-            task="modem_incline_push", obs_type="state", image_size=64,
-            total_steps=3000, bc_steps=4000, initial_fit_updates=250, batch_size=128,
-            eval_freq=1000, eval_episodes=20, demo_fraction_steps=3000, num_demos=10,
-            policy_overrides=dict(
-                seed_steps=500, agency_ramp_steps=2500, horizon_ramp_steps=3000, mlp_dim=256,
-                encoder_dim=128, **SMALL_DATA, **_CPU_PLANNER,
-            ),
-            ensemble_size=int(CPU_REALTIME["ensemble_size"]),
-            default_methods=("modem_v2", "modem_v1", "modem_v1_torque_penalty"),
+        _SAFETY_INCLINE_STATE,
+        dataclasses.replace(
+            _SAFETY_INCLINE_STATE,
+            name="safety_incline_state_cost",
+            description="safety_incline_state with a reward cost of 1 per violating step for every method (what a "
+            "solved step earns): the task reward alone is indifferent to pressing the fingers into the bin",
+            policy_overrides={**_SAFETY_INCLINE_STATE.policy_overrides, "violation_penalty": 1.0},
+            default_methods=("modem_v2", "modem_v1"),
         ),
     )
 }  # fmt: skip

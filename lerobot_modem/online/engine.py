@@ -138,19 +138,31 @@ def official_success(solved: list[bool], min_steps: int = OFFICIAL_SUCCESS_STEPS
 
 
 def training_rewards(
-    rewards: np.ndarray, torque_norms: np.ndarray | None, torque_penalty: float
+    rewards: np.ndarray,
+    torque_norms: np.ndarray | None,
+    torque_penalty: float,
+    violations: np.ndarray | None = None,
+    violation_penalty: float = 0.0,
 ) -> np.ndarray:
     """The rewards the update sees: the task's sparse reward minus c * ||tau|| per step (the
-    torque-penalty baseline of the paper's appendix; c = --policy.torque_penalty, 0 = off)."""
+    torque-penalty baseline of the paper's appendix; c = --policy.torque_penalty, 0 = off) and
+    minus --policy.violation_penalty per step with a safety violation (0 = off)."""
     rewards = np.asarray(rewards, dtype=np.float32)
-    if torque_penalty == 0.0:
-        return rewards
-    if torque_norms is None:
-        raise ValueError(
-            "policy.torque_penalty: the episode source reports no joint torques "
-            "(info['joint_torque_norm']); the torque-penalty baseline runs on the simulated tasks"
-        )
-    return (rewards - torque_penalty * np.asarray(torque_norms, dtype=np.float32)).astype(np.float32)
+    if torque_penalty != 0.0:
+        if torque_norms is None:
+            raise ValueError(
+                "policy.torque_penalty: the episode source reports no joint torques "
+                "(info['joint_torque_norm']); the torque-penalty baseline runs on the simulated tasks"
+            )
+        rewards = rewards - torque_penalty * np.asarray(torque_norms, dtype=np.float32)
+    if violation_penalty != 0.0:
+        if violations is None:
+            raise ValueError(
+                "policy.violation_penalty: the episode source reports no per-step safety flag "
+                "(info['safety_violation'])"
+            )
+        rewards = rewards - violation_penalty * np.asarray(violations, dtype=np.float32)
+    return rewards.astype(np.float32)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -794,6 +806,7 @@ def collect_episode(run: Run) -> CollectedEpisode:
         "action": [],
         "reward": [],
         "torque": [],
+        "violation": [],
         **{k: [] for k in keys},
     }
     frames, solved, branches = [], [], []
@@ -818,6 +831,7 @@ def collect_episode(run: Run) -> CollectedEpisode:
         rows["action"].append(action)
         rows["reward"].append(reward)
         rows["torque"].append(info.get("joint_torque_norm"))
+        rows["violation"].append(info.get("safety_violation"))
         solved.append(bool(info["is_success"]))
         obs = next_obs
     task_return = float(np.sum(rows["reward"]))
@@ -825,7 +839,11 @@ def collect_episode(run: Run) -> CollectedEpisode:
         task_return = apply_episode_rewards(info["episode_rewards"], rows, frames)
         solved = [r > 0 for r in rows["reward"]]
     torques = None if any(t is None for t in rows["torque"]) else np.asarray(rows["torque"])
-    rewards = training_rewards(np.asarray(rows["reward"]), torques, run.policy.config.torque_penalty)
+    flags = None if any(v is None for v in rows["violation"]) else np.asarray(rows["violation"], dtype=bool)
+    penalties = run.policy.config
+    rewards = training_rewards(
+        np.asarray(rows["reward"]), torques, penalties.torque_penalty, flags, penalties.violation_penalty
+    )
     for frame, r in zip(frames, rewards, strict=True):
         frame[REWARD] = np.array([r], dtype=np.float32)
     episode = Episode(

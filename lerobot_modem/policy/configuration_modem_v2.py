@@ -9,6 +9,7 @@ still be overridden on the command line, e.g.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields
 
 from lerobot.configs import NormalizationMode, PreTrainedConfig
@@ -124,6 +125,12 @@ class ModemV2Config(PreTrainedConfig):
     """False: act with the BC actor only (the `bc` method)."""
     torque_penalty: float | None = None
     """Reward penalty coefficient c on the joint-torque norm (read by the online engine)."""
+    violation_penalty: float = 0.0
+    """Reward cost per control step with a safety violation (torque limit or contact > 100 N),
+    subtracted from the rewards the update sees (read by the online engine). 0 = the paper's
+    sparse task reward. The sim counterpart of a hardware fault's cost: a reward that never sees
+    a violation is indifferent to one, and a learned policy that pushes its object harder to hold
+    it at the goal presses the fingers into the world (docs/results, incline push)."""
 
     # --- inputs -------------------------------------------------------------------------------
     cameras: list[str] | None = None
@@ -344,6 +351,11 @@ class ModemV2Config(PreTrainedConfig):
         need(self.iterations >= 1, "iterations", "an int >= 1")
         need(self.planner_chunk_rows >= 1, "planner_chunk_rows", "an int >= 1")
         need(self.planner_rescore >= 0, "planner_rescore", "an int >= 0")
+        need(
+            math.isfinite(self.violation_penalty) and self.violation_penalty >= 0,
+            "violation_penalty",
+            "a finite float >= 0",
+        )
         need(self.depth_unit in DEPTH_UNITS, "depth_unit", f"one of {DEPTH_UNITS}")
         need(self.depth_range_m > 0, "depth_range_m", "a float > 0")
         need(self.state_std_floor >= 0, "state_std_floor", "a float >= 0")

@@ -55,6 +55,40 @@ def test_incline_capsule_is_reset_by_gravity_onto_the_tether():
     env.close()
 
 
+def _geom_corners_in_incline_frame(base, body_names):
+    """The 8 corners of each box geom of the named bodies, in the bin frame (z normal to the floor)."""
+    model, data = base.model, base.data
+    corners = []
+    for geom in range(model.ngeom):
+        if model.body(model.geom_bodyid[geom]).name not in body_names:
+            continue
+        rot, size = data.geom_xmat[geom].reshape(3, 3), model.geom_size[geom]
+        for signs in np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).T.reshape(-1, 3):
+            corners.append(base.to_incline_frame(data.geom_xpos[geom] + rot @ (signs * size)))
+    return np.array(corners)
+
+
+def test_incline_walls_stay_below_the_palm_while_the_fingertips_are_above_the_floor():
+    # The palm nearly fills the trough's width, so only its height keeps it off the side walls. With 6 cm
+    # walls the scripted push cleared them by 2 mm: the BC policy's 1-2 cm of height error put the
+    # palm on a wall at 250-350 N in most of its steps. Now the palm clears them with the
+    # fingertips on the floor, so only pressing into the floor or the top wall can violate.
+    env = gym.make("lerobot_modem/incline_push-v0", obs_type="state", disable_env_checker=True)
+    base, expert = env.unwrapped, make_expert("incline_push", noise_std=0.0)
+    expert.reset(0)
+    env.reset(seed=0)
+    while expert.phase != "push":
+        env.step(expert.act(env))
+    palm = _geom_corners_in_incline_frame(base, ("hand",))
+    fingers = _geom_corners_in_incline_frame(base, ("left_finger", "right_finger"))
+    trough = [base.model.geom(f"incline_wall_{side}") for side in ("left", "right")]
+    wall_top = max(float(w.pos[2] + w.size[2]) for w in trough)
+    inner_half_width = min(abs(float(w.pos[0])) - float(w.size[0]) for w in trough)
+    assert 2 * inner_half_width - np.ptp(palm[:, 0]) < 0.02  # < 1 cm a side: why the height matters
+    assert palm[:, 2].min() - fingers[:, 2].min() > wall_top  # palm above the walls, tips on the floor
+    env.close()
+
+
 def test_bin_pick_gripper_opens_and_closes():
     env = gym.make("lerobot_modem/bin_pick-v0", obs_type="state", disable_env_checker=True)
     env.reset(seed=0)

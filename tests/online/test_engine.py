@@ -161,6 +161,29 @@ def test_torque_penalty_reaches_the_replay_and_the_dataset(tmp_path):
     np.testing.assert_allclose(replay_rewards, rewards)  # what the update samples
 
 
+def test_violation_penalty_reaches_the_replay_and_the_dataset(tmp_path, monkeypatch):
+    """--policy.violation_penalty=c: every step the monitor flags costs c in the update's rewards,
+    the task return (and success) stay the task's own."""
+    from lerobot.datasets import LeRobotDataset
+
+    from lerobot_modem.envs.safety import StepSafety
+
+    # the monitor flags every step: the planar push's tiny run would otherwise have none to show
+    monkeypatch.setattr(StepSafety, "violation", property(lambda self: True))
+    out = tmp_path / "run"
+    cfg = tiny(out, total=100)
+    cfg.policy = tiny_online_policy(seed_steps=100, violation_penalty=0.5)
+    result = train(cfg)
+    online = LeRobotDataset("local/modem_planar_push_online", root=result["dataset"])
+    rewards = np.asarray(online.hf_dataset.with_format(None)["next.reward"]).reshape(-1)
+    success = np.asarray(online.hf_dataset.with_format(None)["next.success"]).reshape(-1)
+    np.testing.assert_allclose(rewards, success.astype(np.float32) - 0.5)
+    replay_rewards = np.fromfile(out / "replay" / "reward.bin", dtype=np.float32)[:100]
+    np.testing.assert_allclose(replay_rewards, rewards)  # what the update samples
+    log = read_log(out)
+    assert all(float(row["return"]) >= 0 for row in log)  # the task's return, without the cost
+
+
 def test_replay_caches_the_bc_encoders_features_of_every_stored_row(run):
     """Each stored row holds the frozen BC encoder's camera parts under every shift: what the
     BC critic's latents are read from at an update (they must equal a fresh computation)."""

@@ -31,6 +31,22 @@ def test_torque_penalty_changes_the_rewards_the_update_sees():
         training_rewards(rewards, None, 0.01)
 
 
+def test_violation_penalty_costs_each_flagged_step():
+    rewards, flags = np.array([0.0, 1.0, 1.0]), np.array([True, True, False])
+    assert np.array_equal(training_rewards(rewards, None, 0.0, flags, 0.0), rewards)
+    np.testing.assert_allclose(training_rewards(rewards, None, 0.0, flags, 1.0), [-1.0, 0.0, 1.0])
+    torques = np.array([10.0, 0.0, 0.0])
+    np.testing.assert_allclose(training_rewards(rewards, torques, 0.01, flags, 1.0), [-1.1, 0.0, 1.0])
+    with pytest.raises(ValueError, match="no per-step safety flag"):
+        training_rewards(rewards, None, 0.0, None, 1.0)
+
+
+@pytest.mark.parametrize("bad", [-1.0, float("nan"), float("inf")])
+def test_violation_penalty_must_be_a_finite_cost(bad):
+    with pytest.raises(ValueError, match="violation_penalty: expected a finite float >= 0"):
+        ModemV2Config(violation_penalty=bad)
+
+
 def test_torque_penalty_in_env_and_policy_is_refused():
     cfg = OnlineConfig(
         env=ModemPlanarPushEnvConfig(torque_penalty=0.01),

@@ -11,11 +11,14 @@
   <worldbody>
     <geom name="table" type="box" pos="0.5 0 0.412" size="0.35 0.6 0.412" rgba="0.55 0.45 0.35 1"/>
     <body name="incline" pos="0.5 -0.0291 0.9719" euler="-0.4 0 0">
-      <!-- a trough 1.5 cm wider than the capsule on each side: it guides the rolling capsule, and
-           its walls (6 cm) stay below the hand while the fingers push at the capsule's centre -->
+      <!-- a trough 1.5 cm wider than the capsule on each side: it guides the rolling capsule. The
+           palm nearly fills its width, so the side walls (3.5 cm, above the capsule's centre) must
+           stay below the palm even with the fingertips on the floor; 6 cm walls cleared the palm
+           by 2 mm at the scripted push height and turned every small height error into a
+           250-350 N wall contact -->
       <geom name="incline_floor" type="box" pos="0 0.03 -0.01" size="0.125 0.29 0.01" rgba="0.3 0.45 0.7 1"/>
-      <geom name="incline_wall_left" type="box" pos="-0.115 0.03 0.03" size="0.01 0.29 0.03" rgba="0.3 0.45 0.7 1"/>
-      <geom name="incline_wall_right" type="box" pos="0.115 0.03 0.03" size="0.01 0.29 0.03" rgba="0.3 0.45 0.7 1"/>
+      <geom name="incline_wall_left" type="box" pos="-0.115 0.03 0.0175" size="0.01 0.29 0.0175" rgba="0.3 0.45 0.7 1"/>
+      <geom name="incline_wall_right" type="box" pos="0.115 0.03 0.0175" size="0.01 0.29 0.0175" rgba="0.3 0.45 0.7 1"/>
       <geom name="incline_wall_top" type="box" pos="0 -0.26 0.03" size="0.125 0.01 0.03" rgba="0.3 0.45 0.7 1"/>
       <geom name="incline_wall_low" type="box" pos="0 0.33 0.03" size="0.125 0.01 0.03" rgba="0.3 0.45 0.7 1"/>
       <!-- a wedge under the bin, for the picture only (no collisions) -->
