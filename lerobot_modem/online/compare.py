@@ -221,7 +221,7 @@ _CPU_PLANNER = {k: v for k, v in CPU_REALTIME.items() if k != "ensemble_size"}
 _SAFETY_INCLINE_STATE = Scale(
     name="safety_incline_state",
     description="incline push from proprioception + object state: the safety comparison where the BC policy "
-    "succeeds (at 64 px it does not at CPU scale), 3k steps",
+    "succeeds (at 64 px it did not at CPU scale, with the first, 6 cm bin walls), 3k steps",
     task="modem_incline_push", obs_type="state", image_size=64,
     total_steps=3000, bc_steps=4000, initial_fit_updates=250, batch_size=128,
     eval_freq=1000, eval_episodes=20, demo_fraction_steps=3000, num_demos=10,

@@ -148,20 +148,17 @@ def training_rewards(
     torque-penalty baseline of the paper's appendix; c = --policy.torque_penalty, 0 = off) and
     minus --policy.violation_penalty per step with a safety violation (0 = off)."""
     rewards = np.asarray(rewards, dtype=np.float32)
-    if torque_penalty != 0.0:
-        if torque_norms is None:
-            raise ValueError(
-                "policy.torque_penalty: the episode source reports no joint torques "
-                "(info['joint_torque_norm']); the torque-penalty baseline runs on the simulated tasks"
-            )
-        rewards = rewards - torque_penalty * np.asarray(torque_norms, dtype=np.float32)
-    if violation_penalty != 0.0:
-        if violations is None:
-            raise ValueError(
-                "policy.violation_penalty: the episode source reports no per-step safety flag "
-                "(info['safety_violation'])"
-            )
-        rewards = rewards - violation_penalty * np.asarray(violations, dtype=np.float32)
+    terms = (
+        ("torque_penalty", torque_penalty, torque_norms, "joint torques (info['joint_torque_norm']); the "
+         "torque-penalty baseline runs on the simulated tasks"),
+        ("violation_penalty", violation_penalty, violations, "per-step safety flag (info['safety_violation'])"),
+    )  # fmt: skip
+    for name, cost, per_step, what in terms:
+        if cost == 0.0:
+            continue
+        if per_step is None:
+            raise ValueError(f"policy.{name}: the episode source reports no {what}")
+        rewards = rewards - cost * np.asarray(per_step, dtype=np.float32)
     return rewards.astype(np.float32)
 
 
