@@ -16,7 +16,9 @@ takes hours on a CPU box can be stopped and started again with the same command:
     <output_dir>/comparison.png              success and cumulative training violations vs env steps
 
 A scale (`SCALES`) names every number of a comparison (task, observation, budget, evaluation,
-network overrides), so a result table always says which scale produced it.
+network overrides), so a result table always says which scale produced it. A finished run is
+reused only under the same numbers and the same simulated task models (done.json keeps a digest
+of the MJCF files); otherwise the command asks for a new --output-dir.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import argparse
 import csv
 import dataclasses
 import datetime as dt
+import hashlib
 import json
 import logging
 import math
@@ -34,6 +37,7 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -712,6 +716,12 @@ def run_status(run_dir: Path, scale: Scale) -> str:
                 f"{run_dir} was run to {saved_scale['total_steps']} env steps, more than the "
                 f"{scale.total_steps} of scale {scale.name!r}; use a new --output-dir"
             )
+        saved_assets = json.loads(done.read_text()).get("task_assets")
+        if saved_assets is not None and saved_assets != task_assets_digest():
+            raise CompareError(
+                f"{run_dir} was run with other simulated task models (lerobot_modem/envs/assets changed "
+                "since: another geometry is another experiment); use a new --output-dir"
+            )
         saved = {k: v for k, v in saved_scale.items() if k not in _NOT_IN_FINGERPRINT}
         current = scale.fingerprint()
         if saved != current:
@@ -726,6 +736,18 @@ def run_status(run_dir: Path, scale: Scale) -> str:
     if (run_dir / "checkpoints" / "last").exists():
         return "resume"
     return "fresh"
+
+
+def task_assets_digest() -> str:
+    """sha256 of the simulated tasks' model files (MJCF), stored with every finished run: the
+    scale's numbers do not say which bin walls or hand a run pushed with, and a comparison must
+    not mix runs of two geometries."""
+    digest = hashlib.sha256()
+    root = resources.files("lerobot_modem.envs") / "assets"
+    for item in sorted(root.iterdir(), key=lambda entry: entry.name):
+        if item.is_file():
+            digest.update(item.name.encode() + b"\0" + item.read_bytes())
+    return digest.hexdigest()
 
 
 def _add_attempt_minutes(run_dir: Path, minutes: float) -> float:
@@ -757,6 +779,7 @@ def execute_run(scale: Scale, method: str, seed: int, run_dir: Path) -> str:
         "seed": seed,
         "scale": scale.name,
         "scale_config": scale.as_dict(),
+        "task_assets": task_assets_digest(),
         "final_env_step": int(read_eval_log(run_dir)[-1]["env_step"]),
         "minutes": None if minutes is None else round(minutes, 3),
         "finished_at": dt.datetime.now().isoformat(timespec="seconds"),

@@ -336,6 +336,23 @@ def test_run_status(tmp_path):
         compare.run_status(run, shorter)
 
 
+def test_a_run_of_other_task_models_is_refused(tmp_path):
+    """The scale's numbers do not name the geometry (the incline's walls were lowered once): a
+    finished run keeps the digest of the MJCF files it ran with, and another digest is refused."""
+    run = tmp_path / "run"
+    same = {**done_marker(), "task_assets": compare.task_assets_digest()}
+    write_run(run, [evaluation(0, 0.0, 0), evaluation(150, 0.5, 0)], [0, 0, 0], done=same)
+    assert compare.run_status(run, TINY) == "finished"
+    write_run(
+        run,
+        [evaluation(0, 0.0, 0), evaluation(150, 0.5, 0)],
+        [0, 0, 0],
+        done={**same, "task_assets": "0" * 64},
+    )
+    with pytest.raises(CompareError, match="other simulated task models"):
+        compare.run_status(run, TINY)
+
+
 class FakeEngine:
     """Records each train() call and writes the files a finished run has."""
 
@@ -367,6 +384,7 @@ def test_runs_are_skipped_continued_or_restarted(tmp_path, monkeypatch):
     assert set(outputs.statuses.values()) == {"fresh", "resume"}
     done = json.loads((compare.run_dir_of(out, "bc", 2) / "done.json").read_text())
     assert done["final_env_step"] == 150 and done["scale_config"]["name"] == "tiny" and done["minutes"] >= 0
+    assert done["task_assets"] == compare.task_assets_digest()
     assert len(read_csv(outputs.results_csv)) == 4
 
     fake.calls.clear()
