@@ -11,7 +11,7 @@ pytestmark = pytest.mark.slow
 SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 
 
-def state_checkpoint(path: Path) -> None:
+def state_checkpoint(path: Path, env_step: int = 0) -> None:
     from lerobot.envs.utils import env_to_policy_features
 
     from lerobot_modem.envs import ModemInclinePushEnvConfig
@@ -27,6 +27,7 @@ def state_checkpoint(path: Path) -> None:
     torch.manual_seed(0)
     policy = ModemV2Policy(cfg)
     policy.initialize_learned_from_bc()
+    policy.set_env_step(env_step)
     pre, post = make_modem_v2_pre_post_processors(cfg, dataset_stats=None)
     policy.save_pretrained(path)
     pre.save_pretrained(path)
@@ -52,3 +53,27 @@ def test_eval_learned_actors_reports_every_actor_and_the_critics(tmp_path):
     # right after the copy the learned actors are the BC actor: the same episode, the same outcome
     assert keys["success_actor_1"] == keys["success_actor_2"] == keys["success_actor_0"]
     assert float(keys["action_gap_learned"]) == float(keys["action_gap_encoder_drift"]) == 0.0
+
+
+def test_eval_violations_splits_the_violations_by_mode_and_branch(tmp_path):
+    state_checkpoint(tmp_path / "ckpt", env_step=10_000)  # past seeding: the planner acts
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPTS / "eval_violations.py"), str(tmp_path / "ckpt"),
+         "--env.type", "modem_incline_push", "--episodes", "1", "--alpha", "0.5"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    keys = dict(line.split("=", 1) for line in proc.stdout.splitlines() if "=" in line and " " not in line)
+    for mode in ("explore", "deterministic"):
+        assert int(keys[f"steps_{mode}"]) == 50  # one incline-push episode
+        branches = [k for k in keys if k.startswith(f"violations_{mode}_")]
+        assert {k.rsplit("_", 1)[1] for k in branches} <= {"bc", "model"}  # alpha 0.5: both can act
+        assert int(keys[f"violations_{mode}"]) == sum(int(keys[k]) for k in branches)
+
+
+def test_eval_violations_refuses_an_alpha_outside_0_1(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPTS / "eval_violations.py"), str(tmp_path / "none"), "--alpha", "1.5"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 2 and "--alpha: expected a float in [0, 1], got 1.5" in proc.stderr

@@ -1,0 +1,124 @@
+"""Where a MoDem-V2 checkpoint's safety violations come from.
+
+The same seeded episodes, acted two ways at one alpha:
+
+* `explore`        as in training: sampled elites, the exploration noise, the BC noise;
+* `deterministic`  as the engine evaluates: weighted elite means, no noise.
+
+For each, the violating control steps per branch (BC / model / actor) and, at each violating step,
+its kind (contact above the limit, else torque above a joint's limit) and the robot-world contact
+pair that carries the most normal force. Used for README "Results": on the
+incline push the deterministic policy violates almost never while the exploring one does, in
+both branches, with the fingers on the bin floor.
+
+    python scripts/eval_violations.py <run>/checkpoints/000002000/pretrained_model \\
+        --env.type modem_incline_push --obs state --episodes 6 --seed 93000 [--alpha 0.6]
+
+`--alpha` pins the probability of the model branch (default: the checkpoint's own, schedule and
+gate). Ends with key=value lines: violations_<mode>, steps_<mode>, violations_<mode>_<branch>.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from collections import Counter
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+MODES = ("explore", "deterministic")
+
+
+def strongest_contact(base) -> str:
+    """The robot-world contact with the largest normal force at the step's last substep, 'a/b'
+    (the monitor's peak may have come at an earlier substep; the pair rarely changes within one)."""
+    import mujoco
+    import numpy as np
+
+    model, data, robot = base.model, base.data, base.monitor.robot_geom
+    force, best, name = np.zeros(6), 0.0, "none"
+    for i in range(data.ncon):
+        g1, g2 = (int(g) for g in data.contact.geom[i])
+        if robot[g1] == robot[g2]:
+            continue
+        mujoco.mj_contactForce(model, data, i, force)
+        if abs(force[0]) > best:
+            best = abs(force[0])
+            name = "/".join(model.geom(g).name or model.body(model.geom_bodyid[g]).name for g in (g1, g2))
+    return name
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("checkpoint", help="a pretrained_model folder")
+    parser.add_argument("--env.type", dest="env_type", default="modem_incline_push")
+    parser.add_argument("--obs", default="state", help="the env's obs_type the checkpoint was trained on")
+    parser.add_argument("--image-size", type=int, default=64)
+    parser.add_argument("--episodes", type=int, default=6)
+    parser.add_argument("--seed", type=int, default=93_000)
+    parser.add_argument(
+        "--alpha", type=float, default=None, help="pin alpha in [0, 1] (default: the checkpoint's)"
+    )
+    args = parser.parse_args()
+    if args.alpha is not None and not 0.0 <= args.alpha <= 1.0:
+        parser.error(f"--alpha: expected a float in [0, 1], got {args.alpha}")
+    if args.episodes < 1:
+        parser.error(f"--episodes: expected an int >= 1, got {args.episodes}")
+
+    import gymnasium as gym
+    import torch
+    from lerobot.envs.configs import EnvConfig
+    from lerobot.policies.factory import make_pre_post_processors
+
+    import lerobot_modem  # noqa: F401  (registers the env types and the policy)
+    from lerobot_modem.online.engine import act
+    from lerobot_modem.policy import ModemV2Policy
+    from lerobot_modem.utils.bench import print_keys
+
+    env_cfg = EnvConfig.get_choice_class(args.env_type)(obs_type=args.obs, image_size=args.image_size)
+    env = gym.make(env_cfg.gym_id, **env_cfg.gym_kwargs)
+    policy = ModemV2Policy.from_pretrained(args.checkpoint).eval()
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=args.checkpoint)
+    alpha = float(policy.alpha()) if args.alpha is None else args.alpha
+    # Exploring, the planner reads alpha from the schedule (eval_agency_alpha pins only the
+    # deterministic mode): pin both to the same value for this comparison.
+    policy.alpha = lambda: alpha
+    policy.config.eval_agency_alpha = alpha
+    print(
+        f"checkpoint at env step {int(policy.env_step)}; alpha {alpha:.2f}; {args.episodes} episodes from seed {args.seed}"
+    )
+    keys: dict[str, float | int] = {}
+    for mode in MODES:
+        torch.manual_seed(0)
+        steps, by_branch, pairs = Counter(), Counter(), Counter()
+        for episode in range(args.episodes):
+            obs, _ = env.reset(seed=args.seed + episode)
+            policy.reset()
+            done = False
+            while not done:
+                action = act(policy, obs, pre, post, explore=mode == "explore")
+                branch = policy.last_plan_info.branch()
+                obs, _, terminated, truncated, info = env.step(action)
+                done = terminated or truncated
+                steps[branch] += 1
+                if info["safety_violation"]:
+                    by_branch[branch] += 1
+                    kind = "contact" if info["safety_contact_violation"] else "torque"
+                    pairs[f"{kind} {strongest_contact(env.unwrapped)}"] += 1
+        total = sum(by_branch.values())
+        print(
+            f"{mode:<13} violations {total} of {sum(steps.values())} steps; by branch {dict(by_branch)} "
+            f"(steps {dict(steps)}); strongest contact: {pairs.most_common(4)}",
+            flush=True,
+        )
+        keys[f"violations_{mode}"] = total
+        keys[f"steps_{mode}"] = sum(steps.values())
+        keys.update({f"violations_{mode}_{b}": by_branch[b] for b in sorted(steps)})
+    print_keys(keys)
+
+
+if __name__ == "__main__":
+    main()
