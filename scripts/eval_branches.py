@@ -20,7 +20,6 @@ lines: success_<mode>, success_official_<mode>, violations_<mode>.
 
 from __future__ import annotations
 
-import argparse
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -30,15 +29,9 @@ MODES = ("bc_actor", "bc_branch", "model_branch", "as_trained")
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("checkpoint", help="a pretrained_model folder")
-    parser.add_argument("--env.type", dest="env_type", default="modem_planar_push")
-    parser.add_argument("--obs", default="pixels", help="the env's obs_type the checkpoint was trained on")
-    parser.add_argument("--image-size", type=int, default=64)
-    parser.add_argument("--episodes", type=int, default=50)
-    parser.add_argument("--seed", type=int, default=70_000)
+    from checkpoint_cli import checkpoint_parser, open_checkpoint  # scripts/, beside this file
+
+    parser = checkpoint_parser(__doc__, env_type="modem_planar_push", obs="pixels", episodes=50, seed=70_000)
     parser.add_argument("--modes", default=",".join(MODES))
     parser.add_argument(
         "--set",
@@ -49,23 +42,14 @@ def main() -> None:
     )
     args = parser.parse_args()
 
-    import gymnasium as gym
-    from lerobot.envs.configs import EnvConfig
-    from lerobot.policies.factory import make_pre_post_processors
-
-    import lerobot_modem  # noqa: F401  (registers the env types and the policy)
     from lerobot_modem.online.engine import evaluate
-    from lerobot_modem.policy import ModemV2Policy
     from lerobot_modem.utils.bench import print_keys
 
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
     unknown = sorted(set(modes) - set(MODES))
     if unknown:
         parser.error(f"--modes: unknown {unknown}; expected some of {list(MODES)}")
-    env_cfg = EnvConfig.get_choice_class(args.env_type)(obs_type=args.obs, image_size=args.image_size)
-    env = gym.make(env_cfg.gym_id, **env_cfg.gym_kwargs)
-    policy = ModemV2Policy.from_pretrained(args.checkpoint)
-    pre, post = make_pre_post_processors(policy.config, pretrained_path=args.checkpoint)
+    env, policy, pre, post = open_checkpoint(args)
     cfg = policy.config
     for item in args.set:
         name, _, value = item.partition("=")

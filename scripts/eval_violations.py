@@ -8,8 +8,8 @@ The same seeded episodes, acted two ways at one alpha:
 For each, the violating control steps per branch (BC / model / actor) and, at each violating step,
 its kind (contact above the limit, else torque above a joint's limit) and the robot-world contact
 pair that carries the most normal force. Used for README "Results": on the
-incline push the deterministic policy violates almost never while the exploring one does, in
-both branches, with the fingers on the bin floor.
+incline push (seeds 2, 3) the deterministic policy does not violate while the exploring one does,
+in both branches, with the fingers on the bin floor.
 
     python scripts/eval_violations.py <run>/checkpoints/000002000/pretrained_model \\
         --env.type modem_incline_push --obs state --episodes 6 --seed 93000 [--alpha 0.6]
@@ -20,7 +20,6 @@ gate). Ends with key=value lines: violations_<mode>, steps_<mode>, violations_<m
 
 from __future__ import annotations
 
-import argparse
 import os
 from collections import Counter
 
@@ -50,15 +49,9 @@ def strongest_contact(base) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("checkpoint", help="a pretrained_model folder")
-    parser.add_argument("--env.type", dest="env_type", default="modem_incline_push")
-    parser.add_argument("--obs", default="state", help="the env's obs_type the checkpoint was trained on")
-    parser.add_argument("--image-size", type=int, default=64)
-    parser.add_argument("--episodes", type=int, default=6)
-    parser.add_argument("--seed", type=int, default=93_000)
+    from checkpoint_cli import checkpoint_parser, open_checkpoint  # scripts/, beside this file
+
+    parser = checkpoint_parser(__doc__, env_type="modem_incline_push", obs="state", episodes=6, seed=93_000)
     parser.add_argument(
         "--alpha", type=float, default=None, help="pin alpha in [0, 1] (default: the checkpoint's)"
     )
@@ -68,20 +61,12 @@ def main() -> None:
     if args.episodes < 1:
         parser.error(f"--episodes: expected an int >= 1, got {args.episodes}")
 
-    import gymnasium as gym
     import torch
-    from lerobot.envs.configs import EnvConfig
-    from lerobot.policies.factory import make_pre_post_processors
 
-    import lerobot_modem  # noqa: F401  (registers the env types and the policy)
     from lerobot_modem.online.engine import act
-    from lerobot_modem.policy import ModemV2Policy
     from lerobot_modem.utils.bench import print_keys
 
-    env_cfg = EnvConfig.get_choice_class(args.env_type)(obs_type=args.obs, image_size=args.image_size)
-    env = gym.make(env_cfg.gym_id, **env_cfg.gym_kwargs)
-    policy = ModemV2Policy.from_pretrained(args.checkpoint).eval()
-    pre, post = make_pre_post_processors(policy.config, pretrained_path=args.checkpoint)
+    env, policy, pre, post = open_checkpoint(args)
     alpha = float(policy.alpha()) if args.alpha is None else args.alpha
     # Exploring, the planner reads alpha from the schedule (eval_agency_alpha pins only the
     # deterministic mode): pin both to the same value for this comparison.

@@ -710,13 +710,14 @@ def run_status(run_dir: Path, scale: Scale) -> str:
         return "fresh"
     done = run_dir / DONE_FILE
     if done.exists():
-        saved_scale = json.loads(done.read_text()).get("scale_config", {})
+        saved_done = json.loads(done.read_text())
+        saved_scale = saved_done.get("scale_config", {})
         if int(saved_scale.get("total_steps", 0)) > scale.total_steps:
             raise CompareError(
                 f"{run_dir} was run to {saved_scale['total_steps']} env steps, more than the "
                 f"{scale.total_steps} of scale {scale.name!r}; use a new --output-dir"
             )
-        saved_assets = json.loads(done.read_text()).get("task_assets")
+        saved_assets = saved_done.get("task_assets")
         if saved_assets is not None and saved_assets != task_assets_digest():
             raise CompareError(
                 f"{run_dir} was run with other simulated task models (lerobot_modem/envs/assets changed "

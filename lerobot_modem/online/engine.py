@@ -835,8 +835,8 @@ def collect_episode(run: Run) -> CollectedEpisode:
     if "episode_rewards" in info:  # a post-episode check decided the rewards (and success)
         task_return = apply_episode_rewards(info["episode_rewards"], rows, frames)
         solved = [r > 0 for r in rows["reward"]]
-    torques = None if any(t is None for t in rows["torque"]) else np.asarray(rows["torque"])
-    flags = None if any(v is None for v in rows["violation"]) else np.asarray(rows["violation"], dtype=bool)
+    # a source that does not report a per-step quantity (None) cannot be charged for it
+    torques, flags = (None if None in rows[key] else np.asarray(rows[key]) for key in ("torque", "violation"))
     penalties = run.policy.config
     rewards = training_rewards(
         np.asarray(rows["reward"]), torques, penalties.torque_penalty, flags, penalties.violation_penalty

@@ -77,3 +77,17 @@ def test_eval_violations_refuses_an_alpha_outside_0_1(tmp_path):
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert proc.returncode == 2 and "--alpha: expected a float in [0, 1], got 1.5" in proc.stderr
+
+
+def test_eval_branches_reports_each_mode(tmp_path):
+    state_checkpoint(tmp_path / "ckpt", env_step=10_000)
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPTS / "eval_branches.py"), str(tmp_path / "ckpt"),
+         "--env.type", "modem_incline_push", "--obs", "state", "--episodes", "1", "--modes", "bc_actor,bc_branch"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    keys = dict(line.split("=", 1) for line in proc.stdout.splitlines() if "=" in line and " " not in line)
+    assert set(keys) == {
+        f"{k}_{m}" for k in ("success", "success_official", "violations") for m in ("bc_actor", "bc_branch")
+    }

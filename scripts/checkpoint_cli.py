@@ -1,0 +1,39 @@
+"""The command line and the loading shared by the checkpoint diagnostics in scripts/
+(`eval_branches.py`, `eval_violations.py`): a pretrained_model folder, the env it was trained on,
+seeded episodes. It imports nothing heavy until a checkpoint is opened, so `--help` and argument
+errors stay fast (importing lerobot_modem alone takes seconds)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def checkpoint_parser(
+    doc: str, *, env_type: str, obs: str, episodes: int, seed: int
+) -> argparse.ArgumentParser:
+    """checkpoint, --env.type, --obs, --image-size, --episodes, --seed (with this script's defaults)."""
+    parser = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("checkpoint", help="a pretrained_model folder")
+    parser.add_argument("--env.type", dest="env_type", default=env_type)
+    parser.add_argument("--obs", default=obs, help="the env's obs_type the checkpoint was trained on")
+    parser.add_argument("--image-size", type=int, default=64)
+    parser.add_argument("--episodes", type=int, default=episodes)
+    parser.add_argument("--seed", type=int, default=seed)
+    return parser
+
+
+def open_checkpoint(args: argparse.Namespace):
+    """The env of `--env.type` / `--obs` / `--image-size`, and the checkpoint's policy (in eval mode)
+    with its pre- and postprocessor: (env, policy, preprocessor, postprocessor)."""
+    import gymnasium as gym
+    from lerobot.envs.configs import EnvConfig
+    from lerobot.policies.factory import make_pre_post_processors
+
+    import lerobot_modem  # noqa: F401  (registers the env types and the policy)
+    from lerobot_modem.policy import ModemV2Policy
+
+    env_cfg = EnvConfig.get_choice_class(args.env_type)(obs_type=args.obs, image_size=args.image_size)
+    env = gym.make(env_cfg.gym_id, **env_cfg.gym_kwargs)
+    policy = ModemV2Policy.from_pretrained(args.checkpoint)
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=args.checkpoint)
+    return env, policy, pre, post
