@@ -110,6 +110,10 @@ class ModemV2Policy(PreTrainedPolicy):
         self.train_actors = True
         self.last_plan_info: PlanInfo | None = None
         self._generator: torch.Generator | None = None
+        # (version, planner-dtype copy of self.model): a tuple, so nn.Module neither registers
+        # the copy as a submodule nor writes it into checkpoints (see `_planning_model`).
+        self._planning_cache: tuple[tuple, WorldModel] | None = None
+        self._register_load_state_dict_pre_hook(_drop_planning_cache_keys, with_module=True)
         self.reset()
         if torch.device(config.device or "cpu").type == "cpu":
             # Build (~15 s, once per machine) or load the planner's fused CPU kernels now, while
@@ -431,10 +435,9 @@ class ModemV2Policy(PreTrainedPolicy):
         if dtype == self.model.dtype:
             return self.model
         version = (dtype, self.model.dtype, sum(p._version for p in self.model.parameters()), id(self.model))
-        if getattr(self, "_planning_cache_key", None) != version:
-            self._planning_cache = planning_copy(self.model, dtype)
-            self._planning_cache_key = version
-        return self._planning_cache
+        if self._planning_cache is None or self._planning_cache[0] != version:
+            self._planning_cache = (version, planning_copy(self.model, dtype))
+        return self._planning_cache[1]
 
     def _plan_generator(self, device: torch.device, deterministic: bool) -> torch.Generator | None:
         if not deterministic:
@@ -480,3 +483,10 @@ def _check_dataset(config: ModemV2Config, dataset_stats, dataset_meta) -> None:
                     "expects a normalised [-1, 1] action space; set --policy.normalization_mapping "
                     '\'{"ACTION": "MIN_MAX", ...}\' or record normalised actions.'
                 )
+
+
+def _drop_planning_cache_keys(module, state_dict, prefix, *args) -> None:
+    """Checkpoints saved by versions that registered the bf16 planning copy as a submodule hold
+    its weights under `_planning_cache.`; they are a derived cache, rebuilt on the first plan."""
+    for key in [k for k in state_dict if k.startswith(prefix + "_planning_cache.")]:
+        del state_dict[key]

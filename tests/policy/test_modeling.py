@@ -23,6 +23,30 @@ def test_save_and_load_reproduce_actions_exactly(tmp_path, policy):
         assert torch.equal(policy.select_action(obs), loaded.select_action(obs))
 
 
+def test_a_policy_that_planned_in_bfloat16_saves_and_loads(tmp_path):
+    """The bf16 planning copy (planner_dtype bfloat16, or auto on an AMX / AVX512-BF16 CPU or a
+    GPU) is a cache: never in the state dict, so `from_pretrained` of what the engine saved
+    works; checkpoints that still hold it (written before the fix) load too."""
+    from safetensors.torch import load_file, save_file
+
+    torch.manual_seed(0)
+    policy = ModemV2Policy(tiny_config(planner_dtype="bfloat16"))
+    policy.initialize_learned_from_bc()
+    policy.set_env_step(10**6)  # alpha 1: the model branch plans with the bf16 copy
+    policy.eval()
+    policy.select_action(observation(policy.config, batch=1, seed=0))
+    assert policy._planning_model().dtype == torch.bfloat16
+    assert not [k for k in policy.state_dict() if "planning" in k]
+    policy.save_pretrained(tmp_path)
+    assert int(ModemV2Policy.from_pretrained(tmp_path).env_step) == 10**6
+    weights = tmp_path / "model.safetensors"
+    old = load_file(weights)
+    old.update({f"_planning_cache.{k}": v.to(torch.bfloat16) for k, v in policy.model.state_dict().items()})
+    save_file(old, weights)
+    loaded = ModemV2Policy.from_pretrained(tmp_path)
+    assert torch.equal(loaded.model.pi1.weight, policy.model.pi1.weight)
+
+
 def test_checkpoint_of_another_policy_type_is_a_clear_error(tmp_path):
     cfg = TDMPCConfig(device="cpu", push_to_hub=False)
     cfg._save_pretrained(tmp_path)
