@@ -17,7 +17,12 @@ with this checkout's venv) in the same run, so the speedup compares two codes on
     python scripts/bench_online.py --smoke                    # tiny sizes: checks the script only
 
 Ends with key=value lines: online_steps_per_s_64, online_steps_per_s_state (and with a
-baseline: baseline_online_steps_per_s_64, speedup_online_64), plus the split in ms per step.
+baseline: baseline_online_steps_per_s_64, speedup_online_64), plus the split in ms per step, and
+the update against the machine's FLOP floor: online_update_gflop_<obs> (FLOPs of one update,
+counted by PyTorch's FlopCounterMode on the run's last batch), online_update_gflops_<obs> (those
+over the measured update time), matmul_gflops_fp32_<obs> (this machine's float32 matmul peak,
+measured in the same process) and online_update_flop_efficiency_<obs> (their ratio: 1 = the
+update runs at the matmul peak, so only fewer FLOPs or another precision can make it faster).
 """
 
 from __future__ import annotations
@@ -69,10 +74,18 @@ def worker(obs: str, episodes: int, smoke: bool, out_dir: Path) -> dict:
     timed(engine, "act", "plan")
     timed(ModemFrankaEnv, "step", "env")
     timed(EpisodeDatasetWriter, "write_episode", "dataset")
+    last_update: list[tuple] = []  # (learner, args, kwargs) of the latest update, for its FLOP count
     try:  # the learner exists from this engine on; an older engine updates in a closure
         from lerobot_modem.online.learner import Learner
 
         timed(Learner, "update", "update")
+        counted = Learner.update
+
+        def keep_last(self, *args, **kwargs):
+            last_update[:] = [(self, args, kwargs)]
+            return counted(self, *args, **kwargs)
+
+        Learner.update = keep_last
     except ImportError:
         pass
     marks: list[tuple[float, dict[str, float]]] = []
@@ -116,7 +129,24 @@ def worker(obs: str, episodes: int, smoke: bool, out_dir: Path) -> dict:
     if "update" not in s1:  # older engine: the update is what the other parts leave
         split["update"] = (t1 - t0) / steps * 1e3 - sum(v for k, v in split.items() if k != "update")
     code = str(Path(lerobot_modem.__file__).resolve().parents[1])
-    return {"steps_per_s": steps / (t1 - t0), "ms_per_step": split, "steps": steps, "code": code}
+    result = {"steps_per_s": steps / (t1 - t0), "ms_per_step": split, "steps": steps, "code": code}
+    if last_update:
+        result.update(update_flops(*last_update[0]))
+    return result
+
+
+def update_flops(learner, args: tuple, kwargs: dict) -> dict:
+    """The FLOPs of one more update on the run's last batch (PyTorch's FlopCounterMode: every
+    matmul and convolution, forward and backward) and this machine's float32 matmul throughput
+    measured in the same process and threads: what the update would take at the matmul peak."""
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    from lerobot_modem.utils.bench import matmul_gflops
+
+    with FlopCounterMode(display=False) as counter:
+        learner.update(*args, **kwargs)
+    return {"update_gflop": counter.get_total_flops() / 1e9, "matmul_gflops": matmul_gflops(torch.float32)}
 
 
 def measure(obs: str, episodes: int, smoke: bool, code_root: Path) -> dict:
@@ -186,6 +216,17 @@ def main() -> None:
         keys[f"{prefix}online_steps_per_s_{suffix[name]}"] = round(r["steps_per_s"], 3)
         for part in PARTS:
             keys[f"{prefix}online_{part}_ms_per_step_{suffix[name]}"] = round(r["ms_per_step"][part], 2)
+    for name, r in results.items():
+        if "update_gflop" not in r:
+            continue
+        prefix = "baseline_" if name.endswith("_baseline") else ""
+        achieved = r["update_gflop"] / (r["ms_per_step"]["update"] * 1e-3)  # UTD 1: one update per step
+        keys[f"{prefix}online_update_gflop_{suffix[name]}"] = round(r["update_gflop"], 2)
+        keys[f"{prefix}online_update_gflops_{suffix[name]}"] = round(achieved, 1)
+        keys[f"{prefix}matmul_gflops_fp32_{suffix[name]}"] = round(r["matmul_gflops"], 1)
+        keys[f"{prefix}online_update_flop_efficiency_{suffix[name]}"] = round(
+            achieved / r["matmul_gflops"], 3
+        )
     if "pixels_baseline" in results:
         keys["speedup_online_64"] = round(
             results["pixels"]["steps_per_s"] / results["pixels_baseline"]["steps_per_s"], 3

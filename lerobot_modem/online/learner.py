@@ -63,10 +63,10 @@ class Learner:
         self.policy.set_phase(phase)
         self.phase = phase
         if phase == "bc" and self.bc_optimizer is None:
-            self.bc_optimizer = torch.optim.Adam(self.policy.model.bc_parameters(), lr=self.lr)
+            self.bc_optimizer = _adam(self.policy.model.bc_parameters(), self.lr)
         if phase != "bc" and self.model_optimizer is None:
-            self.model_optimizer = torch.optim.Adam(self.model_params, lr=self.lr)
-            self.actor_optimizer = torch.optim.Adam(self.actor_params, lr=self.lr)
+            self.model_optimizer = _adam(self.model_params, self.lr)
+            self.actor_optimizer = _adam(self.actor_params, self.lr)
 
     def update(
         self,
@@ -124,3 +124,14 @@ class Learner:
         self.set_phase(state["phase"])
         self.model_optimizer.load_state_dict(state["model"])
         self.actor_optimizer.load_state_dict(state["actor"])
+
+
+def _adam(params, lr: float) -> torch.optim.Adam:
+    """Adam with the fused (one kernel over all parameters) step where the parameters' device
+    has it (CPU and CUDA): the same update rule as the per-tensor loop, without a few hundred
+    small kernel calls per step."""
+    params = list(params)
+    try:
+        return torch.optim.Adam(params, lr=lr, fused=True)
+    except (RuntimeError, ValueError):  # a device without the fused kernel
+        return torch.optim.Adam(params, lr=lr)

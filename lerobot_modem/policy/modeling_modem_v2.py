@@ -315,8 +315,10 @@ class ModemV2Policy(PreTrainedPolicy):
         self.update_count += 1
         if int(self.update_count) % self.config.target_update_every:
             return
-        for p_target, p in zip(self.model_target.parameters(), self.model.parameters(), strict=True):
-            p_target.lerp_(p, self.config.target_tau)
+        # One multi-tensor lerp over all parameters (the same values as a per-tensor loop).
+        torch._foreach_lerp_(
+            list(self.model_target.parameters()), list(self.model.parameters()), self.config.target_tau
+        )
 
     # ------------------------------------------------------------------ phases
     @torch.no_grad()

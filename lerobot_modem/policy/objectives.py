@@ -24,7 +24,12 @@ import torch
 import torch.nn.functional as F  # noqa: N812
 from torch import Tensor
 
-from lerobot_modem.policy.layers import random_shift, random_shift_steps_with_offsets, shift_index
+from lerobot_modem.policy.layers import (
+    random_shift,
+    random_shift_steps_with_offsets,
+    shift_index,
+    truncated_noise_action,
+)
 from lerobot_modem.policy.world_model import WorldModel
 
 
@@ -147,7 +152,12 @@ def world_model_loss(
         if bc_latents is None:
             bc_latents = torch.stack([model.encode(step(t), seq.state[t], "bc") for t in range(horizon + 1)])
         z_bc = bc_latents
-        next_z = torch.stack([target.encode(step(t), seq.state[t], "learned") for t in range(1, horizon + 1)])
+        # The EMA encoder's H passes as one (H * B)-row batch: larger convolutions run nearer
+        # the machine's peak (1.5x per image at 64 px on a 2-core CPU); the crops are copied once.
+        steps = range(1, horizon + 1)
+        next_images = {c: torch.cat([v[t] for t in steps]) for c, v in seq.images.items()}
+        next_z = target.encode(next_images, seq.state[1:].reshape(horizon * b, -1), "learned")
+        next_z = next_z.reshape(horizon, b, -1)
     z = model.encode(step(0), seq.state[0], which="learned")
     if not train_encoder:
         z = z.detach()
@@ -230,7 +240,8 @@ def actor_loss(
     cfg = model.cfg
     kl, t, b = cfg.num_learned, zs.shape[0], zs.shape[1]
     z = zs.reshape(1, t * b, -1).expand(kl, -1, -1)
-    a = model.pi_learned(z, cfg.actor_std)  # (Kl, T*B, A)
+    mu_all = model.pi_learned(z)  # noise-free proposals (Kl, T*B, A), also what the pull reads
+    a = truncated_noise_action(mu_all, cfg.actor_std, cfg.noise_clip)  # = pi_learned(z, actor_std)
     q = model.q_learned(z.repeat_interleave(2, 0), a.repeat_interleave(2, 0), detach_params=True)
     q = q.reshape(kl, 2, t, b).min(1).values  # (Kl, T, B)
     rho = cfg.rho ** torch.arange(t, device=zs.device, dtype=q.dtype)
@@ -238,7 +249,7 @@ def actor_loss(
         return -(rho[None, :, None] * q).mean(-1).sum()
     scale = q.detach().abs().mean((1, 2), keepdim=True).clamp_min(1e-3)  # per actor
     h = actions.shape[0]
-    mu = model.pi_learned(z[:, : h * b]).reshape(kl, h, b, -1)  # noise-free proposals
+    mu = mu_all[:, : h * b].reshape(kl, h, b, -1)
     mask = (valid if valid is not None else torch.ones_like(actions[..., 0], dtype=torch.bool)).to(q.dtype)
     pull = ((mu - actions[None]) ** 2).sum(-1) * mask[None]  # (Kl, H, B)
     pull = pull.sum(-1) / mask.sum(-1).clamp_min(1.0)[None]  # (Kl, H)

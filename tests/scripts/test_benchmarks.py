@@ -89,3 +89,15 @@ def test_bench_replay_prints_its_keys(tmp_path):
     expected = keys["update_ms"] / keys["replay_sample_ms"]
     assert keys["sampling_speedup_over_update"] == pytest.approx(expected, rel=1e-2)
     assert not (tmp_path / "replay").exists(), "the script removes its replay files"
+
+
+def test_bench_online_prints_its_keys_and_the_update_against_the_flop_floor():
+    keys = keys_of("bench_online.py", "--smoke", "--obs", "pixels")
+    for key in ("online_steps_per_s_64", "online_update_ms_per_step_64", "online_plan_ms_per_step_64"):
+        assert keys[key] > 0, key
+    # The update's counted FLOPs over its measured time, against the matmul peak of the same run.
+    assert keys["online_update_gflop_64"] > 0 and keys["matmul_gflops_fp32_64"] > 0
+    achieved = keys["online_update_gflop_64"] / (keys["online_update_ms_per_step_64"] * 1e-3)
+    assert keys["online_update_gflops_64"] == pytest.approx(achieved, rel=0.02)
+    efficiency = keys["online_update_gflops_64"] / keys["matmul_gflops_fp32_64"]
+    assert keys["online_update_flop_efficiency_64"] == pytest.approx(efficiency, rel=0.02)
