@@ -2,7 +2,7 @@
 
 The same seeded episodes, acted two ways at one alpha:
 
-* `explore`        as in training: sampled elites, the exploration noise, the BC noise;
+* `explore`        as in training: the checkpoint's exploration rule (or `--exploration`), its noise;
 * `deterministic`  as the engine evaluates: weighted elite means, no noise.
 
 For each, the violating control steps per branch (BC / model / actor) and, at each violating step,
@@ -15,7 +15,7 @@ in both branches, with the fingers on the bin floor.
         --env.type modem_incline_push --obs state --episodes 6 --seed 93000 [--alpha 0.6]
 
 `--alpha` pins the probability of the model branch (default: the checkpoint's own, schedule and
-gate). Ends with key=value lines: violations_<mode>, steps_<mode>, violations_<mode>_<branch>.
+gate); `--exploration` / `--exploration-std` act the explore mode with another exploration rule. Ends with key=value lines: violations_<mode>, steps_<mode>, violations_<mode>_<branch>.
 """
 
 from __future__ import annotations
@@ -55,7 +55,21 @@ def main() -> None:
     parser.add_argument(
         "--alpha", type=float, default=None, help="pin alpha in [0, 1] (default: the checkpoint's)"
     )
+    parser.add_argument(
+        "--exploration",
+        choices=("sampled_elite", "planned_mean"),
+        default=None,
+        help="how the explore mode explores (default: the checkpoint's --policy.exploration)",
+    )
+    parser.add_argument(
+        "--exploration-std",
+        type=float,
+        default=None,
+        help="the model branches' exploration_std (default: the checkpoint's)",
+    )
     args = parser.parse_args()
+    if args.exploration_std is not None and args.exploration_std < 0.0:
+        parser.error(f"--exploration-std: expected a float >= 0, got {args.exploration_std}")
     if args.alpha is not None and not 0.0 <= args.alpha <= 1.0:
         parser.error(f"--alpha: expected a float in [0, 1], got {args.alpha}")
     if args.episodes < 1:
@@ -72,8 +86,13 @@ def main() -> None:
     # deterministic mode): pin both to the same value for this comparison.
     policy.alpha = lambda: alpha
     policy.config.eval_agency_alpha = alpha
+    if args.exploration is not None:
+        policy.config.exploration = args.exploration
+    if args.exploration_std is not None:
+        policy.config.exploration_std = args.exploration_std
     print(
-        f"checkpoint at env step {int(policy.env_step)}; alpha {alpha:.2f}; {args.episodes} episodes from seed {args.seed}"
+        f"checkpoint at env step {int(policy.env_step)}; alpha {alpha:.2f}; {args.episodes} episodes from seed "
+        f"{args.seed}; exploring by {policy.config.exploration}, exploration_std {policy.config.exploration_std}"
     )
     keys: dict[str, float | int] = {}
     for mode in MODES:

@@ -69,6 +69,7 @@ METHOD_PRESETS: dict[str, dict[str, object]] = {
 }
 
 SAMPLING_MODES = ("policy", "gaussian")
+EXPLORATION_MODES = ("sampled_elite", "planned_mean")
 TRAINING_OBJECTIVES = ("bc", "world_model")
 PLANNER_DTYPES = ("auto", "float32", "bfloat16")
 DEPTH_UNITS = ("normalized", "m", "mm")
@@ -250,7 +251,17 @@ class ModemV2Config(PreTrainedConfig):
     0.46 deterministic, 0.26 with noise std 0.03 and 0.00 with 0.1, so seeding at 0.1 collects no
     reward; on the incline push std 0.1 raises ~14 safety violations per episode."""
     exploration_std: float = 0.1
-    """Lower clamp of the final exploration noise added to the planned action while training."""
+    """Lower clamp of the final exploration noise added to the planned action while training
+    (exploration 'planned_mean': the std of the model branches' noise on the planned action)."""
+    exploration: str = "sampled_elite"
+    """How a planning branch explores while training. 'sampled_elite' (the official code): one
+    elite drawn by its softmax weight, plus noise with the elites' std (>= exploration_std) in the
+    model branches; the BC branch's drawn sample is pi_0 + its BC noise. 'planned_mean': the
+    deterministic action (the weighted mean) plus truncated noise of a fixed std, bc_noise_std
+    in the BC branch and exploration_std in the model branches. Under the trust regions the
+    weights are nearly uniform, so a sampled elite is one learned actor's noisy proposal: the
+    actors' disagreement becomes exploration, which on the contact-bound incline push is where
+    the training violations come from (deterministic planning made none in 300 steps)."""
     planner_dtype: str = "auto"
     """Dtype of the planner's network evaluations: 'float32', 'bfloat16' (a bf16 copy of the
     weights, refreshed when they change; values are accumulated in float32) or 'auto':
@@ -368,6 +379,7 @@ class ModemV2Config(PreTrainedConfig):
         need(self.actor_std >= 0.0, "actor_std", "a float >= 0")
         need(self.bc_noise_std is None or self.bc_noise_std >= 0.0, "bc_noise_std", "None or a float >= 0")
         need(self.exploration_std >= 0.0, "exploration_std", "a float >= 0")
+        need(self.exploration in EXPLORATION_MODES, "exploration", f"one of {EXPLORATION_MODES}")
         need(self.target_update_every >= 1, "target_update_every", "an int >= 1")
         need(0.0 < self.target_tau <= 1.0, "target_tau", "a float in (0, 1]")
         need(self.seed_steps >= 0, "seed_steps", "an int >= 0")

@@ -17,7 +17,8 @@ info). It reads the networks of `model` but changes nothing; all randomness come
 Both planning branches keep the top elites (the BC branch: every sample), weight them by
 softmax(temperature * (v - v_max)) (the BC branch within a trust region around pi_0); while
 exploring they sample one elite (the model branch adds noise with the elites' std, >=
-exploration_std); in deterministic mode they return the weighted elite mean (the BC branch:
+exploration_std), or with `exploration='planned_mean'` take the deterministic action plus noise of
+a fixed std; in deterministic mode they return the weighted elite mean (the BC branch:
 pi_0 plus the weights' shift of the samples' mean). Non-finite values never win and a
 non-finite action is replaced by the BC actor's action (counted in `info.nan_fallbacks`).
 
@@ -188,6 +189,7 @@ def _select(
     min_ess: float = 0.0,
     centre: Tensor | None = None,
     final_noise: bool = True,
+    planned_noise_std: float | None = None,
 ) -> Tensor:
     """Elites -> softmax weights -> sampled elite + noise (explore) or weighted mean (deterministic).
 
@@ -198,7 +200,9 @@ def _select(
     weighted mean's shift from the samples' plain mean, so equal values give exactly `centre`
     (the plain mean of N noisy samples is off by ~std / sqrt(N) in a random direction every
     step, a jitter that measurably cost a closed-loop BC policy success). `final_noise`: while
-    exploring, add noise with the elites' std (>= exploration_std) to the sampled elite."""
+    exploring, add noise with the elites' std (>= exploration_std) to the sampled elite.
+    With `cfg.exploration == 'planned_mean'` exploring is the deterministic action plus truncated
+    noise of std `planned_noise_std` (default: exploration_std)."""
     cfg = model.cfg
     values = _sanitize(values, first)
     k = min(cfg.num_elites if num_elites is None else num_elites, values.shape[1])
@@ -210,8 +214,11 @@ def _select(
     w = torch.softmax(temperature * (elite_v - elite_v[:, :1]), dim=1)
     mean, std = _weighted_mean_std(w, elite_a, cfg)
     invalid_rows = (elite_v[:, 0] <= _INVALID_VALUE) | ~torch.isfinite(mean).all(-1)
-    if settings.deterministic:
+    if settings.deterministic or cfg.exploration == "planned_mean":
         out = mean if centre is None else centre.float() + mean - first.float().mean(1)
+        if not settings.deterministic:
+            std_out = cfg.exploration_std if planned_noise_std is None else planned_noise_std
+            out = truncated_noise_action(out, std_out, cfg.noise_clip, generator)
     else:
         pick = torch.multinomial(w, 1, generator=generator).squeeze(1)
         out = elite_a[torch.arange(out_rows := elite_a.shape[0], device=first.device), pick]
@@ -298,7 +305,7 @@ def _bc_branch(model: WorldModel, z_bc: Tensor, settings: PlanSettings, generato
     # seeding did (measured on the incline push: no success and ~20 violations per training
     # episode with it, vs 3 of 19 successes and ~13 violations while seeding).
     return _select(
-        values, samples, settings, model, generator, k, cfg.bc_branch_min_ess, centre=pi0, final_noise=False
+        values, samples, settings, model, generator, k, cfg.bc_branch_min_ess, pi0, False, bc_noise_std(cfg)
     )
 
 
@@ -476,6 +483,8 @@ def _gaussian_branch(
     info.values["model"] = values
     if settings.deterministic:
         out = mean[:, 0]
+    elif cfg.exploration == "planned_mean":
+        out = truncated_noise_action(mean[:, 0], cfg.exploration_std, cfg.noise_clip, generator)
     else:
         pick = torch.multinomial(w, 1, generator=generator).squeeze(1)
         out = elite_a[torch.arange(b, device=z.device), pick, 0]

@@ -229,6 +229,66 @@ def test_exploration_samples_an_elite_with_noise():
     assert abs(out.mean().item() - 0.5) < 0.03 and 0.07 < out.std().item() < 0.13
 
 
+def test_planned_mean_exploration_is_the_weighted_mean_plus_fixed_noise():
+    """exploration='planned_mean': the elites' mean (not a drawn elite), plus noise of
+    exploration_std (not the elites' 0.45 spread)."""
+    policy = make(num_elites=2, temperature=0.0, exploration_std=0.05, exploration="planned_mean")
+    values = torch.tensor([[0.0, 2.0, 1.0]]).repeat(400, 1)
+    first = torch.tensor([[[0.0], [0.9], [0.0]]]).repeat(400, 1, 1)  # elites 0.9 and 0.0, mean 0.45
+    out = _select(
+        values, first, PlanSettings(deterministic=False), policy.model, torch.Generator().manual_seed(0)
+    )
+    assert abs(out.mean().item() - 0.45) < 0.01 and 0.04 < out.std().item() < 0.06
+    det = _select(values, first, PlanSettings(deterministic=True), policy.model, None)
+    assert torch.allclose(det, torch.full_like(det, 0.45))
+
+
+@pytest.mark.parametrize("method", ["modem_v2", "modem_v1"])
+def test_planned_mean_exploration_without_noise_is_the_deterministic_plan(method):
+    """With zero noise stds the model branches (policy-centred, gaussian) explore with their
+    deterministic action, whatever elite the official rule would draw."""
+    alpha = 1.0
+    kw = dict(exploration="planned_mean", exploration_std=0.0, bc_noise_std=0.0, num_samples=60)
+    policy = make(method, actor_std=0.1, **kw)
+    images, state = inputs(policy, batch=3)
+    acts = {}
+    for deterministic in (False, True):
+        settings = PlanSettings(alpha=alpha, horizon=2, deterministic=deterministic)
+        acts[deterministic], _, info = plan(
+            policy.model, images, state, settings, generator=torch.Generator().manual_seed(4)
+        )
+    assert info.branch() == "model"
+    assert torch.allclose(acts[False], acts[True], atol=1e-6)
+    policy.config.exploration = "sampled_elite"  # the official rule draws an elite: it differs
+    explored, _, _ = plan(
+        policy.model,
+        images,
+        state,
+        PlanSettings(alpha=alpha, horizon=2),
+        generator=torch.Generator().manual_seed(4),
+    )
+    assert not torch.allclose(explored, acts[True], atol=1e-3)
+
+
+def test_planned_mean_exploration_uses_the_bc_noise_std_in_the_bc_branch():
+    """The BC branch's exploring action stays as close to pi_0 as seeding's (bc_noise_std), not
+    the model branch's exploration_std."""
+    policy = make(actor_std=0.1, bc_noise_std=0.02, exploration_std=0.1, exploration="planned_mean")
+    images, state = inputs(policy, batch=256)
+    g = torch.Generator().manual_seed(0)
+    explored, _, _ = plan(policy.model, images, state, PlanSettings(alpha=0.0, horizon=1), generator=g)
+    det, _, _ = plan(
+        policy.model, images, state, PlanSettings(alpha=0.0, horizon=1, deterministic=True), generator=g
+    )
+    spread = (explored - det).std().item()
+    assert 0.017 < spread < 0.023, spread
+
+
+def test_exploration_mode_is_checked():
+    with pytest.raises(ValueError, match="exploration"):
+        tiny_config("modem_v2", exploration="mean")
+
+
 def test_v1_draws_95_percent_prior_samples_and_5_percent_policy():
     policy = make("modem_v1", num_samples=200, num_elites=10, actor_std=0.0)
     set_constant_actors(policy.model, [[0.0] * 4, [0.3] * 4])
