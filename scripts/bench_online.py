@@ -15,6 +15,7 @@ with this checkout's venv) in the same run, so the speedup compares two codes on
     python scripts/bench_online.py                            # pixels (64 px) and state
     python scripts/bench_online.py --baseline 05cdd1a         # ... and the old engine beside it
     python scripts/bench_online.py --smoke                    # tiny sizes: checks the script only
+    python scripts/bench_online.py --update-dtype bfloat16 --baseline 05cdd1a   # bf16 updates (native bf16 only)
 
 Ends with key=value lines: online_steps_per_s_64, online_steps_per_s_state (and with a
 baseline: baseline_online_steps_per_s_64, speedup_online_64), plus the split in ms per step, and
@@ -22,7 +23,8 @@ the update against the machine's FLOP floor: online_update_gflop_<obs> (FLOPs of
 counted by PyTorch's FlopCounterMode on the run's last batch), online_update_gflops_<obs> (those
 over the measured update time), matmul_gflops_fp32_<obs> (this machine's float32 matmul peak,
 measured in the same process) and online_update_flop_efficiency_<obs> (their ratio: 1 = the
-update runs at the matmul peak, so only fewer FLOPs or another precision can make it faster).
+update runs at the matmul peak, so only fewer FLOPs or another precision can make it faster);
+update_bf16 (1 when this checkout's runs used `--update-dtype bfloat16`).
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ EPISODE_LENGTH = 50
 PARTS = ("plan", "env", "update", "dataset")
 
 
-def worker(obs: str, episodes: int, smoke: bool, out_dir: Path) -> dict:
+def worker(obs: str, episodes: int, smoke: bool, out_dir: Path, update_dtype: str = "float32") -> dict:
     """One timed run of the engine importable from sys.path (this checkout or a baseline's)."""
 
     import lerobot_modem  # noqa: F401
@@ -112,6 +114,8 @@ def worker(obs: str, episodes: int, smoke: bool, out_dir: Path) -> dict:
             agency_ramp_steps=episodes * EPISODE_LENGTH,
             horizon_ramp_steps=1,  # plan at the full horizon H = 5 from the first online step
             **sizes,
+            # only named when not the default, so an older engine's config (no such field) runs
+            **({} if update_dtype == "float32" else {"update_dtype": update_dtype}),
         ),
         demos=DemoConfig(num_episodes=2),
         eval=EvalConfig(freq=10**9, episodes=1),
@@ -149,11 +153,12 @@ def update_flops(learner, args: tuple, kwargs: dict) -> dict:
     return {"update_gflop": counter.get_total_flops() / 1e9, "matmul_gflops": matmul_gflops(torch.float32)}
 
 
-def measure(obs: str, episodes: int, smoke: bool, code_root: Path) -> dict:
+def measure(obs: str, episodes: int, smoke: bool, code_root: Path, update_dtype: str = "float32") -> dict:
     """`worker` in a fresh process on the engine under `code_root`."""
     with tempfile.TemporaryDirectory(prefix="bench_online_") as tmp:
         env = {**os.environ, "PYTHONPATH": str(code_root), "TQDM_DISABLE": "1"}
         cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", obs, "--episodes", str(episodes)]
+        cmd += ["--update-dtype", update_dtype]
         cmd += ["--out", str(Path(tmp) / "run")] + (["--smoke"] if smoke else [])
         proc = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=tmp)
         lines = [line for line in proc.stdout.splitlines() if line.startswith("RESULT ")]
@@ -178,11 +183,17 @@ def main() -> None:
     parser.add_argument("--obs", default="pixels,state", help="comma-separated: pixels, state")
     parser.add_argument("--baseline", default=None, help="a commit whose engine is measured beside this one")
     parser.add_argument("--smoke", action="store_true")
+    parser.add_argument(
+        "--update-dtype",
+        choices=("float32", "bfloat16"),
+        default="float32",
+        help="--policy.update_dtype of this checkout's runs (the baseline keeps its float32)",
+    )
     parser.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--out", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
-        result = worker(args.worker, args.episodes, args.smoke, Path(args.out))
+        result = worker(args.worker, args.episodes, args.smoke, Path(args.out), args.update_dtype)
         print("RESULT " + json.dumps(result), flush=True)
         return
 
@@ -196,7 +207,7 @@ def main() -> None:
     keys: dict[str, float] = {}
     results = {}
     for obs in observations:
-        results[obs] = measure(obs, episodes, args.smoke, REPO)
+        results[obs] = measure(obs, episodes, args.smoke, REPO, args.update_dtype)
     if args.baseline and "pixels" in observations:
         with tempfile.TemporaryDirectory(prefix="bench_online_baseline_") as tmp:
             root = baseline_checkout(args.baseline, Path(tmp) / "code")
@@ -232,6 +243,7 @@ def main() -> None:
             results["pixels"]["steps_per_s"] / results["pixels_baseline"]["steps_per_s"], 3
         )
         keys["baseline_commit"] = args.baseline
+    keys["update_bf16"] = int(args.update_dtype == "bfloat16")  # 1: this checkout ran --update-dtype bfloat16
     print_keys(keys)
 
 

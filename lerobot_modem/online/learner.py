@@ -81,7 +81,10 @@ class Learner:
         policy.train()
         weights = None if per_weights is None else torch.as_tensor(per_weights, dtype=torch.float32)
         features = None if bc_features is None else torch.from_numpy(np.asarray(bc_features))
-        out = policy.losses(batch, per_weights=weights, bc_features=features)
+        device = next(policy.parameters()).device.type
+        bf16 = policy.config.update_dtype == "bfloat16"
+        with torch.autocast(device, dtype=torch.bfloat16, enabled=bf16):
+            out = policy.losses(batch, per_weights=weights, bc_features=features)
         groups = self._groups()
         for optimizer, _ in groups:
             optimizer.zero_grad(set_to_none=True)

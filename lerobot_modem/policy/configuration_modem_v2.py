@@ -72,6 +72,7 @@ SAMPLING_MODES = ("policy", "gaussian")
 EXPLORATION_MODES = ("sampled_elite", "planned_mean")
 TRAINING_OBJECTIVES = ("bc", "world_model")
 PLANNER_DTYPES = ("auto", "float32", "bfloat16")
+UPDATE_DTYPES = ("float32", "bfloat16")
 DEPTH_UNITS = ("normalized", "m", "mm")
 
 
@@ -276,6 +277,11 @@ class ModemV2Config(PreTrainedConfig):
     set (policy-centred sampling; 0 = off)."""
     planner_chunk_rows: int = 1024
     """Rows per block of the terminal critic scoring (keeps activations in the CPU cache)."""
+    update_dtype: str = "float32"
+    """Precision of the training updates' convolutions and matmuls: 'float32' (the official
+    code) or 'bfloat16' (autocast: bf16 matmuls and convolutions with float32 weights, gradients,
+    optimiser state and losses). Only where the device computes bf16 natively (a CUDA GPU, an
+    AMX / AVX512-BF16 CPU; emulated it is ~100x slower); it changes the training numerics."""
 
     # --- schedules (pure functions of the env step, see schedules.py) ------------------------
     seed_steps: int = 5000
@@ -337,6 +343,7 @@ class ModemV2Config(PreTrainedConfig):
             f"one of {TRAINING_OBJECTIVES}",
         )
         need(self.planner_dtype in PLANNER_DTYPES, "planner_dtype", f"one of {PLANNER_DTYPES}")
+        need(self.update_dtype in UPDATE_DTYPES, "update_dtype", f"one of {UPDATE_DTYPES}")
         need(
             self.ensemble_size >= 2, "ensemble_size", "an int >= 2 (the BC pair + at least one learned pair)"
         )

@@ -87,3 +87,42 @@ def test_checkpoint_round_trip():
     )
     with pytest.raises(ValueError, match="not a MoDem-V2 learner checkpoint"):
         restored.load_state_dict({"state": {}, "param_groups": []})  # a bare torch optimiser's
+
+
+def test_a_bfloat16_update_runs_its_matmuls_in_bf16_and_keeps_float32_state():
+    """update_dtype bfloat16: the convolutions and matmuls of the update run in bf16 (autocast),
+    while weights, gradients, optimiser moments and the loss stay float32; the step is close to
+    the float32 one (same batch, same start)."""
+    from torch.utils._python_dispatch import TorchDispatchMode
+
+    class MatmulDtypes(TorchDispatchMode):
+        def __init__(self):
+            super().__init__()
+            self.seen = set()
+
+        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+            if func.__name__.split(".")[0] in ("bmm", "baddbmm", "mm", "addmm", "convolution"):
+                self.seen.add(args[0].dtype)
+            return func(*args, **(kwargs or {}))
+
+    batch = training_batch(tiny_config(training_objective="world_model"))
+    steps = {}
+    for dtype in ("float32", "bfloat16"):
+        policy = make_policy(update_dtype=dtype)
+        learner = Learner(policy, phase="online")
+        torch.manual_seed(1)
+        with MatmulDtypes() as mode:
+            result = learner.update(dict(batch))
+        assert mode.seen == {torch.float32 if dtype == "float32" else torch.bfloat16}, mode.seen
+        assert all(p.dtype == torch.float32 for p in policy.parameters())
+        moments = learner.model_optimizer.state_dict()["state"].values()
+        assert all(s["exp_avg"].dtype == torch.float32 for s in moments)
+        assert np.isfinite(result.info["loss"])
+        steps[dtype] = (result.info["loss"], policy.model.dynamics[0].weight.detach().clone())
+    assert steps["bfloat16"][0] == pytest.approx(steps["float32"][0], rel=0.05)
+    assert torch.allclose(steps["bfloat16"][1], steps["float32"][1], atol=1e-3)
+
+
+def test_update_dtype_is_checked():
+    with pytest.raises(ValueError, match="update_dtype"):
+        tiny_config(update_dtype="float16")
