@@ -260,9 +260,10 @@ class ModemV2Config(PreTrainedConfig):
     model branches; the BC branch's drawn sample is pi_0 + its BC noise. 'planned_mean': the
     deterministic action (the weighted mean) plus truncated noise of a fixed std, bc_noise_std
     in the BC branch and exploration_std in the model branches. Under the trust regions the
-    weights are nearly uniform, so a sampled elite is one learned actor's noisy proposal: the
-    actors' disagreement becomes exploration, which on the contact-bound incline push is where
-    the training violations come from (deterministic planning made none in 300 steps)."""
+    weights are nearly uniform, so a sampled elite is one learned actor's noisy proposal and the
+    actors' disagreement becomes exploration; on the incline push (state, tuning seeds 1 and 5)
+    'planned_mean' did not reduce the training violations (-4% / -11%, within the runs' spread)
+    and ended with lower success, so the official rule stays the default (README)."""
     planner_dtype: str = "auto"
     """Dtype of the planner's network evaluations: 'float32', 'bfloat16' (a bf16 copy of the
     weights, refreshed when they change; values are accumulated in float32) or 'auto':
@@ -278,10 +279,11 @@ class ModemV2Config(PreTrainedConfig):
     planner_chunk_rows: int = 1024
     """Rows per block of the terminal critic scoring (keeps activations in the CPU cache)."""
     update_dtype: str = "float32"
-    """Precision of the training updates' convolutions and matmuls: 'float32' (the official
-    code) or 'bfloat16' (autocast: bf16 matmuls and convolutions with float32 weights, gradients,
-    optimiser state and losses). Only where the device computes bf16 natively (a CUDA GPU, an
-    AMX / AVX512-BF16 CPU; emulated it is ~100x slower); it changes the training numerics."""
+    """Precision of the online engine's updates (BC, initial fit, online; `lerobot-train` keeps
+    float32): 'float32' (the official code) or 'bfloat16' (autocast: bf16 matmuls and
+    convolutions with float32 weights, gradients, optimiser state and losses). Only where the
+    device computes bf16 natively (a CUDA GPU, an AMX / AVX512-BF16 CPU; emulated it is ~100x
+    slower); it changes the training numerics."""
 
     # --- schedules (pure functions of the env step, see schedules.py) ------------------------
     seed_steps: int = 5000

@@ -153,7 +153,7 @@ def world_model_loss(
             bc_latents = torch.stack([model.encode(step(t), seq.state[t], "bc") for t in range(horizon + 1)])
         z_bc = bc_latents
         # The EMA encoder's H passes as one (H * B)-row batch: larger convolutions run nearer
-        # the machine's peak (1.5x per image at 64 px on a 2-core CPU); the crops are copied once.
+        # the machine's peak (1.6x per image at 64 px on a 2-core CPU); the crops are copied once.
         steps = range(1, horizon + 1)
         next_images = {c: torch.cat([v[t] for t in steps]) for c, v in seq.images.items()}
         next_z = target.encode(next_images, seq.state[1:].reshape(horizon * b, -1), "learned")
