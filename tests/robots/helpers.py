@@ -51,6 +51,19 @@ def run_at_12hz(robot: ModemFranka, actions) -> list[dict]:
     return observations
 
 
+def stream_until_still(robot: ModemFranka, actions: list) -> None:
+    """Stream `actions` at 12.5 Hz and wait until the arm is at rest. A jitter fault (above) that
+    aborts the motion is recovered by the robot and leaves it short of the target: stream again,
+    at most JITTER_FAULTS times (the tests' fixtures check the faults are that few, all recovered)."""
+    for _ in range(JITTER_FAULTS + 1):
+        run_at_12hz(robot, actions)
+        if robot.wait_until_still():
+            return
+    raise AssertionError(
+        f"the arm did not come to rest after {JITTER_FAULTS + 1} tries: {robot.safety.faults}"
+    )
+
+
 def assert_back_filled(
     infos: list[dict], reward: float, solved: bool, heights: tuple[np.ndarray, float], still_low: int
 ) -> None:

@@ -15,7 +15,7 @@ import pytest
 from lerobot_modem.control import wrap_angle
 from lerobot_modem.control.franka_limits import READY_JOINT_POSITIONS
 from lerobot_modem.robots import PROPRIOCEPTION_NAMES
-from tests.robots.helpers import JITTER_FAULTS, SPEC, normalised, run_at_12hz, tcp, yaw_of
+from tests.robots.helpers import JITTER_FAULTS, SPEC, normalised, run_at_12hz, stream_until_still, tcp, yaw_of
 
 
 @pytest.fixture
@@ -43,8 +43,7 @@ def test_connect_and_state(franka_at_home):
 
 def test_absolute_pose_with_yaw(franka_at_home):
     target, yaw = np.array([0.55, -0.04, 0.99]), 1.2
-    run_at_12hz(franka_at_home, [normalised(target, yaw)] * 40)  # EMA 0.25/step: 40 steps > 99.99 %
-    assert franka_at_home.wait_until_still()
+    stream_until_still(franka_at_home, [normalised(target, yaw)] * 40)  # EMA 0.25/step: 40 steps > 99.99 %
     position, quat = tcp(franka_at_home.get_observation())
     assert np.linalg.norm(position - target) < 3e-3
     assert abs(wrap_angle(yaw_of(quat) - yaw)) < 1e-2
