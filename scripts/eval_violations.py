@@ -15,7 +15,8 @@ in both branches, with the fingers on the bin floor.
         --env.type modem_incline_push --obs state --episodes 6 --seed 93000 [--alpha 0.6]
 
 `--alpha` pins the probability of the model branch (default: the checkpoint's own, schedule and
-gate); `--exploration` / `--exploration-std` act the explore mode with another exploration rule. Ends with key=value lines: violations_<mode>, steps_<mode>, violations_<mode>_<branch>.
+gate); `--exploration` / `--exploration-std` act the explore mode with another exploration rule.
+Ends with key=value lines: violations_<mode>, steps_<mode>, violations_<mode>_<branch>.
 """
 
 from __future__ import annotations
