@@ -232,6 +232,12 @@ class ModemV2Config(PreTrainedConfig):
     overconfident Q_0 cannot move the action far from pi_0 (0 = the plain temperature)."""
     temperature: float = 0.5
     """Inverse softmax temperature over elite values: weights = exp(t * (v - v_max))."""
+    bc_branch_temperature: float | None = None
+    """Inverse temperature of the BC branch's softmax (None: `temperature`). Q_0's values of
+    pi_0's samples differ by hundredths at `bc_noise_std` 0.03, so at 0.5 the weights are
+    nearly uniform and the branch is pi_0 whatever Q_0 has learned; a large value (1e4) leaves
+    the sharpness to the trust region, which then holds the weights' effective sample size at
+    `bc_branch_min_ess` in every state whatever the scale of Q_0's values."""
     iterations: int = 1
     """MPPI/CEM iterations (only the gaussian sampler iterates)."""
     momentum: float = 0.1
@@ -367,6 +373,12 @@ class ModemV2Config(PreTrainedConfig):
             f"None (all samples) or an int in [1, num_samples={self.num_samples}]",
         )
         need(0.0 <= self.bc_branch_min_ess <= 1.0, "bc_branch_min_ess", "a float in [0, 1]")
+        need(
+            self.bc_branch_temperature is None
+            or (math.isfinite(self.bc_branch_temperature) and self.bc_branch_temperature > 0),
+            "bc_branch_temperature",
+            "None (the shared `temperature`) or a finite float > 0",
+        )
         need(0.0 <= self.model_branch_min_ess <= 1.0, "model_branch_min_ess", "a float in [0, 1]")
         need(self.iterations >= 1, "iterations", "an int >= 1")
         need(self.planner_chunk_rows >= 1, "planner_chunk_rows", "an int >= 1")

@@ -190,6 +190,7 @@ def _select(
     centre: Tensor | None = None,
     final_noise: bool = True,
     planned_noise_std: float | None = None,
+    temperature: float | None = None,
 ) -> Tensor:
     """Elites -> softmax weights -> sampled elite + noise (explore) or weighted mean (deterministic).
 
@@ -202,15 +203,16 @@ def _select(
     step, a jitter that measurably cost a closed-loop BC policy success). `final_noise`: while
     exploring, add noise with the elites' std (>= exploration_std) to the sampled elite.
     With `cfg.exploration == 'planned_mean'` exploring is the deterministic action plus truncated
-    noise of std `planned_noise_std` (default: exploration_std)."""
+    noise of std `planned_noise_std` (default: exploration_std). `temperature`: the inverse
+    temperature (default: the config's)."""
     cfg = model.cfg
     values = _sanitize(values, first)
     k = min(cfg.num_elites if num_elites is None else num_elites, values.shape[1])
     elite_v, elite_a = _elites(values, first, k)
     elite_a = elite_a.float()
-    temperature = cfg.temperature
+    temperature = cfg.temperature if temperature is None else temperature
     if min_ess > 0.0:
-        temperature = trust_region_temperature(elite_v, cfg.temperature, min_ess)
+        temperature = trust_region_temperature(elite_v, temperature, min_ess)
     w = torch.softmax(temperature * (elite_v - elite_v[:, :1]), dim=1)
     mean, std = _weighted_mean_std(w, elite_a, cfg)
     invalid_rows = (elite_v[:, 0] <= _INVALID_VALUE) | ~torch.isfinite(mean).all(-1)
@@ -304,8 +306,19 @@ def _bc_branch(model: WorldModel, z_bc: Tensor, settings: PlanSettings, generato
     # distribution: the model branch's final noise on top would explore more violently than
     # seeding did (measured on the incline push: no success and ~20 violations per training
     # episode with it, vs 3 of 19 successes and ~13 violations while seeding).
+    temperature = cfg.temperature if cfg.bc_branch_temperature is None else cfg.bc_branch_temperature
     return _select(
-        values, samples, settings, model, generator, k, cfg.bc_branch_min_ess, pi0, False, bc_noise_std(cfg)
+        values,
+        samples,
+        settings,
+        model,
+        generator,
+        k,
+        cfg.bc_branch_min_ess,
+        pi0,
+        False,
+        bc_noise_std(cfg),
+        temperature,
     )
 
 

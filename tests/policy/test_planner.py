@@ -90,6 +90,32 @@ def test_bc_branch_trust_region_bounds_the_shift_from_pi0(min_ess, bounded):
     assert (shift < 0.04).all() if bounded else (shift > 0.08).all(), shift
 
 
+@pytest.mark.parametrize("bc_temperature, lo, hi", [(None, 0.0, 0.003), (1e4, 0.018, 0.032)])
+def test_bc_branch_temperature_lets_a_trained_q0_move_the_action_within_the_trust_region(
+    bc_temperature, lo, hi
+):
+    """Q_0 with slope 0.3 along a_0: its values of pi_0's samples (noise 0.03) differ by about a
+    hundredth, as a trained Q_0's do. At the shared inverse temperature 0.5 the weights are
+    nearly uniform (shift ~ 0.5 * 0.3 * 0.03^2, nothing); at 1e4 the trust region alone sets
+    them, ESS/N = 0.5, so the action moves ~ sqrt(ln 2) sigma = 0.025 up Q_0's slope."""
+    policy = make(
+        num_samples=510, bc_noise_std=0.03, bc_branch_min_ess=0.5, bc_branch_temperature=bc_temperature
+    )
+    model = policy.model
+    model.q = lambda z, a, heads=slice(None), detach_params=False: 0.3 * a[..., 0]
+    images, state = inputs(policy, batch=4)
+    settings = PlanSettings(alpha=0.0, horizon=1, deterministic=True)
+    action, _, _ = plan(model, images, state, settings, generator=torch.Generator().manual_seed(0))
+    pi0 = model.pi(model.encode(images, state, "bc")[None], slice(0, 1))[0]
+    shift = (action - pi0)[:, 0]
+    assert ((shift >= lo) & (shift < hi)).all(), shift
+
+
+def test_bc_branch_temperature_must_be_positive():
+    with pytest.raises(ValueError, match="bc_branch_temperature"):
+        make(bc_branch_temperature=0.0)
+
+
 @pytest.mark.parametrize("deterministic", [False, True])
 def test_bc_branch_samples_around_pi0_with_the_bc_noise_std(deterministic):
     """The BC branch's samples (and so its exploring action, and the scale of its deterministic
