@@ -5,6 +5,9 @@ import os
 import shutil
 import subprocess
 import sys
+import threading
+import time
+import warnings
 
 import pytest
 import torch
@@ -230,3 +233,21 @@ def test_the_kernels_are_built_when_the_policy_is_made_not_at_its_first_action(m
     assert calls == ["build"]
     ModemV2Policy(tiny_config())  # built (or found missing) once per process
     assert calls == ["build"]
+
+
+def test_a_build_lock_left_by_a_dead_process_is_removed_and_a_live_one_is_waited_for(tmp_path):
+    lock = tmp_path / "lock"
+    lock.touch()
+    old = time.time() - 2 * kernels.STALE_BUILD_LOCK_S
+    os.utime(lock, (old, old))
+    with pytest.warns(UserWarning, match="has died"):
+        kernels.clear_stale_build_lock(tmp_path)
+    assert not lock.exists()
+
+    lock.touch()  # a build in progress: released after 0.3 s, never removed by the waiter
+    threading.Timer(0.3, lock.unlink).start()
+    start = time.monotonic()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        kernels.clear_stale_build_lock(tmp_path, poll_s=0.05)
+    assert time.monotonic() - start >= 0.25

@@ -31,6 +31,7 @@ import logging
 import os
 import platform
 import threading
+import time
 import types
 import warnings
 from pathlib import Path
@@ -49,6 +50,9 @@ _FLAGS = [
     "-fopenmp",
 ]
 _build_lock = threading.Lock()
+STALE_BUILD_LOCK_S = 600.0
+"""Age after which torch's build lock is taken as left by a dead process (a build takes ~15 s,
+a few minutes on a loaded 2-core machine)."""
 _state: dict = {}  # "ok": built and loaded, "ops": their handles; "off": disabled() is active
 
 
@@ -76,6 +80,30 @@ def _name() -> str:
     return f"modem_planner_ops_{digest}"
 
 
+def clear_stale_build_lock(
+    build_dir: Path, stale_after_s: float = STALE_BUILD_LOCK_S, poll_s: float = 0.5
+) -> None:
+    """Wait while another process builds in `build_dir`; remove its lock if it is older than
+    `stale_after_s`. torch's lock is a bare file: a process killed between the build and the
+    file's removal leaves it behind, and every later build (each new training run, each test)
+    then waits on it forever without a word (seen here: two runs stalled 36 minutes)."""
+    lock = build_dir / "lock"
+    while True:
+        try:
+            age = time.time() - lock.stat().st_mtime
+        except FileNotFoundError:
+            return
+        if age > stale_after_s:
+            warnings.warn(
+                f"lerobot_modem: removing the planner kernels' build lock {lock}, {age:.0f} s old (a build "
+                "takes seconds: the process that made it has died)",
+                stacklevel=2,
+            )
+            lock.unlink(missing_ok=True)
+            return
+        time.sleep(poll_s)
+
+
 def _build() -> bool:
     if os.environ.get("LEROBOT_MODEM_KERNELS", "1") == "0":
         return False
@@ -93,6 +121,7 @@ def _build() -> bool:
 
         # The ops link libgomp.so.1, which resolves to the copy torch has already loaded (same
         # soname), so they share torch's OpenMP threads and torch.set_num_threads applies.
+        clear_stale_build_lock(Path(cpp_extension._get_build_directory(_name(), False)))
         cpp_extension.load(
             name=_name(),
             sources=[str(_SOURCE)],
