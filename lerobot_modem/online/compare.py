@@ -261,8 +261,6 @@ SCALES: dict[str, Scale] = {
             policy_overrides=dict(
                 seed_steps=1000, agency_ramp_steps=3000, horizon_ramp_steps=4000, mlp_dim=256,
                 encoder_dim=128, agency_gate_step=1000 / 3000, **SMALL_DATA, **_CPU_PLANNER,  # gate: one eval interval
-                # Q_0 weights pi_0's samples as sharply as the trust region allows (ESS/N = 0.5)
-                bc_branch_temperature=1e4, bc_branch_min_ess=0.5,
             ),
             ensemble_size=int(CPU_REALTIME["ensemble_size"]),
         ),
