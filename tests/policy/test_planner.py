@@ -79,15 +79,20 @@ def test_bc_branch_trust_region_bounds_the_shift_from_pi0(min_ess, bounded):
     """A sharp Q_0 (slope 30 along a_0, an overconfident early critic): with the trust region
     the deterministic action moves at most ~0.32 sigma from pi_0 (ESS/N >= 0.9), without it
     about 1.5 sigma."""
-    policy = make(num_samples=510, actor_std=0.1, bc_branch_min_ess=min_ess)
+    shift = bc_branch_shift(make(num_samples=510, actor_std=0.1, bc_branch_min_ess=min_ess), slope=30.0)
+    assert (shift < 0.04).all() if bounded else (shift > 0.08).all(), shift
+
+
+def bc_branch_shift(policy, slope: float):
+    """The deterministic BC branch's move from pi_0 along a_0 (4 observations) under a linear
+    Q_0 = slope * a_0."""
     model = policy.model
-    model.q = lambda z, a, heads=slice(None), detach_params=False: 30.0 * a[..., 0]
+    model.q = lambda z, a, heads=slice(None), detach_params=False: slope * a[..., 0]
     images, state = inputs(policy, batch=4)
     settings = PlanSettings(alpha=0.0, horizon=1, deterministic=True)
     action, _, _ = plan(model, images, state, settings, generator=torch.Generator().manual_seed(0))
     pi0 = model.pi(model.encode(images, state, "bc")[None], slice(0, 1))[0]
-    shift = (action - pi0)[:, 0]
-    assert (shift < 0.04).all() if bounded else (shift > 0.08).all(), shift
+    return (action - pi0)[:, 0]
 
 
 @pytest.mark.parametrize("bc_temperature, lo, hi", [(None, 0.0, 0.003), (1e4, 0.018, 0.032)])
@@ -101,13 +106,7 @@ def test_bc_branch_temperature_lets_a_trained_q0_move_the_action_within_the_trus
     policy = make(
         num_samples=510, bc_noise_std=0.03, bc_branch_min_ess=0.5, bc_branch_temperature=bc_temperature
     )
-    model = policy.model
-    model.q = lambda z, a, heads=slice(None), detach_params=False: 0.3 * a[..., 0]
-    images, state = inputs(policy, batch=4)
-    settings = PlanSettings(alpha=0.0, horizon=1, deterministic=True)
-    action, _, _ = plan(model, images, state, settings, generator=torch.Generator().manual_seed(0))
-    pi0 = model.pi(model.encode(images, state, "bc")[None], slice(0, 1))[0]
-    shift = (action - pi0)[:, 0]
+    shift = bc_branch_shift(policy, slope=0.3)
     assert ((shift >= lo) & (shift < hi)).all(), shift
 
 
