@@ -109,9 +109,9 @@ def plan(
     """One control step of Algorithm 1 for a batch of B observations -> actions (B, A) in [-1, 1].
 
     `reference`: the float32 model a lower-precision `model` was copied from (`planning_copy`).
-    The BC actor and the BC branch then run on it (in float32), and the `cfg.planner_rescore`
-    policy-centred trajectories ranked nearest the elite boundary are evaluated again in float32
-    with the same noise, so bf16's rounding (about 0.5% of a value, as large as the gap between
+    A BC branch with its own temperature then runs on it (in float32), and the
+    `cfg.planner_rescore` policy-centred trajectories ranked nearest the elite boundary are
+    evaluated again in float32 with the same noise, so bf16's rounding (about 0.5% of a value, as large as the gap between
     neighbouring ranks there) does not decide which trajectories are elites."""
     cfg = model.cfg
     planner_state = planner_state or PlannerState()
@@ -131,13 +131,14 @@ def plan(
     info = PlanInfo(used_model=use_model, actor_only=settings.mode == "actor" or not cfg.use_planner)
     new_state = PlannerState(mean=planner_state.mean)
 
-    # The BC actor and the BC branch act in float32 whatever the planner's dtype: they are one
-    # small pass, and bf16 (8 mantissa bits) rounds pi_0's action by up to ~0.4% and Q_0's
-    # values (about 1 apart in 128) below the hundredths between pi_0's samples, so Q_0's
-    # weights tie and the branch could not use what Q_0 has learned (measured on a
-    # planar-push run planning in bf16: every training episode identical whatever the BC
-    # branch's temperature).
-    bc_model = model if reference is None else reference
+    # With its own (sharp) temperature the BC branch runs in float32 whatever the planner's
+    # dtype (one small pass): bf16's 8 mantissa bits round Q_0's values (about 1 apart in 128)
+    # below the hundredths between pi_0's samples, so the weights tie and the branch could not
+    # use what Q_0 has learned (measured on a planar-push run planning in bf16: every training
+    # episode identical whatever the BC branch's temperature). At the shared temperature its
+    # weights are uniform to ~1e-4 anyway, and it stays in the planner's dtype, as the BC actor.
+    sharp_bc = reference is not None and cfg.bc_branch_temperature is not None and not info.actor_only
+    bc_model = reference if sharp_bc else model
     if (~use_model).any():
         rows = ~use_model
         z_bc = bc_model.encode(*_rows(images, state, rows), which="bc")
@@ -169,8 +170,8 @@ def plan(
     bad = ~torch.isfinite(action).all(dim=-1)
     if bad.any():
         # The BC actor is the safe fallback: it is what the agent started from.
-        z_bc = bc_model.encode(*_rows(images, state, bad), which="bc")
-        action[bad] = bc_model.pi_bc(z_bc).float()
+        z_bc = model.encode(*_rows(images, state, bad), which="bc")
+        action[bad] = model.pi_bc(z_bc).float()
         info.nan_fallbacks = int(bad.sum())
         if not torch.isfinite(action).all():
             raise FloatingPointError(

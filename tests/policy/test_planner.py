@@ -399,25 +399,26 @@ def test_bfloat16_planning_runs_and_stays_close():
     assert torch.isfinite(v16).all() and (v32 - v16).abs().max() < 0.05 * (v32.abs().max() + 1)
 
 
-@pytest.mark.parametrize("mode", ["actor", "plan"])
-def test_bc_actor_and_bc_branch_act_in_float32_under_a_bfloat16_planner(mode):
-    """With a bf16 planning copy and its float32 reference, the BC actor and the BC branch give
-    the float32 planner's action exactly: Q_0 (slope 0.3, values a hundredth apart between
-    samples) weighted in bf16 would tie, and bf16 would round pi_0's action by up to ~0.4%."""
-    policy = make(num_samples=255, bc_noise_std=0.03, bc_branch_min_ess=0.5, bc_branch_temperature=1e4)
+@pytest.mark.parametrize(("bc_temperature", "float32"), [(1e4, True), (None, False)])
+def test_a_sharp_bc_branch_scores_in_float32_under_a_bfloat16_planner(bc_temperature, float32):
+    """With a bf16 planning copy and its float32 reference, a BC branch with its own temperature
+    gives the float32 planner's action exactly: Q_0 (slope 0.3, values a hundredth apart between
+    samples) weighted in bf16 would tie. At the shared temperature (weights uniform to ~1e-4) it
+    stays in the planner's dtype, as the BC actor does."""
+    policy = make(
+        num_samples=255, bc_noise_std=0.03, bc_branch_min_ess=0.5, bc_branch_temperature=bc_temperature
+    )
     model = policy.model
     model.q = lambda z, a, heads=slice(None), detach_params=False: 0.3 * a[..., 0]
     bf16 = planning_copy(model, torch.bfloat16)
     bf16.q = lambda z, a, heads=slice(None), detach_params=False: (0.3 * a[..., 0]).to(torch.bfloat16)
     images, state = inputs(policy, batch=3)
-    settings = PlanSettings(mode=mode, alpha=0.0, horizon=1, deterministic=True)
+    settings = PlanSettings(alpha=0.0, horizon=1, deterministic=True)
     exact, _, _ = plan(model, images, state, settings, generator=torch.Generator().manual_seed(0))
     mixed, _, _ = plan(
         bf16, images, state, settings, generator=torch.Generator().manual_seed(0), reference=model
     )
-    rounded, _, _ = plan(bf16, images, state, settings, generator=torch.Generator().manual_seed(0))
-    assert torch.equal(mixed, exact)
-    assert not torch.equal(rounded, exact)
+    assert torch.equal(mixed, exact) is float32
 
 
 def test_seeding_and_bc_method_act_with_the_bc_actor():
