@@ -111,8 +111,9 @@ def plan(
     `reference`: the float32 model a lower-precision `model` was copied from (`planning_copy`).
     A BC branch with its own temperature then runs on it (in float32), and the
     `cfg.planner_rescore` policy-centred trajectories ranked nearest the elite boundary are
-    evaluated again in float32 with the same noise, so bf16's rounding (about 0.5% of a value, as large as the gap between
-    neighbouring ranks there) does not decide which trajectories are elites."""
+    evaluated again in float32 with the same noise, so bf16's rounding (about 0.5% of a value,
+    as large as the gap between neighbouring ranks there) does not decide which trajectories
+    are elites."""
     cfg = model.cfg
     planner_state = planner_state or PlannerState()
     images = {k: v.float() for k, v in images.items()}
