@@ -315,20 +315,10 @@ def _bc_branch(model: WorldModel, z_bc: Tensor, settings: PlanSettings, generato
     # distribution: the model branch's final noise on top would explore more violently than
     # seeding did (measured on the incline push: no success and ~20 violations per training
     # episode with it, vs 3 of 19 successes and ~13 violations while seeding).
-    temperature = cfg.temperature if cfg.bc_branch_temperature is None else cfg.bc_branch_temperature
     return _select(
-        values,
-        samples,
-        settings,
-        model,
-        generator,
-        k,
-        cfg.bc_branch_min_ess,
-        pi0,
-        False,
-        bc_noise_std(cfg),
-        temperature,
-    )
+        values, samples, settings, model, generator, k, cfg.bc_branch_min_ess, pi0,
+        final_noise=False, planned_noise_std=bc_noise_std(cfg), temperature=cfg.bc_branch_temperature,
+    )  # fmt: skip
 
 
 def _terminal_estimates(
