@@ -183,7 +183,9 @@ def test_camera_frames_and_a_stalled_camera_stops_the_robot(franka_sim_host, tmp
                 robot.get_observation()
                 robot.send_action(far_below)
                 time.sleep(PERIOD)
-        assert robot.safety.faults[-1].kind == "camera" and robot.safety_violations == 1
+        *before, stall = robot.safety.faults
+        assert stall.kind == "camera" and robot.safety_violations == len(before) + 1
+        assert len(before) <= JITTER_FAULTS and all(f.kind == "reflex" and f.recovered for f in before)
         time.sleep(0.3)
         first = robot.proprioception()
         time.sleep(0.5)
@@ -278,11 +280,28 @@ def test_bin_pick_drop_check(franka_sim_host, tmp_path, held):
 TABLE_Z = 0.824
 
 
-def checked_episode(robot, robot_cfg, tmp_path, at_home: int, gripper: float, **reward):
-    """One 16-step RobotTaskEnv episode with the post-episode check of `reward` (the home height
-    counts as "down": low_height is 2 cm above it): `at_home` steps at home, then lift 8 cm.
-    Returns the step infos, the last step's reward, the TCP height above the table at each step
-    (what the back-fill reads) and the TCP position after the check; the robot is disconnected after."""
+def checked_episode(connected, robot_cfg, tmp_path, at_home: int, gripper: float, **reward):
+    """One 16-step RobotTaskEnv episode with the post-episode check of `reward` on the robot that
+    `connected()` builds and connects (the home height counts as "down": low_height is 2 cm above
+    it): `at_home` steps at home, then lift 8 cm. Returns the robot (disconnected after the check)
+    and the episode: the step infos, the last step's reward, the TCP height above the table at each
+    step (what the back-fill reads) and the TCP position after the check.
+
+    A jitter reflex (tests/robots/helpers.py) that aborts the lift leaves the arm low for the rest
+    of the 1.3 s episode while it recovers: the episode then runs again on a fresh connection, at
+    most JITTER_FAULTS times; any other fault, or a lift missed without one, is returned as is."""
+    for attempt in range(JITTER_FAULTS + 1):
+        robot = connected()
+        episode = one_checked_episode(robot, robot_cfg, tmp_path, at_home, gripper, **reward)
+        heights, low = episode[2]
+        faults = robot.safety.faults
+        jittered = bool(faults) and all(f.kind == "reflex" and f.recovered for f in faults)
+        if heights[-1] >= low or not jittered or attempt == JITTER_FAULTS:
+            return robot, episode
+
+
+def one_checked_episode(robot, robot_cfg, tmp_path, at_home: int, gripper: float, **reward):
+    """One try of checked_episode on a connected robot; disconnects it (the env's close)."""
     from lerobot_modem.online.config import OnlineConfig, RobotRewardConfig
     from lerobot_modem.online.sources import robot_episode_check
     from lerobot_modem.robots.gym_env import RobotTaskEnv
@@ -318,22 +337,26 @@ def test_drop_check_back_fills_the_episode_rewards(franka_sim_host, tmp_path, he
     robot_cfg = sim_franka_config(
         franka_sim_host, tmp_path, cameras={"top": FakeCameraConfig(width=32, height=24, fps=30)}
     )
-    robot = ModemFranka(robot_cfg)
-    robot.connect()
-    released = {"over_drop": False}
 
-    def top_view() -> np.ndarray:
-        frame = np.full((24, 32, 3), 60, dtype=np.uint8)
-        command = robot.last_command
-        if held and command is not None and command.gripper == 0.0:
-            released["over_drop"] |= bool(np.linalg.norm(command.position - np.asarray(drop)) < 0.01)
-        if released["over_drop"]:
-            frame[8:16, 12:20] = 230  # the released block in the drop window
-        return frame
+    def connected() -> ModemFranka:
+        robot = ModemFranka(robot_cfg)
+        robot.connect()
+        released = {"over_drop": False}
 
-    robot.cameras["top"].frame_fn = top_view
-    infos, reward, heights, _ = checked_episode(
-        robot, robot_cfg, tmp_path, at_home=4, gripper=1.0,  # closed: the episode ends holding
+        def top_view() -> np.ndarray:
+            frame = np.full((24, 32, 3), 60, dtype=np.uint8)
+            command = robot.last_command
+            if held and command is not None and command.gripper == 0.0:
+                released["over_drop"] |= bool(np.linalg.norm(command.position - np.asarray(drop)) < 0.01)
+            if released["over_drop"]:
+                frame[8:16, 12:20] = 230  # the released block in the drop window
+            return frame
+
+        robot.cameras["top"].frame_fn = top_view
+        return robot
+
+    robot, (infos, reward, heights, _) = checked_episode(
+        connected, robot_cfg, tmp_path, at_home=4, gripper=1.0,  # closed: the episode ends holding
         source="drop_check", camera="top", window=[12, 16, 6], drop_position=drop, away_position=away,
     )  # fmt: skip
     assert_back_filled(infos, reward, held, heights, still_low=4)
@@ -366,12 +389,18 @@ def test_upright_check_back_fills_the_in_hand_rewards(franka_sim_host, tmp_path,
     # a standing bottle is 0.6 m from the top camera, one lying down as far as the bin floor (1 m)
     top = FakeCameraConfig(width=32, height=24, fps=30, use_depth=True, depth_mm=600 if upright else 1000)
     robot_cfg = sim_franka_config(franka_sim_host, tmp_path, cameras={"top": top})
-    robot = FrankaWithOpenHand(robot_cfg)
-    robot.connect()
-    home, _ = tcp(robot.get_observation())
+
+    def connected() -> ModemFranka:
+        robot = FrankaWithOpenHand(robot_cfg)
+        robot.connect()
+        return robot
+
+    probe = connected()
+    home, _ = tcp(probe.get_observation())
+    probe.disconnect()
     away = (home + [0.0, 0.1, 0.08]).tolist()
-    infos, reward, heights, final = checked_episode(
-        robot, robot_cfg, tmp_path, at_home=4, gripper=-1.0,
+    robot, (infos, reward, heights, final) = checked_episode(
+        connected, robot_cfg, tmp_path, at_home=4, gripper=-1.0,
         source="upright_check", camera="top", mask=[4, 20, 4, 28], away_position=away,
         upright_max_depth=0.8, upright_min_pixels=100,
     )  # fmt: skip
