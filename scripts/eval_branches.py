@@ -6,7 +6,9 @@ seeded episodes:
 * `bc_actor`     the BC actor pi_0 alone (what the seeding policy is without its noise);
 * `bc_branch`    Algorithm 1 at alpha = 0: samples around pi_0 weighted by the BC critic Q_0;
 * `model_branch` alpha = 1: policy-centred rollouts of the learned actors through the model;
-* `as_trained`   the alpha the agency schedule gives at the checkpoint's env step.
+* `as_trained`   the alpha the agency schedule gives at the checkpoint's env step (under the
+                 success gate's cap, where the run had one);
+* `alpha_<a>`    Algorithm 1 at a fixed alpha = a in [0, 1], e.g. `alpha_0.33`.
 
 The online engine writes a checkpoint right after the initial fit (`checkpoints/<seed_steps>`),
 the point where "at alpha = 0 the agent starts no worse than its BC actor" is checked.
@@ -28,6 +30,29 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 MODES = ("bc_actor", "bc_branch", "model_branch", "as_trained")
 
 
+def fixed_alpha(mode: str) -> float | None:
+    """The alpha of an `alpha_<a>` mode (None: not one, or a outside [0, 1])."""
+    prefix, _, value = mode.partition("_")
+    try:
+        alpha = float(value)
+    except ValueError:
+        return None
+    return alpha if prefix == "alpha" and 0.0 <= alpha <= 1.0 else None
+
+
+def field_value(current, value: str):
+    """`value` parsed as the type of the field's `current` value ('None' clears it; a field that
+    is None takes a float). Booleans take true/false (bool('False') would be True)."""
+    if value == "None":
+        return None
+    if isinstance(current, bool):
+        words = {"true": True, "1": True, "false": False, "0": False}
+        if value.lower() not in words:
+            raise ValueError(f"expected true or false, got {value!r}")
+        return words[value.lower()]
+    return float(value) if current is None else type(current)(value)
+
+
 def main() -> None:
     from checkpoint_cli import checkpoint_parser, open_checkpoint  # scripts/, beside this file
 
@@ -46,21 +71,22 @@ def main() -> None:
     from lerobot_modem.utils.bench import print_keys
 
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
-    unknown = sorted(set(modes) - set(MODES))
+    unknown = sorted(m for m in modes if m not in MODES and fixed_alpha(m) is None)
     if unknown:
-        parser.error(f"--modes: unknown {unknown}; expected some of {list(MODES)}")
+        parser.error(
+            f"--modes: unknown {unknown}; expected some of {list(MODES)} or alpha_<a> with a in [0, 1]"
+        )
     env, policy, pre, post = open_checkpoint(args)
     cfg = policy.config
     for item in args.set:
         name, _, value = item.partition("=")
         if not hasattr(cfg, name) or not value:
             parser.error(f"--set {item}: expected FIELD=VALUE with a field of ModemV2Config")
-        current = getattr(cfg, name)
-        setattr(
-            cfg,
-            name,
-            None if value == "None" else type(current)(value) if current is not None else float(value),
-        )
+        try:
+            setattr(cfg, name, field_value(getattr(cfg, name), value))
+        except ValueError as error:
+            parser.error(f"--set {item}: {error}")
+        print(f"set {name}={getattr(cfg, name)!r}")
     print(f"checkpoint at env step {int(policy.env_step)}; {args.episodes} episodes from seed {args.seed}")
     keys = {}
     for mode in modes:
@@ -71,6 +97,8 @@ def main() -> None:
             cfg.eval_agency_alpha = 0.0
         elif mode == "model_branch":
             cfg.eval_agency_alpha = 1.0
+        elif mode != "as_trained":
+            cfg.eval_agency_alpha = fixed_alpha(mode)
         result = evaluate(env, policy, pre, post, args.episodes, args.seed)
         print(
             f"{mode:<14} success {result['success_rate']:.2f} (official {result['success_rate_official']:.2f})"

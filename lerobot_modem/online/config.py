@@ -61,8 +61,12 @@ class EvalConfig:
     """Evaluation episodes use seeds seed, seed+1, ... (the same every round)."""
     gate_seed: int = 60_000
     """With a success-gated alpha (`--policy.agency_gate_step`), each evaluation is followed by
-    as many gate episodes from this seed on: the gate moves alpha on those, never on the
-    reported evaluation's episodes."""
+    gate episodes from this seed on: the gate moves alpha on those, never on the reported
+    evaluation's episodes."""
+    gate_episodes: int | None = None
+    """How many gate episodes follow each evaluation (None: `episodes`). The gate compares
+    success rates: with 30 episodes one rate's standard error is ~0.08, as large as the
+    differences between the alphas it chooses among."""
 
 
 @dataclass
@@ -212,10 +216,14 @@ class OnlineConfig:
         if self.eval.freq <= 0 or self.eval.episodes <= 0:
             raise ValueError("eval: expected freq > 0 and episodes > 0")
         ev = self.eval
-        if self.policy.agency_gated and abs(ev.gate_seed - ev.seed) < ev.episodes:
+        if ev.gate_episodes is not None and ev.gate_episodes < 1:
+            raise ValueError(f"eval.gate_episodes: expected None or an int >= 1, got {ev.gate_episodes}")
+        gate_episodes = ev.episodes if ev.gate_episodes is None else ev.gate_episodes
+        gate_last, eval_last = ev.gate_seed + gate_episodes - 1, ev.seed + ev.episodes - 1
+        if self.policy.agency_gated and ev.gate_seed <= eval_last and ev.seed <= gate_last:
             raise ValueError(
-                f"eval.gate_seed: the gate's episodes (seeds {ev.gate_seed}..{ev.gate_seed + ev.episodes - 1}) "
-                f"must not overlap the evaluation's ({ev.seed}..{ev.seed + ev.episodes - 1})"
+                f"eval.gate_seed: the gate's episodes (seeds {ev.gate_seed}..{gate_last}) "
+                f"must not overlap the evaluation's ({ev.seed}..{eval_last})"
             )
         if self.replay.bc_feature_cache not in ("auto", "on", "off"):
             raise ValueError(

@@ -70,6 +70,7 @@ METHOD_PRESETS: dict[str, dict[str, object]] = {
 
 SAMPLING_MODES = ("policy", "gaussian")
 EXPLORATION_MODES = ("sampled_elite", "planned_mean")
+AGENCY_DRAWS = ("step", "episode")
 TRAINING_OBJECTIVES = ("bc", "world_model")
 PLANNER_DTYPES = ("auto", "float32", "bfloat16")
 UPDATE_DTYPES = ("float32", "bfloat16")
@@ -238,6 +239,17 @@ class ModemV2Config(PreTrainedConfig):
     nearly uniform and the branch is pi_0 whatever Q_0 has learned; a large value (1e4) leaves
     the sharpness to the trust region, which then holds the weights' effective sample size at
     `bc_branch_min_ess` in every state whatever the scale of Q_0's values."""
+    bc_branch_trust_ramp: bool = False
+    """Widen the BC branch's trust region as the agency schedule ramps: the ESS floor is
+    1 - (1 - bc_branch_min_ess) * alpha_schedule (the schedule's alpha, not the success gate's
+    cap), so the branch is pi_0 at the end of seeding and follows Q_0 up to `bc_branch_min_ess`
+    once alpha reaches 1 (`schedules.bc_branch_ess_floor`). Q_0 needs online data before its
+    differences are worth following: on one planar-push run's checkpoints (state, 50 held-out
+    episodes) the sharp branch (ESS 0.5) scored within noise of pi_0 after 1000-2000 steps and
+    above it after 3000-4000, while a run sharp from the start lost 17 points right after the
+    initial fit. Only does anything with a sharp `bc_branch_temperature`. Tried on the planar
+    push (state, report seeds 2, 3, 4): 0.77 / 0.93 / 0.27 against 0.70 / 0.90 / 0.67 without
+    it (BC 0.70 / 0.97 / 0.70), so it is off by default (README, the learning path)."""
     iterations: int = 1
     """MPPI/CEM iterations (only the gaussian sampler iterates)."""
     momentum: float = 0.1
@@ -305,6 +317,15 @@ class ModemV2Config(PreTrainedConfig):
     evaluation. So the planner gets more agency only while it does no worse than the agent did
     before, and gives back what it lost (official: +0.05 per such evaluation, never back).
     `schedules.gated_agency_cap`."""
+    agency_draw: str = "step"
+    """How often the branch that acts is drawn with probability alpha. 'step' (the official
+    code): at every control step, so the BC branch and the planner alternate within an episode.
+    'episode': once per episode (at the first planned step after `reset()`), so each episode is
+    acted by one branch from start to end, and at any alpha each branch only meets states its
+    own actions lead to. Tried on the incline push (state, tuning seeds 1 and 5), where one
+    checkpoint exploring at alpha 0.6 had violated more (75 of 300 steps) than at alpha 0 or 1
+    (17, 36): 365 and 332 training violations against 211 and 199 per step, so the official rule
+    stays the default (README, the learning path)."""
     horizon_start: int = 1
     horizon_ramp_steps: int = 25_000
     """Planning horizon ramps horizon_start -> horizon over this many env steps."""
@@ -401,6 +422,7 @@ class ModemV2Config(PreTrainedConfig):
         need(self.bc_noise_std is None or self.bc_noise_std >= 0.0, "bc_noise_std", "None or a float >= 0")
         need(self.exploration_std >= 0.0, "exploration_std", "a float >= 0")
         need(self.exploration in EXPLORATION_MODES, "exploration", f"one of {EXPLORATION_MODES}")
+        need(self.agency_draw in AGENCY_DRAWS, "agency_draw", f"one of {AGENCY_DRAWS}")
         need(self.target_update_every >= 1, "target_update_every", "an int >= 1")
         need(0.0 < self.target_tau <= 1.0, "target_tau", "a float in (0, 1]")
         need(self.seed_steps >= 0, "seed_steps", "an int >= 0")

@@ -39,6 +39,7 @@ from lerobot_modem.policy.schedules import (
     AgencyGate,
     actor_pull_weight,
     agency_alpha,
+    bc_branch_ess_floor,
     gated_agency_cap,
     planning_horizon,
 )
@@ -110,6 +111,7 @@ class ModemV2Policy(PreTrainedPolicy):
         self.train_actors = True
         self.last_plan_info: PlanInfo | None = None
         self._generator: torch.Generator | None = None
+        self._eval_episode = -1  # episodes begun (reset()) since the last eval(), from 0
         # (version, planner-dtype copy of self.model): a tuple, so nn.Module neither registers
         # the copy as a submodule nor writes it into checkpoints (see `_planning_model`).
         self._planning_cache: tuple[tuple, WorldModel] | None = None
@@ -129,6 +131,14 @@ class ModemV2Policy(PreTrainedPolicy):
         self._frames: dict[str, deque[Tensor]] = {}
         self._planner_state = PlannerState()
         self._generator = None  # re-seeded on the next deterministic call
+        self._eval_episode += 1
+
+    def train(self, mode: bool = True):
+        """As nn.Module's; `eval()` also restarts the count of evaluation episodes that seeds an
+        episode's agency draw in deterministic mode (see `_plan_generator`)."""
+        if not mode:
+            self._eval_episode = -1
+        return super().train(mode)
 
     def set_env_step(self, step: int) -> None:
         """The online engine tells the policy the env step that drives alpha and the horizon."""
@@ -172,11 +182,13 @@ class ModemV2Policy(PreTrainedPolicy):
         mode = "actor" if (not cfg.use_planner or step < cfg.seed_steps) else "plan"
         if not explore and cfg.eval_agency_alpha is not None and cfg.use_planner:
             alpha, mode = cfg.eval_agency_alpha, "plan"
+        scheduled = agency_alpha(step, cfg.seed_steps, cfg.agency_ramp_steps, cfg.agency_transfer)
         return PlanSettings(
             mode=mode,
             alpha=alpha,
             horizon=planning_horizon(step, cfg.horizon_start, cfg.horizon, cfg.horizon_ramp_steps),
             deterministic=not explore,
+            bc_min_ess=bc_branch_ess_floor(scheduled, cfg.bc_branch_min_ess, cfg.bc_branch_trust_ramp),
         )
 
     @torch.no_grad()
@@ -446,7 +458,13 @@ class ModemV2Policy(PreTrainedPolicy):
             return None  # the global RNG (seeded by the run) drives exploration
         if self._generator is None or self._generator.device != device:
             self._generator = torch.Generator(device=device)
-            self._generator.manual_seed(self.config.eval_seed)
+            seed = self.config.eval_seed
+            if self.config.agency_draw == "episode":
+                # The episode's branch is the stream's first draw: re-seeded the same at every
+                # reset, every evaluation episode would take the same branch. Each evaluation
+                # (counted from eval()) still repeats itself episode by episode.
+                seed += max(self._eval_episode, 0)
+            self._generator.manual_seed(seed)
         return self._generator
 
     # ------------------------------------------------------------------ loading

@@ -54,6 +54,8 @@ class PlanSettings:
     horizon: int = 5
     deterministic: bool = False
     """No exploration noise, weighted elite mean instead of a sampled elite."""
+    bc_min_ess: float | None = None
+    """The BC branch's trust region at this step (None: the config's `bc_branch_min_ess`)."""
 
 
 @dataclass
@@ -62,6 +64,8 @@ class PlannerState:
 
     mean: Tensor | None = None
     """(B, H_max, A) MPPI mean of the previous step (gaussian sampler warm start)."""
+    use_model: Tensor | None = None
+    """(B,) bool: the branch drawn at the episode's first planned step (`agency_draw='episode'`)."""
 
 
 @dataclass
@@ -121,16 +125,17 @@ def plan(
     batch, device = state.shape[0], state.device
     action = torch.zeros(batch, model.action_dim, device=device)
 
+    drawn = planner_state.use_model
     if settings.mode == "actor" or not cfg.use_planner:
         use_model = torch.zeros(batch, dtype=torch.bool, device=device)
-    elif settings.alpha >= 1.0:
-        use_model = torch.ones(batch, dtype=torch.bool, device=device)
-    elif settings.alpha <= 0.0:
-        use_model = torch.zeros(batch, dtype=torch.bool, device=device)
+    elif cfg.agency_draw == "episode" and drawn is not None and drawn.shape == (batch,):
+        use_model = drawn  # (alpha may have moved since: the episode keeps the branch it drew)
     else:
-        use_model = torch.rand(batch, device=device, generator=generator) < settings.alpha
+        use_model = _draw_branch(settings.alpha, batch, device, generator)
+        if cfg.agency_draw == "episode":
+            drawn = use_model
     info = PlanInfo(used_model=use_model, actor_only=settings.mode == "actor" or not cfg.use_planner)
-    new_state = PlannerState(mean=planner_state.mean)
+    new_state = PlannerState(mean=planner_state.mean, use_model=drawn)
 
     # With its own (sharp) temperature the BC branch runs in float32 whatever the planner's
     # dtype (one small pass): bf16's 8 mantissa bits round Q_0's values (about 1 apart in 128)
@@ -180,6 +185,16 @@ def plan(
                 "the model weights are broken. Refusing to send an action."
             )
     return action.clamp(-1.0, 1.0), new_state, info
+
+
+def _draw_branch(alpha: float, batch: int, device, generator) -> Tensor:
+    """(B,) bool: which rows the model branch acts, each with probability alpha (agency transfer;
+    alpha 0 and 1 take no random numbers)."""
+    if alpha >= 1.0:
+        return torch.ones(batch, dtype=torch.bool, device=device)
+    if alpha <= 0.0:
+        return torch.zeros(batch, dtype=torch.bool, device=device)
+    return torch.rand(batch, device=device, generator=generator) < alpha
 
 
 def _sanitize(values: Tensor, actions: Tensor) -> Tensor:
@@ -316,7 +331,8 @@ def _bc_branch(model: WorldModel, z_bc: Tensor, settings: PlanSettings, generato
     # seeding did (measured on the incline push: no success and ~20 violations per training
     # episode with it, vs 3 of 19 successes and ~13 violations while seeding).
     return _select(
-        values, samples, settings, model, generator, k, cfg.bc_branch_min_ess, pi0,
+        values, samples, settings, model, generator, k,
+        cfg.bc_branch_min_ess if settings.bc_min_ess is None else settings.bc_min_ess, pi0,
         final_noise=False, planned_noise_std=bc_noise_std(cfg), temperature=cfg.bc_branch_temperature,
     )  # fmt: skip
 

@@ -30,6 +30,13 @@ def agency_alpha(step: int, seed_steps: int, ramp_steps: int, agency_transfer: b
     return linear(0.0, 1.0, step, seed_steps, ramp_steps)
 
 
+def bc_branch_ess_floor(alpha: float, min_ess: float, ramp: bool) -> float:
+    """The BC branch's trust region (ESS / N floor) at the agency schedule's `alpha`: `min_ess`,
+    or with `ramp` widening from 1 (pi_0's own samples, uniform weights) at alpha 0 to `min_ess`
+    at alpha 1, so Q_0 moves the action further only as the schedule trusts what was learned."""
+    return 1.0 - (1.0 - min_ess) * alpha if ramp else min_ess
+
+
 @dataclass(frozen=True)
 class AgencyGate:
     """State of the success-gated alpha cap (`gated_agency_cap`)."""

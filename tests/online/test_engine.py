@@ -216,7 +216,7 @@ def test_a_gated_alpha_moves_on_the_gate_episodes_only(tmp_path, monkeypatch):
     seeds, real = [], engine.evaluate
 
     def evaluate(env, policy, pre, post, episodes, seed):
-        seeds.append(seed)
+        seeds.append((seed, episodes))
         result = real(env, policy, pre, post, episodes, seed)
         return {**result, "success_rate": next(scripted)} if seed == 60_000 else result
 
@@ -225,9 +225,9 @@ def test_a_gated_alpha_moves_on_the_gate_episodes_only(tmp_path, monkeypatch):
     cfg = tiny(out, total=200)
     cfg.env = ModemPlanarPushEnvConfig(obs_type="state")
     cfg.policy = tiny_online_policy(seed_steps=100, agency_gate_step=0.5)
-    cfg.eval = EvalConfig(freq=50, episodes=1)
+    cfg.eval = EvalConfig(freq=50, episodes=1, gate_episodes=2)
     train(cfg)
-    assert seeds == [10_000, 60_000] * 5
+    assert seeds == [(10_000, 1), (60_000, 2)] * 5
     evals = json.loads((out / "eval_log.json").read_text())
     assert [e["agency_cap"] for e in evals] == [0.5, 0.5, 0.5, 0.0, 0.5]
     assert [e["gate_success"] for e in evals] == [0.5, 0.5, 0.5, 0.0, 0.5]
@@ -238,9 +238,13 @@ def test_a_gated_alpha_moves_on_the_gate_episodes_only(tmp_path, monkeypatch):
     assert policy.agency_gate.tolist() == [0.5, 0.5, 0.0]
 
 
-def test_a_gate_whose_episodes_overlap_the_evaluation_is_refused(tmp_path):
+@pytest.mark.parametrize(
+    "gate_seed, gate_episodes, field",
+    [(10_020, None, "eval.gate_seed"), (9_950, 100, "eval.gate_seed"), (60_000, 0, "eval.gate_episodes")],
+)
+def test_a_gate_whose_episodes_overlap_the_evaluation_is_refused(tmp_path, gate_seed, gate_episodes, field):
     cfg = tiny(tmp_path / "run")
     cfg.policy = tiny_online_policy(seed_steps=100, agency_gate_step=0.5)
-    cfg.eval = EvalConfig(freq=50, episodes=30, seed=10_000, gate_seed=10_020)
-    with pytest.raises(ValueError, match="eval.gate_seed"):
+    cfg.eval = EvalConfig(freq=50, episodes=30, seed=10_000, gate_seed=gate_seed, gate_episodes=gate_episodes)
+    with pytest.raises(ValueError, match=field):
         cfg.validate()

@@ -1,4 +1,5 @@
 import logging
+from dataclasses import replace
 
 import pytest
 import torch
@@ -83,13 +84,13 @@ def test_bc_branch_trust_region_bounds_the_shift_from_pi0(min_ess, bounded):
     assert (shift < 0.04).all() if bounded else (shift > 0.08).all(), shift
 
 
-def bc_branch_shift(policy, slope: float):
+def bc_branch_shift(policy, slope: float, settings: PlanSettings | None = None):
     """The deterministic BC branch's move from pi_0 along a_0 (4 observations) under a linear
-    Q_0 = slope * a_0."""
+    Q_0 = slope * a_0 (`settings`: the step's, default alpha 0)."""
     model = policy.model
     model.q = lambda z, a, heads=slice(None), detach_params=False: slope * a[..., 0]
     images, state = inputs(policy, batch=4)
-    settings = PlanSettings(alpha=0.0, horizon=1, deterministic=True)
+    settings = settings or PlanSettings(alpha=0.0, horizon=1, deterministic=True)
     action, _, _ = plan(model, images, state, settings, generator=torch.Generator().manual_seed(0))
     pi0 = model.pi(model.encode(images, state, "bc")[None], slice(0, 1))[0]
     return (action - pi0)[:, 0]
@@ -108,6 +109,26 @@ def test_bc_branch_temperature_lets_a_trained_q0_move_the_action_within_the_trus
     )
     shift = bc_branch_shift(policy, slope=0.3)
     assert ((shift >= lo) & (shift < hi)).all(), shift
+
+
+@pytest.mark.parametrize("ramp", [True, False])
+def test_bc_branch_trust_region_widens_as_the_agency_schedule_ramps(ramp):
+    """With the ramp the sharp BC branch is pi_0 at the end of seeding (ESS floor 1: uniform
+    weights) and moves ~0.025 up Q_0's slope once the schedule's alpha is 1 (ESS 0.5), also
+    when the success gate holds the acting alpha at 0; without it, 0.025 from the start."""
+    policy = make(
+        num_samples=510, bc_noise_std=0.03, bc_branch_min_ess=0.5, bc_branch_temperature=1e4,
+        bc_branch_trust_ramp=ramp, seed_steps=100, agency_ramp_steps=400, agency_gate_step=0.2,
+    )  # fmt: skip
+    shifts = []
+    for step in (100, 500):
+        policy.set_env_step(step)
+        settings = replace(policy.plan_settings(explore=False), alpha=0.0)
+        shifts.append(bc_branch_shift(policy, 0.3, settings))
+    assert policy.alpha() == 0.0  # the gate's cap: no gate evaluation has run
+    start, end = shifts
+    assert ((end > 0.018) & (end < 0.032)).all(), end
+    assert (start.abs() < 0.003).all() if ramp else ((start > 0.018) & (start < 0.032)).all(), start
 
 
 def test_bc_branch_temperature_must_be_positive():
@@ -170,6 +191,63 @@ def test_intermediate_alpha_mixes_branches_per_row():
     g = torch.Generator().manual_seed(0)
     _, _, info = plan(policy.model, images, state, PlanSettings(alpha=0.5, horizon=2), generator=g)
     assert 10 < int(info.used_model.sum()) < 54
+
+
+def branches_over_an_episode(policy, steps=6, batch=32, seed=0):
+    """(steps, B) which rows the model branch acted at each step of one episode at alpha 0.5,
+    the planner's state carried from step to step as `select_action` carries it."""
+    images, state = inputs(policy, batch=batch)
+    g, planner_state, used = torch.Generator().manual_seed(seed), PlannerState(), []
+    for _ in range(steps):
+        _, planner_state, info = plan(
+            policy.model, images, state, PlanSettings(alpha=0.5, horizon=1), planner_state, generator=g
+        )
+        used.append(info.used_model)
+    return torch.stack(used)
+
+
+def test_agency_drawn_per_step_alternates_the_branches_within_an_episode():
+    used = branches_over_an_episode(make())
+    assert (used != used[0]).any(dim=0).float().mean() > 0.5  # most rows switched branch
+
+
+def test_agency_drawn_per_episode_keeps_each_rows_branch_until_reset():
+    policy = make(agency_draw="episode")
+    used = branches_over_an_episode(policy)
+    assert (used == used[0]).all() and 4 < int(used[0].sum()) < 28  # alpha 0.5 still mixes rows
+    again = branches_over_an_episode(policy, seed=1)  # a new episode (a fresh planner state)
+    assert (again != used).any()
+    actor = plan(policy.model, *inputs(policy, batch=2), PlanSettings(mode="actor", alpha=0.5))[1]
+    assert actor.use_model is None  # seeding draws nothing: the first planned step draws
+
+
+def evaluation_branches(policy, episodes=12, steps=3) -> list[str]:
+    """The branch of each episode of one deterministic evaluation (asserting it kept it)."""
+    policy.eval()
+    firsts = []
+    for episode in range(episodes):
+        policy.reset()
+        branches = []
+        for t in range(steps):
+            policy.select_action(observation(policy.config, 1, seed=10 * episode + t))
+            branches.append(policy.last_plan_info.branch())
+        assert len(set(branches)) == 1, branches
+        firsts.append(branches[0])
+    return firsts
+
+
+def test_policy_redraws_the_episodes_branch_after_reset_and_repeats_each_evaluation():
+    """Deterministic mode re-seeds its generator at every reset: the episode's draw must still
+    differ between episodes (alpha 0.5 evaluates both branches), and each evaluation repeat."""
+    policy = make(agency_draw="episode", eval_agency_alpha=0.5)
+    firsts = evaluation_branches(policy)
+    assert set(firsts) == {"bc", "model"}, firsts
+    assert evaluation_branches(policy) == firsts
+
+
+def test_agency_draw_is_checked():
+    with pytest.raises(ValueError, match="agency_draw"):
+        tiny_config("modem_v2", agency_draw="episodes")
 
 
 def test_dynamics_are_rolled_out_for_the_planning_horizon():

@@ -4,6 +4,7 @@ from lerobot_modem.policy.schedules import (
     AgencyGate,
     actor_pull_weight,
     agency_alpha,
+    bc_branch_ess_floor,
     demo_fraction,
     gated_agency_cap,
     linear,
@@ -69,3 +70,8 @@ def test_the_agency_gate_gives_back_the_agency_an_evaluation_lost():
     assert worse == AgencyGate(cap=0.5, best_success=0.7, best_alpha=0.5)
     again = gated_agency_cap(worse, success=0.7, alpha=0.5, step=0.25)  # as good again: retry
     assert again.cap == 0.75
+
+
+def test_the_bc_branch_trust_region_widens_with_the_agency_schedule_only_when_asked():
+    assert [bc_branch_ess_floor(a, 0.5, ramp=True) for a in (0.0, 0.5, 1.0)] == [1.0, 0.75, 0.5]
+    assert [bc_branch_ess_floor(a, 0.5, ramp=False) for a in (0.0, 1.0)] == [0.5, 0.5]

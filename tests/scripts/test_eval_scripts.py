@@ -83,11 +83,40 @@ def test_eval_branches_reports_each_mode(tmp_path):
     state_checkpoint(tmp_path / "ckpt", env_step=10_000)
     proc = subprocess.run(
         [sys.executable, str(SCRIPTS / "eval_branches.py"), str(tmp_path / "ckpt"),
-         "--env.type", "modem_incline_push", "--obs", "state", "--episodes", "1", "--modes", "bc_actor,bc_branch"],
+         "--env.type", "modem_incline_push", "--obs", "state", "--episodes", "1",
+        "--modes", "bc_actor,bc_branch,alpha_0.5"],
         capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     keys = dict(line.split("=", 1) for line in proc.stdout.splitlines() if "=" in line and " " not in line)
     assert set(keys) == {
-        f"{k}_{m}" for k in ("success", "success_official", "violations") for m in ("bc_actor", "bc_branch")
+        f"{k}_{m}"
+        for k in ("success", "success_official", "violations")
+        for m in ("bc_actor", "bc_branch", "alpha_0.5")
     }
+    assert "alpha_0.5      success" in proc.stdout and "alpha 0.50 (plan)" in proc.stdout
+
+
+def test_eval_branches_refuses_an_unknown_mode_or_an_alpha_outside_0_1(tmp_path):
+    for mode in ("alpha_1.5", "branch"):
+        proc = subprocess.run(
+            [sys.executable, str(SCRIPTS / "eval_branches.py"), str(tmp_path / "none"), "--modes", mode],
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        assert proc.returncode == 2 and f"--modes: unknown ['{mode}']" in proc.stderr, proc.stderr
+
+
+def test_eval_branches_sets_boolean_fields_by_name_and_refuses_other_words(tmp_path):
+    state_checkpoint(tmp_path / "ckpt", env_step=10_000)
+    run = [sys.executable, str(SCRIPTS / "eval_branches.py"), str(tmp_path / "ckpt"),
+           "--env.type", "modem_incline_push", "--obs", "state", "--episodes", "1", "--modes", "bc_actor"]  # fmt: skip
+    proc = subprocess.run(
+        [*run, "--set", "bc_branch_trust_ramp=False", "--set", "bc_branch_temperature=50"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "set bc_branch_trust_ramp=False" in proc.stdout and "set bc_branch_temperature=50.0" in proc.stdout
+    proc = subprocess.run(
+        [*run, "--set", "bc_branch_trust_ramp=maybe"], capture_output=True, text=True, timeout=600
+    )
+    assert proc.returncode == 2 and "bc_branch_trust_ramp=maybe: expected true or false" in proc.stderr
