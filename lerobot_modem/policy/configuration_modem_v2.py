@@ -324,7 +324,7 @@ class ModemV2Config(PreTrainedConfig):
     acted by one branch from start to end, and at any alpha each branch only meets states its
     own actions lead to. Tried on the incline push (state, tuning seeds 1 and 5), where one
     checkpoint exploring at alpha 0.6 had violated more (75 of 300 steps) than at alpha 0 or 1
-    (17, 36): 365 and 332 training violations against 211 and 199 per step, so the official rule
+    (17, 36): 365 and 332 training violations against 291 and 313 per step, so the official rule
     stays the default (README, the learning path)."""
     horizon_start: int = 1
     horizon_ramp_steps: int = 25_000
