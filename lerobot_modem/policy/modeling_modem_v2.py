@@ -34,7 +34,7 @@ from lerobot_modem.policy.objectives import (
     world_model_loss,
 )
 from lerobot_modem.policy.planner import PlanInfo, PlannerState, PlanSettings, plan
-from lerobot_modem.policy.planning_model import planning_copy
+from lerobot_modem.policy.planning_model import planning_copy, weights_version
 from lerobot_modem.policy.schedules import (
     AgencyGate,
     actor_pull_weight,
@@ -448,7 +448,7 @@ class ModemV2Policy(PreTrainedPolicy):
         dtype = resolve_planner_dtype(self.config.planner_dtype, next(self.model.parameters()).device)
         if dtype == self.model.dtype:
             return self.model
-        version = (dtype, self.model.dtype, sum(p._version for p in self.model.parameters()), id(self.model))
+        version = (dtype, self.model.dtype, weights_version(self.model), id(self.model))
         if self._planning_cache is None or self._planning_cache[0] != version:
             self._planning_cache = (version, planning_copy(self.model, dtype))
         return self._planning_cache[1]

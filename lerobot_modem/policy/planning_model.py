@@ -24,6 +24,7 @@ import copy
 import torch
 import torch.nn.functional as F  # noqa: N812
 from torch import Tensor
+from torch.optim.optimizer import register_optimizer_step_post_hook
 
 from lerobot_modem.policy import kernels
 from lerobot_modem.policy.layers import elu
@@ -40,6 +41,26 @@ def float32_parts(model: WorldModel) -> tuple[str, ...]:
     reward's output layer and both encoders."""
     kept = (model.q1, model.q1_norm, model.q3, model.reward[-1], model.encoder, model.encoder_bc)
     return tuple(name for name, module in model.named_modules() if any(module is k for k in kept))
+
+
+# Optimiser steps taken in this process, by any optimiser: part of the planning copy's cache key.
+# A fused Adam step (one kernel over all parameters, what the online Learner uses) writes the
+# weights without bumping their tensors' `_version` counters, so versions alone missed every
+# update and the planner kept acting with the weights of its first call.
+_optimizer_steps = [0]
+
+
+def _count_optimizer_step(optimizer, args, kwargs) -> None:
+    _optimizer_steps[0] += 1
+
+
+register_optimizer_step_post_hook(_count_optimizer_step)
+
+
+def weights_version(model: WorldModel) -> tuple[int, int]:
+    """Changes whenever `model`'s weights may have: an in-place write (the tensors' version
+    counters) or any optimiser step in the process (which a fused step does not count)."""
+    return sum(p._version for p in model.parameters()), _optimizer_steps[0]
 
 
 def planning_copy(model: WorldModel, dtype: torch.dtype) -> WorldModel:

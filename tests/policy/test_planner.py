@@ -532,6 +532,22 @@ def test_policy_refreshes_its_bf16_copy_when_weights_change(policy):
     assert policy._planning_model() is not first
 
 
+@pytest.mark.parametrize("fused", [False, True])
+def test_policy_refreshes_its_bf16_copy_after_an_optimiser_step(policy, fused):
+    """A fused Adam step (the online Learner's) writes the weights without bumping their version
+    counters: the planner then acted with the weights of its first call for the whole run."""
+    policy.config.planner_dtype = "bfloat16"
+    first = policy._planning_model()
+    optimizer = torch.optim.Adam(policy.model.reward.parameters(), lr=0.1, fused=fused)
+    policy.model.reward[0].weight.sum().backward()
+    optimizer.step()
+    refreshed = policy._planning_model()
+    assert refreshed is not first
+    torch.testing.assert_close(
+        refreshed.reward[0].weight.float(), policy.model.reward[0].weight, atol=0.02, rtol=0.01
+    )
+
+
 @pytest.fixture
 def detected(monkeypatch):
     """`detected(native)`: the bf16 detector answers `native` for every device, and the "auto"
