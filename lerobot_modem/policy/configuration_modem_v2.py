@@ -249,7 +249,8 @@ class ModemV2Config(PreTrainedConfig):
     above it after 3000-4000, while a run sharp from the start lost 17 points right after the
     initial fit. Only does anything with a sharp `bc_branch_temperature`. Tried on the planar
     push (state, report seeds 2, 3, 4): 0.77 / 0.93 / 0.27 against 0.70 / 0.90 / 0.67 without
-    it (BC 0.70 / 0.97 / 0.70), so it is off by default (README, the learning path)."""
+    it (BC 0.70 / 0.97 / 0.70), so it is off by default (README, the learning path; the model
+    branch of those runs acted with stale weights, the BC branch did not)."""
     iterations: int = 1
     """MPPI/CEM iterations (only the gaussian sampler iterates)."""
     momentum: float = 0.1
@@ -325,7 +326,8 @@ class ModemV2Config(PreTrainedConfig):
     own actions lead to. Tried on the incline push (state, tuning seeds 1 and 5), where one
     checkpoint exploring at alpha 0.6 had violated more (75 of 300 steps) than at alpha 0 or 1
     (17, 36): 365 and 332 training violations against 291 and 313 per step, so the official rule
-    stays the default (README, the learning path)."""
+    stays the default (README, the learning path; runs made while a bf16 planner missed the
+    fused optimiser's updates, so their model branch acted with stale weights)."""
     horizon_start: int = 1
     horizon_ramp_steps: int = 25_000
     """Planning horizon ramps horizon_start -> horizon over this many env steps."""
