@@ -68,6 +68,11 @@ class EvalConfig:
     success rates: with 30 episodes one rate's standard error is ~0.08, as large as the
     differences between the alphas it chooses among."""
 
+    @property
+    def gate_episode_count(self) -> int:
+        """The gate episodes that follow each evaluation (`gate_episodes`, default `episodes`)."""
+        return self.episodes if self.gate_episodes is None else self.gate_episodes
+
 
 @dataclass
 class OnlineDatasetConfig:
@@ -218,8 +223,7 @@ class OnlineConfig:
         ev = self.eval
         if ev.gate_episodes is not None and ev.gate_episodes < 1:
             raise ValueError(f"eval.gate_episodes: expected None or an int >= 1, got {ev.gate_episodes}")
-        gate_episodes = ev.episodes if ev.gate_episodes is None else ev.gate_episodes
-        gate_last, eval_last = ev.gate_seed + gate_episodes - 1, ev.seed + ev.episodes - 1
+        gate_last, eval_last = ev.gate_seed + ev.gate_episode_count - 1, ev.seed + ev.episodes - 1
         if self.policy.agency_gated and ev.gate_seed <= eval_last and ev.seed <= gate_last:
             raise ValueError(
                 f"eval.gate_seed: the gate's episodes (seeds {ev.gate_seed}..{gate_last}) "

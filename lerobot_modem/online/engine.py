@@ -966,8 +966,9 @@ def record_eval(run: Run) -> dict:
         # The gate reads its own episodes, so the evaluation above (the one reported) never
         # selects the alpha it is then run at.
         ev = run.cfg.eval
-        gate_episodes = ev.episodes if ev.gate_episodes is None else ev.gate_episodes
-        gate_eval = evaluate(run.source.eval_env, policy, run.pre, run.post, gate_episodes, ev.gate_seed)
+        gate_eval = evaluate(
+            run.source.eval_env, policy, run.pre, run.post, ev.gate_episode_count, ev.gate_seed
+        )
         gate = policy.record_gate_evaluation(gate_eval["success_rate"])
         result.update(
             gate_success=gate_eval["success_rate"],
