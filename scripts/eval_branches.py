@@ -16,8 +16,10 @@ the point where "at alpha = 0 the agent starts no worse than its BC actor" is ch
     python scripts/eval_branches.py outputs/run/checkpoints/000001000/pretrained_model \\
         --env.type modem_planar_push --obs state --episodes 50 --seed 70000
 
-Use evaluation seeds the run never saw (its own eval seeds are 10000 + i). Ends with key=value
-lines: success_<mode>, success_official_<mode>, violations_<mode>.
+Use evaluation seeds the run never saw (its own eval seeds are 10000 + i). `--explore` runs the
+same modes as in training instead (exploration noise, sampled elites; `bc_actor` is then the
+seeding policy): what the agent's own data can contain. Ends with key=value lines:
+success_<mode>, success_official_<mode>, violations_<mode>.
 """
 
 from __future__ import annotations
@@ -65,7 +67,14 @@ def main() -> None:
         metavar="FIELD=VALUE",
         help="override a planner field of the checkpoint's config, e.g. --set bc_branch_min_ess=0.5",
     )
+    parser.add_argument(
+        "--explore",
+        action="store_true",
+        help="act as in training (exploration noise) instead of the deterministic evaluation",
+    )
     args = parser.parse_args()
+
+    import torch
 
     from lerobot_modem.online.engine import evaluate
     from lerobot_modem.utils.bench import print_keys
@@ -87,8 +96,10 @@ def main() -> None:
         except ValueError as error:
             parser.error(f"--set {item}: {error}")
         print(f"set {name}={getattr(cfg, name)!r}")
-    print(f"checkpoint at env step {int(policy.env_step)}; {args.episodes} episodes from seed {args.seed}")
+    how = "exploring" if args.explore else "deterministic"
+    print(f"checkpoint at env step {int(policy.env_step)}; {args.episodes} {how} episodes from seed {args.seed}")
     keys = {}
+    scheduled = policy.alpha
     for mode in modes:
         cfg.use_planner, cfg.eval_agency_alpha = True, None
         if mode == "bc_actor":
@@ -99,7 +110,12 @@ def main() -> None:
             cfg.eval_agency_alpha = 1.0
         elif mode != "as_trained":
             cfg.eval_agency_alpha = fixed_alpha(mode)
-        result = evaluate(env, policy, pre, post, args.episodes, args.seed)
+        # Exploring, the planner reads alpha from the schedule (eval_agency_alpha pins only the
+        # deterministic mode): pin the schedule too. Each mode explores from the same RNG state.
+        pinned = cfg.eval_agency_alpha
+        policy.alpha = scheduled if pinned is None else (lambda a=pinned: a)
+        torch.manual_seed(args.seed)
+        result = evaluate(env, policy, pre, post, args.episodes, args.seed, explore=args.explore)
         print(
             f"{mode:<14} success {result['success_rate']:.2f} (official {result['success_rate_official']:.2f})"
             f"  violations {result['violations_total']}  alpha {result['alpha']:.2f} ({result['planner']})",

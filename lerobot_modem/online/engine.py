@@ -181,11 +181,16 @@ def apply_episode_rewards(rewards: np.ndarray, rows: dict[str, list], frames: li
     return float(rewards.sum())
 
 
-def evaluate(env: gym.Env, policy: ModemV2Policy, pre, post, episodes: int, seed: int) -> dict:
+def evaluate(
+    env: gym.Env, policy: ModemV2Policy, pre, post, episodes: int, seed: int, explore: bool = False
+) -> dict:
     """Deterministic-mode evaluation. Success criterion (ours, documented): the task is solved at
     the episode's last step; the official code's (solved for the last >= 5 steps, first solved
     that early) is logged beside it as `success_rate_official`, so numbers compare with the
-    paper's. Safety: violations per episode from the env's monitor."""
+    paper's. Safety: violations per episode from the env's monitor.
+
+    `explore`: act as in training instead (exploration noise, a sampled elite; the global RNG),
+    to measure what the data-collecting agent achieves (diagnostics: scripts/eval_branches.py)."""
     was_training = policy.training
     policy.eval()
     successes, official, violations, returns = [], [], [], []
@@ -195,7 +200,7 @@ def evaluate(env: gym.Env, policy: ModemV2Policy, pre, post, episodes: int, seed
         policy.reset()
         done, ret, solved = False, 0.0, []
         while not done:
-            obs, reward, terminated, truncated, info = env.step(act(policy, obs, pre, post, explore=False))
+            obs, reward, terminated, truncated, info = env.step(act(policy, obs, pre, post, explore=explore))
             ret += reward
             solved.append(bool(info["is_success"]))
             done = terminated or truncated
@@ -209,7 +214,7 @@ def evaluate(env: gym.Env, policy: ModemV2Policy, pre, post, episodes: int, seed
             kinds[kind] += int(info.get(f"safety_episode_{kind}_violations", 0))
         returns.append(ret)
     policy.train(was_training)
-    settings = policy.plan_settings(explore=False)
+    settings = policy.plan_settings(explore=explore)
     return {
         "success_rate": float(np.mean(successes)),
         "success_rate_official": float(np.mean(official)),
@@ -217,7 +222,7 @@ def evaluate(env: gym.Env, policy: ModemV2Policy, pre, post, episodes: int, seed
         "violations_per_episode": violations,
         "violations_by_kind": kinds,
         "return_mean": float(np.mean(returns)),
-        "mode": "deterministic",
+        "mode": "exploring" if explore else "deterministic",
         "alpha": settings.alpha if settings.mode == "plan" else 0.0,
         "planner": settings.mode,
     }

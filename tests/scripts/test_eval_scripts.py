@@ -120,3 +120,18 @@ def test_eval_branches_sets_boolean_fields_by_name_and_refuses_other_words(tmp_p
         [*run, "--set", "bc_branch_trust_ramp=maybe"], capture_output=True, text=True, timeout=600
     )
     assert proc.returncode == 2 and "bc_branch_trust_ramp=maybe: expected true or false" in proc.stderr
+
+
+def test_eval_branches_explores_at_the_modes_alpha(tmp_path):
+    state_checkpoint(tmp_path / "ckpt", env_step=10_000)  # the schedule gives alpha 0.05 there
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPTS / "eval_branches.py"), str(tmp_path / "ckpt"),
+         "--env.type", "modem_incline_push", "--obs", "state", "--episodes", "1",
+         "--modes", "alpha_0.5,as_trained", "--explore"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "1 exploring episodes" in proc.stdout
+    # exploring, the planner reads the schedule: the script pins it to the mode's alpha
+    assert "alpha_0.5      success" in proc.stdout and "alpha 0.50 (plan)" in proc.stdout
+    assert "as_trained     success" in proc.stdout and "alpha 0.05 (plan)" in proc.stdout
