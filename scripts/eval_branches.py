@@ -97,7 +97,9 @@ def main() -> None:
             parser.error(f"--set {item}: {error}")
         print(f"set {name}={getattr(cfg, name)!r}")
     how = "exploring" if args.explore else "deterministic"
-    print(f"checkpoint at env step {int(policy.env_step)}; {args.episodes} {how} episodes from seed {args.seed}")
+    print(
+        f"checkpoint at env step {int(policy.env_step)}; {args.episodes} {how} episodes from seed {args.seed}"
+    )
     keys = {}
     scheduled = policy.alpha
     for mode in modes:

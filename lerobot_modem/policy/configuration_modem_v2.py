@@ -200,6 +200,15 @@ class ModemV2Config(PreTrainedConfig):
     """TD target of the learned critics: 'own' (min of critic i's two target heads at pi_i's
     action, the official code) or 'ensemble_min' (min over every learned critic's target heads
     at pi_i's action; pessimistic where the critics disagree, see objectives.td_targets)."""
+    actor_objective: str = "own_critic"
+    """What learned actor i maximises: 'own_critic' (the min of critic i's two heads at its
+    action, the official code) or 'ensemble_rank' (the planner's ranking value -- w_min * min +
+    w_mean * mean + w_std * std, MoDem-V2: mean - 10 std -- over the heads of every learned
+    critic at its action). With 'own_critic' each actor follows its own critic's errors: on the
+    planar push (state) the learned actors alone fell from the BC actor's 0.67 to 0.00-0.13
+    success within 1000 online updates, while their critics valued their actions 11% above
+    pi_0's (docs/results/actor_collapse_checks.csv); where the critics disagree the ranking
+    value is low, so an actor gains only where they agree that it gains."""
     loss_clamp: float = 1e4
     """Each per-sample loss term is clamped here before weighting (official)."""
     optimizer_lr: float = 3e-4
@@ -418,6 +427,11 @@ class ModemV2Config(PreTrainedConfig):
         need(0.0 <= self.actor_bc_floor <= 1.0, "actor_bc_floor", "a float in [0, 1]")
         need(self.actor_pull_target in ("replay", "bc_actor"), "actor_pull_target", "'replay' or 'bc_actor'")
         need(self.critic_target in ("own", "ensemble_min"), "critic_target", "'own' or 'ensemble_min'")
+        need(
+            self.actor_objective in ("own_critic", "ensemble_rank"),
+            "actor_objective",
+            "'own_critic' or 'ensemble_rank'",
+        )
         need(0.0 <= self.momentum < 1.0, "momentum", "a float in [0, 1)")
         need(0.0 < self.policy_fraction < 1.0, "policy_fraction", "a float in (0, 1)")
         need(self.actor_std >= 0.0, "actor_std", "a float >= 0")

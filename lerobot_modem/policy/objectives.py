@@ -30,6 +30,7 @@ from lerobot_modem.policy.layers import (
     shift_index,
     truncated_noise_action,
 )
+from lerobot_modem.policy.planner import rank_estimates
 from lerobot_modem.policy.world_model import WorldModel
 
 
@@ -242,12 +243,12 @@ def actor_loss(
     z = zs.reshape(1, t * b, -1).expand(kl, -1, -1)
     mu_all = model.pi_learned(z)  # noise-free proposals (Kl, T*B, A), also what the pull reads
     a = truncated_noise_action(mu_all, cfg.actor_std, cfg.noise_clip)  # = pi_learned(z, actor_std)
-    q = model.q_learned(z.repeat_interleave(2, 0), a.repeat_interleave(2, 0), detach_params=True)
-    q = q.reshape(kl, 2, t, b).min(1).values  # (Kl, T, B)
+    q, magnitude = actor_values(model, zs.reshape(t * b, -1), a)
+    q, magnitude = q.reshape(kl, t, b), magnitude.reshape(kl, t, b)
     rho = cfg.rho ** torch.arange(t, device=zs.device, dtype=q.dtype)
     if bc_weight <= 0.0 or actions is None:
         return -(rho[None, :, None] * q).mean(-1).sum()
-    scale = q.detach().abs().mean((1, 2), keepdim=True).clamp_min(1e-3)  # per actor
+    scale = magnitude.detach().abs().mean((1, 2), keepdim=True).clamp_min(1e-3)  # per actor
     h = actions.shape[0]
     mu = mu_all[:, : h * b].reshape(kl, h, b, -1)
     mask = (valid if valid is not None else torch.ones_like(actions[..., 0], dtype=torch.bool)).to(q.dtype)
@@ -256,3 +257,25 @@ def actor_loss(
     objective = -(rho[None, :, None] * q / scale).mean(-1)  # (Kl, T)
     objective[:, :h] = objective[:, :h] + bc_weight * rho[None, :h] * pull
     return objective.sum()
+
+
+def actor_values(model: WorldModel, z: Tensor, a: Tensor) -> tuple[Tensor, Tensor]:
+    """What each learned actor maximises at its actions a (Kl, N, A) from latents z (N, L),
+    with the critics' weights as constants -> (value (Kl, N), magnitude (Kl, N)): the value's
+    scale, for the pull's normalisation (`cfg.actor_objective`):
+
+    * 'own_critic': min of critic i's two heads at actor i's action (the magnitude is the value);
+    * 'ensemble_rank': the planner's ranking value (`planner.rank_estimates`) over the heads of
+      every learned critic at actor i's action; the magnitude is their mean, so a penalised
+      value near 0 does not inflate the pull's normalisation."""
+    cfg = model.cfg
+    kl, n = cfg.num_learned, z.shape[0]
+    if cfg.actor_objective == "own_critic" or kl == 1:
+        zk = z[None].expand(2 * kl, -1, -1)
+        q = model.q_learned(zk, a.repeat_interleave(2, 0), detach_params=True).reshape(kl, 2, n).min(1).values
+        return q, q
+    heads = 2 * kl  # every learned head on every actor's actions: (2 Kl, Kl * N) -> (2 Kl, Kl, N)
+    z_all = z.repeat(kl, 1)[None].expand(heads, -1, -1)
+    a_all = a.reshape(1, kl * n, -1).expand(heads, -1, -1)
+    q = model.q_learned(z_all, a_all, detach_params=True).reshape(heads, kl, n)
+    return rank_estimates(model, q), q.mean(0)

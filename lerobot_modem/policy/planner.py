@@ -360,7 +360,9 @@ def _terminal_estimates(
     return returns[None] + discount_h * q.max(dim=1).values  # (2Kl, M)
 
 
-def _rank(model: WorldModel, estimates: Tensor) -> Tensor:
+def rank_estimates(model: WorldModel, estimates: Tensor) -> Tensor:
+    """The ranking value of value estimates (E, ...) -> (...): w_min * min + w_mean * mean +
+    w_std * std over the E estimates (the method's `value_*_weight`s)."""
     cfg = model.cfg
     std = estimates.std(0, unbiased=True) if estimates.shape[0] > 1 else torch.zeros_like(estimates[0])
     return (
@@ -399,7 +401,7 @@ def _policy_branch(
     noise.append(_actor_noise((kl, kl * b * n, a_dim), z.device, generator, cfg.actor_std))
     estimates = _terminal_estimates(model, z_h, returns, discount, None, noise[-1])
     # Samples are actor-major (Kl, b, n); the selection wants (b, Kl * n).
-    values = _rank(model, estimates).reshape(kl, b, n).permute(1, 0, 2).reshape(b, kl * n)
+    values = rank_estimates(model, estimates).reshape(kl, b, n).permute(1, 0, 2).reshape(b, kl * n)
     if rescore is not None:
         values = _rescore_boundary(*rescore, values, noise, settings.horizon, info)
     first = first.reshape(kl, b, n, a_dim).permute(1, 0, 2, 3).reshape(b, kl * n, a_dim)
@@ -443,7 +445,7 @@ def _rescore_boundary(
 
     z_t, returns, discount = _discounted_rollout(reference, z.float()[row // n], horizon, own_actor)
     term = None if noise[-1] is None else noise[-1][:, actor * (b * n) + row]
-    new = _rank(reference, _terminal_estimates(reference, z_t, returns, discount, None, term))
+    new = rank_estimates(reference, _terminal_estimates(reference, z_t, returns, discount, None, term))
     info.rescored = m
     return values.scatter(1, idx, new.reshape(b, w).to(values.dtype))
 
@@ -467,7 +469,7 @@ def _rollout_given(model: WorldModel, z: Tensor, actions: Tensor, generator) -> 
     z_h, returns, discount = _discounted_rollout(
         model, z, actions.shape[1], lambda t, z_t: actions[:, t].to(z_t.dtype)
     )
-    return _rank(model, _terminal_estimates(model, z_h, returns, discount, generator))
+    return rank_estimates(model, _terminal_estimates(model, z_h, returns, discount, generator))
 
 
 def _gaussian_branch(

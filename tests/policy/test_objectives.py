@@ -2,7 +2,8 @@ import pytest
 import torch
 
 from lerobot_modem.policy import ModemV2Policy
-from lerobot_modem.policy.objectives import actor_loss, td_targets
+from lerobot_modem.policy.objectives import actor_loss, actor_values, td_targets
+from lerobot_modem.policy.planner import rank_estimates
 from tests.policy.conftest import tiny_config, training_batch
 
 
@@ -82,6 +83,41 @@ def test_no_gradient_from_critic_j_into_actor_i():
         for i in range(1, k):
             assert torch.equal(grads[i], base[i]) != (i == j), (i, j)
         base = grads
+
+
+def test_ensemble_rank_actors_maximise_the_planners_value_over_every_learned_critic():
+    policy = make(actor_objective="ensemble_rank")
+    model, k = policy.model, policy.config.ensemble_size
+    kl = k - 1
+    z, a = torch.randn(5, 8), torch.rand(kl, 5, model.action_dim) * 2 - 1
+    value, magnitude = actor_values(model, z, a)
+    heads = torch.stack(
+        [
+            model.q_learned(z[None].expand(2 * kl, -1, -1), a[i][None].expand(2 * kl, -1, -1))
+            for i in range(kl)
+        ],
+        1,
+    )  # (2 Kl heads, Kl actors, N)
+    assert torch.allclose(value, rank_estimates(model, heads), atol=1e-6)
+    assert torch.allclose(magnitude, heads.mean(0), atol=1e-6)
+    # v2's ranking is mean - 10 std: the value of an action the critics disagree on is lower
+    assert policy.config.value_std_weight < 0 and (value < heads.mean(0)).all()
+
+    zs = torch.randn(3, 6, 8)
+
+    def actor_grads():
+        model.zero_grad()
+        torch.manual_seed(1)
+        actor_loss(model, zs).backward()
+        return [model.pi1.weight.grad[i].clone() for i in range(k)]
+
+    base = actor_grads()
+    assert base[0].abs().sum() == 0  # the BC actor is never trained by the actor loss
+    assert model.q2.weight.grad is None or model.q2.weight.grad.abs().sum() == 0  # critics are constants
+    with torch.no_grad():  # one learned critic changes: every learned actor's gradient changes
+        model.q2.weight[2:4] += torch.randn_like(model.q2.weight[2:4])
+    grads = actor_grads()
+    assert all(not torch.equal(grads[i], base[i]) for i in range(1, k))
 
 
 def test_world_model_loss_trains_only_the_unfrozen_parts():

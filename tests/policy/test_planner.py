@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from lerobot_modem.policy import ModemV2Policy, planner
-from lerobot_modem.policy.planner import PlannerState, PlanSettings, _rank, _select, plan
+from lerobot_modem.policy.planner import PlannerState, PlanSettings, _select, plan, rank_estimates
 from lerobot_modem.policy.planning_model import planning_copy
 from tests.policy.conftest import observation, tiny_config
 
@@ -305,12 +305,12 @@ def test_terminal_scoring_excludes_the_own_actor(method, expect_own, monkeypatch
 def test_ranking_is_mean_plus_w2_std():
     policy = make()
     est = torch.tensor([[1.0, 0.0], [3.0, 0.0]])  # 2 estimates x 2 trajectories
-    ranked = _rank(policy.model, est)
+    ranked = rank_estimates(policy.model, est)
     std = est.std(0, unbiased=True)
     assert torch.allclose(ranked, est.mean(0) - 10.0 * std)
     assert ranked[1] > ranked[0]  # the uncertain trajectory loses despite its higher mean
     v1 = make("modem_v1")
-    assert torch.allclose(_rank(v1.model, est), est.min(0).values)
+    assert torch.allclose(rank_estimates(v1.model, est), est.min(0).values)
 
 
 def test_elites_and_temperature_in_deterministic_selection():
