@@ -23,8 +23,26 @@ CPU_REALTIME: dict[str, object] = dict(ensemble_size=4, num_samples=255, num_eli
 #   0.00 success / 821 eval violations with the replay pull fading to 0, 1.00 / 0 with it; the
 #   learned critics' values of their own actors had inflated to 3x the BC critic's while the
 #   actors went to the action bounds.
+# * exploration planned_mean, exploration_std 0.03: the model branch explores as the BC policy
+#   does, its deterministic action plus noise of the BC policy's std. With the official sampled
+#   elite plus noise of the elites' std (>= 0.1) the planar push's training episodes fail as
+#   soon as the model branch acts in them: (state, fixed-planner runs) 0 of 21-25 episodes with
+#   more than 30% model-branch steps succeeded, against about half of the BC branch's, so the
+#   data of the transfer carried no reward; with this, 0.43 / 0.49 of all online episodes
+#   succeeded (tuning seeds 1 / 5, against 0.11 / 0.18).
+# * actor_objective ensemble_rank: each learned actor maximises the planner's mean - 10 std over
+#   every learned critic rather than its own critic alone. The model branch alone (30 held-out
+#   episodes, tuning seed 1) 0.50 / 0.63 at 2000 / 4000 steps against 0.27 / 0.40 with the own
+#   critic (BC actor 0.60); seed 5 dipped either way (0.00 / 0.03 at 2000, BC 0.93).
 SMALL_DATA: dict[str, object] = dict(
-    bc_noise_std=0.03, model_branch_min_ess=0.9, actor_pull_target="bc_actor", actor_bc_floor=0.5
+    bc_noise_std=0.03, model_branch_min_ess=0.9, actor_pull_target="bc_actor", actor_bc_floor=0.5,
+    exploration="planned_mean", exploration_std=0.03, actor_objective="ensemble_rank",
+)  # fmt: skip
+
+# What SMALL_DATA was before its exploration and actor objective changed: the scales whose README
+# results were measured with it (the incline push, 64 px) keep it, so their commands reproduce them.
+SMALL_DATA_BEFORE: dict[str, object] = dict(
+    exploration="sampled_elite", exploration_std=0.1, actor_objective="own_critic"
 )
 
 
