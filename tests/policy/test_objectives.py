@@ -62,24 +62,27 @@ def test_bc_critic_bootstraps_on_the_bc_latent():
     assert (moved[0] - base[0]).abs().max() > 1e-6 and torch.allclose(moved[1:], base[1:])
 
 
+def actor_grads(model, zs: torch.Tensor) -> list[torch.Tensor]:
+    """Each actor's first-layer gradient of the actor loss on latents zs (same noise each call);
+    checks that the BC actor gets none and that the critics stay constants."""
+    model.zero_grad()
+    torch.manual_seed(1)
+    actor_loss(model, zs).backward()
+    grads = [model.pi1.weight.grad[i].clone() for i in range(model.cfg.ensemble_size)]
+    assert grads[0].abs().sum() == 0  # the BC actor is never trained by the actor loss
+    assert model.q2.weight.grad is None or model.q2.weight.grad.abs().sum() == 0  # critics are constants
+    return grads
+
+
 def test_no_gradient_from_critic_j_into_actor_i():
     policy = make()
     model, k = policy.model, policy.config.ensemble_size
     zs = torch.randn(3, 6, 8)
-
-    def actor_grads():
-        model.zero_grad()
-        torch.manual_seed(1)
-        actor_loss(model, zs).backward()
-        return [model.pi1.weight.grad[i].clone() for i in range(k)]
-
-    base = actor_grads()
-    assert base[0].abs().sum() == 0  # the BC actor is never trained by the actor loss
-    assert model.q2.weight.grad is None or model.q2.weight.grad.abs().sum() == 0  # critics are constants
+    base = actor_grads(model, zs)
     for j in range(1, k):
         with torch.no_grad():
             model.q2.weight[2 * j : 2 * j + 2] += torch.randn_like(model.q2.weight[2 * j : 2 * j + 2])
-        grads = actor_grads()
+        grads = actor_grads(model, zs)
         for i in range(1, k):
             assert torch.equal(grads[i], base[i]) != (i == j), (i, j)
         base = grads
@@ -104,19 +107,10 @@ def test_ensemble_rank_actors_maximise_the_planners_value_over_every_learned_cri
     assert policy.config.value_std_weight < 0 and (value < heads.mean(0)).all()
 
     zs = torch.randn(3, 6, 8)
-
-    def actor_grads():
-        model.zero_grad()
-        torch.manual_seed(1)
-        actor_loss(model, zs).backward()
-        return [model.pi1.weight.grad[i].clone() for i in range(k)]
-
-    base = actor_grads()
-    assert base[0].abs().sum() == 0  # the BC actor is never trained by the actor loss
-    assert model.q2.weight.grad is None or model.q2.weight.grad.abs().sum() == 0  # critics are constants
+    base = actor_grads(model, zs)
     with torch.no_grad():  # one learned critic changes: every learned actor's gradient changes
         model.q2.weight[2:4] += torch.randn_like(model.q2.weight[2:4])
-    grads = actor_grads()
+    grads = actor_grads(model, zs)
     assert all(not torch.equal(grads[i], base[i]) for i in range(1, k))
 
 
