@@ -29,7 +29,8 @@ CPU_REALTIME: dict[str, object] = dict(ensemble_size=4, num_samples=255, num_eli
 #   soon as the model branch acts in them: (state, fixed-planner runs) 0 of 21-25 episodes with
 #   more than 30% model-branch steps succeeded, against about half of the BC branch's, so the
 #   data of the transfer carried no reward; with this, 0.43 / 0.49 of all online episodes
-#   succeeded (tuning seeds 1 / 5, against 0.11 / 0.18).
+#   succeeded (tuning seeds 1 / 5, against 0.11 / 0.18 exploring as before, both runs with the
+#   ensemble_rank objective below).
 # * actor_objective ensemble_rank: each learned actor maximises the planner's mean - 10 std over
 #   every learned critic rather than its own critic alone. The model branch alone (30 held-out
 #   episodes, tuning seed 1) 0.50 / 0.63 at 2000 / 4000 steps against 0.27 / 0.40 with the own
