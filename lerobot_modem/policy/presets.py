@@ -26,11 +26,11 @@ CPU_REALTIME: dict[str, object] = dict(ensemble_size=4, num_samples=255, num_eli
 # * exploration planned_mean, exploration_std 0.03: the model branch explores as the BC policy
 #   does, its deterministic action plus noise of the BC policy's std. With the official sampled
 #   elite plus noise of the elites' std (>= 0.1) the planar push's training episodes fail as
-#   soon as the model branch acts in them: (state, fixed-planner runs) 0 of 21-25 episodes with
-#   more than 30% model-branch steps succeeded, against about half of the BC branch's, so the
-#   data of the transfer carried no reward; with this, 0.43 / 0.49 of all online episodes
-#   succeeded (tuning seeds 1 / 5, against 0.11 / 0.18 exploring as before, both runs with the
-#   ensemble_rank objective below).
+#   soon as the model branch acts in them: (state, fixed-planner runs, seeds 2 and 3) 0 of 16,
+#   4 of 31 and 0 of 5 episodes with more than 30% model-branch steps succeeded, against about
+#   half of the BC branch's, so the data of the transfer carried little reward; with this, 0.43 /
+#   0.49 of all online episodes succeeded (tuning seeds 1 / 5; 0.11 / 0.18 exploring as before
+#   with the ensemble_rank objective below, 0.31 / 0.48 with both changes).
 # * actor_objective ensemble_rank: each learned actor maximises the planner's mean - 10 std over
 #   every learned critic rather than its own critic alone. The model branch alone (30 held-out
 #   episodes, tuning seed 1) 0.50 / 0.63 at 2000 / 4000 steps against 0.27 / 0.40 with the own
