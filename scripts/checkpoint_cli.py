@@ -37,3 +37,14 @@ def open_checkpoint(args: argparse.Namespace):
     policy = ModemV2Policy.from_pretrained(args.checkpoint)
     pre, post = make_pre_post_processors(policy.config, pretrained_path=args.checkpoint)
     return env, policy, pre, post
+
+
+def pin_alpha(policy, alpha: float | None) -> None:
+    """Make the checkpoint's policy act at `alpha` deterministic and exploring alike (None: the
+    alpha its schedule and gate give). `eval_agency_alpha` pins only the deterministic mode;
+    exploring, the planner reads `policy.alpha()`, so that is pinned too."""
+    policy.config.eval_agency_alpha = alpha
+    if alpha is None:
+        policy.__dict__.pop("alpha", None)  # back to the class's schedule
+    else:
+        policy.alpha = lambda: alpha

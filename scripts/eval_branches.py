@@ -56,7 +56,7 @@ def field_value(current, value: str):
 
 
 def main() -> None:
-    from checkpoint_cli import checkpoint_parser, open_checkpoint  # scripts/, beside this file
+    from checkpoint_cli import checkpoint_parser, open_checkpoint, pin_alpha  # scripts/, beside this file
 
     parser = checkpoint_parser(__doc__, env_type="modem_planar_push", obs="pixels", episodes=50, seed=70_000)
     parser.add_argument("--modes", default=",".join(MODES))
@@ -101,22 +101,11 @@ def main() -> None:
         f"checkpoint at env step {int(policy.env_step)}; {args.episodes} {how} episodes from seed {args.seed}"
     )
     keys = {}
-    scheduled = policy.alpha
     for mode in modes:
-        cfg.use_planner, cfg.eval_agency_alpha = True, None
-        if mode == "bc_actor":
-            cfg.use_planner = False
-        elif mode == "bc_branch":
-            cfg.eval_agency_alpha = 0.0
-        elif mode == "model_branch":
-            cfg.eval_agency_alpha = 1.0
-        elif mode != "as_trained":
-            cfg.eval_agency_alpha = fixed_alpha(mode)
-        # Exploring, the planner reads alpha from the schedule (eval_agency_alpha pins only the
-        # deterministic mode): pin the schedule too. Each mode explores from the same RNG state.
-        pinned = cfg.eval_agency_alpha
-        policy.alpha = scheduled if pinned is None else (lambda a=pinned: a)
-        torch.manual_seed(args.seed)
+        cfg.use_planner = mode != "bc_actor"
+        alpha = {"bc_branch": 0.0, "model_branch": 1.0}.get(mode, fixed_alpha(mode))
+        pin_alpha(policy, alpha)  # None (bc_actor, as_trained): the checkpoint's schedule
+        torch.manual_seed(args.seed)  # each mode explores from the same RNG state
         result = evaluate(env, policy, pre, post, args.episodes, args.seed, explore=args.explore)
         print(
             f"{mode:<14} success {result['success_rate']:.2f} (official {result['success_rate_official']:.2f})"

@@ -50,7 +50,7 @@ def strongest_contact(base) -> str:
 
 
 def main() -> None:
-    from checkpoint_cli import checkpoint_parser, open_checkpoint  # scripts/, beside this file
+    from checkpoint_cli import checkpoint_parser, open_checkpoint, pin_alpha  # scripts/, beside this file
 
     parser = checkpoint_parser(__doc__, env_type="modem_incline_push", obs="state", episodes=6, seed=93_000)
     parser.add_argument(
@@ -83,10 +83,7 @@ def main() -> None:
 
     env, policy, pre, post = open_checkpoint(args)
     alpha = float(policy.alpha()) if args.alpha is None else args.alpha
-    # Exploring, the planner reads alpha from the schedule (eval_agency_alpha pins only the
-    # deterministic mode): pin both to the same value for this comparison.
-    policy.alpha = lambda: alpha
-    policy.config.eval_agency_alpha = alpha
+    pin_alpha(policy, alpha)  # both modes at the same alpha for this comparison
     if args.exploration is not None:
         policy.config.exploration = args.exploration
     if args.exploration_std is not None:

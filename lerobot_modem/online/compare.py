@@ -231,7 +231,7 @@ _SAFETY_INCLINE_STATE = Scale(
     eval_freq=1000, eval_episodes=20, demo_fraction_steps=3000, num_demos=10,
     policy_overrides=dict(
         seed_steps=500, agency_ramp_steps=2500, horizon_ramp_steps=3000, mlp_dim=256,
-        encoder_dim=128, **(SMALL_DATA | SMALL_DATA_BEFORE), **_CPU_PLANNER,
+        encoder_dim=128, **SMALL_DATA_BEFORE, **_CPU_PLANNER,
     ),
     ensemble_size=int(CPU_REALTIME["ensemble_size"]),
     default_methods=("modem_v2", "modem_v1", "modem_v1_torque_penalty"),
@@ -272,7 +272,7 @@ SCALES: dict[str, Scale] = {
             eval_freq=2000, eval_episodes=30, demo_fraction_steps=8000, num_demos=10,
             policy_overrides=dict(
                 seed_steps=1000, agency_ramp_steps=7000, horizon_ramp_steps=8000, agency_gate_step=2000 / 7000,
-                **(SMALL_DATA | SMALL_DATA_BEFORE), **_CPU_PLANNER,
+                **SMALL_DATA_BEFORE, **_CPU_PLANNER,
             ),
             ensemble_size=int(CPU_REALTIME["ensemble_size"]),
         ),
@@ -284,7 +284,7 @@ SCALES: dict[str, Scale] = {
             eval_freq=1000, eval_episodes=10, demo_fraction_steps=3000, num_demos=10,
             policy_overrides=dict(
                 seed_steps=500, agency_ramp_steps=2500, horizon_ramp_steps=3000,
-                **(SMALL_DATA | SMALL_DATA_BEFORE), **_CPU_PLANNER,
+                **SMALL_DATA_BEFORE, **_CPU_PLANNER,
             ),
             ensemble_size=int(CPU_REALTIME["ensemble_size"]),
             default_methods=("modem_v2", "modem_v1", "modem_v1_torque_penalty"),

@@ -40,9 +40,9 @@ SMALL_DATA: dict[str, object] = dict(
     exploration="planned_mean", exploration_std=0.03, actor_objective="ensemble_rank",
 )  # fmt: skip
 
-# What SMALL_DATA was before its exploration and actor objective changed: the scales whose README
-# results were measured with it (the incline push, 64 px) keep it, so their commands reproduce them.
-SMALL_DATA_BEFORE: dict[str, object] = dict(
+# SMALL_DATA before its exploration and actor objective changed: the scales whose README results
+# were measured with it (the incline push, 64 px) keep it, so their commands reproduce them.
+SMALL_DATA_BEFORE: dict[str, object] = SMALL_DATA | dict(
     exploration="sampled_elite", exploration_std=0.1, actor_objective="own_critic"
 )
 
