@@ -64,6 +64,20 @@ def stream_until_still(robot: ModemFranka, actions: list) -> None:
     )
 
 
+def run_without_jitter_faults(robot: ModemFranka, actions: list) -> tuple[np.ndarray, list[dict]]:
+    """Stream `actions` at 12.5 Hz from where the arm is and return its start TCP position and the
+    observations. A jitter fault (above) aborts the motion mid-stream, and a trajectory the arm did
+    not follow tests nothing: let it come to rest and stream again, at most JITTER_FAULTS times."""
+    for _ in range(JITTER_FAULTS + 1):
+        before = robot.safety_violations
+        start, _ = tcp(robot.get_observation())
+        observations = run_at_12hz(robot, actions)
+        if robot.safety_violations == before:
+            return start, observations
+        robot.wait_until_still()
+    raise AssertionError(f"every stream of {JITTER_FAULTS + 1} faulted: {robot.safety.faults}")
+
+
 def assert_back_filled(
     infos: list[dict], reward: float, solved: bool, heights: tuple[np.ndarray, float], still_low: int
 ) -> None:

@@ -15,7 +15,16 @@ import pytest
 from lerobot_modem.control import wrap_angle
 from lerobot_modem.control.franka_limits import READY_JOINT_POSITIONS
 from lerobot_modem.robots import PROPRIOCEPTION_NAMES
-from tests.robots.helpers import JITTER_FAULTS, SPEC, normalised, run_at_12hz, stream_until_still, tcp, yaw_of
+from tests.robots.helpers import (
+    JITTER_FAULTS,
+    SPEC,
+    normalised,
+    run_at_12hz,
+    run_without_jitter_faults,
+    stream_until_still,
+    tcp,
+    yaw_of,
+)
 
 
 @pytest.fixture
@@ -50,9 +59,11 @@ def test_absolute_pose_with_yaw(franka_at_home):
 
 
 def test_stream_of_targets_at_12hz(franka_at_home):
-    start, _ = tcp(franka_at_home.get_observation())
-    targets = [start + [0.0, 0.04 * math.sin(2 * math.pi * k / 25), 0.0] for k in range(50)]
-    observations = run_at_12hz(franka_at_home, [normalised(t, math.pi / 4) for t in targets])
+    home, _ = tcp(franka_at_home.get_observation())
+    targets = [home + [0.0, 0.04 * math.sin(2 * math.pi * k / 25), 0.0] for k in range(50)]
+    start, observations = run_without_jitter_faults(
+        franka_at_home, [normalised(t, math.pi / 4) for t in targets]
+    )
     y = np.array([tcp(o)[0][1] - start[1] for o in observations])
     assert y.max() > 0.015 and y.min() < -0.015  # it follows the sine, through the EMA lag
     assert np.abs(np.diff(y)).max() < 0.02  # smooth: no jumps between ticks
