@@ -974,7 +974,7 @@ def record_eval(run: Run) -> dict:
         gate_eval = evaluate(
             run.source.eval_env, policy, run.pre, run.post, ev.gate_episode_count, ev.gate_seed
         )
-        gate = policy.record_gate_evaluation(gate_eval["success_rate"])
+        gate = policy.record_gate_evaluation(gate_eval["success_rate"], ev.gate_episode_count)
         result.update(
             gate_success=gate_eval["success_rate"],
             gate_violations=gate_eval["violations_total"],

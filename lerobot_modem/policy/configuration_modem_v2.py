@@ -327,6 +327,13 @@ class ModemV2Config(PreTrainedConfig):
     evaluation. So the planner gets more agency only while it does no worse than the agent did
     before, and gives back what it lost (official: +0.05 per such evaluation, never back).
     `schedules.gated_agency_cap`."""
+    agency_gate_tolerance: float = 0.0
+    """How many standard errors of a gate evaluation's success (`schedules.gate_tolerance`, at
+    the best success and the gate's episode count) an evaluation may fall short of the best and
+    still count as no worse. 0: strictly at least the best. With 30 gate episodes one standard
+    error is about 0.08 at a 0.7 success, as much as two evaluations of the same policy differ;
+    the strict gate kept alpha at 0 for a whole run when the BC actor's first evaluation was a
+    lucky draw (planar push, state, 2 of 3 report seeds: 0.83 then 0.77-0.80)."""
     agency_draw: str = "step"
     """How often the branch that acts is drawn with probability alpha. 'step' (the official
     code): at every control step, so the BC branch and the planner alternate within an episode.
@@ -444,6 +451,7 @@ class ModemV2Config(PreTrainedConfig):
         need(self.seed_steps >= 0, "seed_steps", "an int >= 0")
         need(self.agency_ramp_steps >= 1, "agency_ramp_steps", "an int >= 1")
         need(0.0 <= self.agency_gate_step <= 1.0, "agency_gate_step", "a float in [0, 1] (0 = no gate)")
+        need(self.agency_gate_tolerance >= 0.0, "agency_gate_tolerance", "a float >= 0 (standard errors)")
         need(
             self.agency_gate_step == 0.0 or self.eval_agency_alpha is None,
             "eval_agency_alpha",

@@ -40,6 +40,7 @@ from lerobot_modem.policy.schedules import (
     actor_pull_weight,
     agency_alpha,
     bc_branch_ess_floor,
+    gate_tolerance,
     gated_agency_cap,
     planning_horizon,
 )
@@ -164,14 +165,17 @@ class ModemV2Policy(PreTrainedPolicy):
         alpha = agency_alpha(int(self.env_step), cfg.seed_steps, cfg.agency_ramp_steps, cfg.agency_transfer)
         return min(alpha, self._gate().cap) if self.agency_gated else alpha
 
-    def record_gate_evaluation(self, success: float) -> AgencyGate:
-        """The online engine's gate evaluation (deterministic, at `alpha()`) scored `success`:
-        move the alpha cap (`schedules.gated_agency_cap`). Returns the new gate state."""
+    def record_gate_evaluation(self, success: float, episodes: int) -> AgencyGate:
+        """The online engine's gate evaluation (deterministic, at `alpha()`, over `episodes`
+        episodes) scored `success`: move the alpha cap (`schedules.gated_agency_cap`, within
+        `agency_gate_tolerance` standard errors of the best). Returns the new gate state."""
         if not self.agency_gated:
             raise RuntimeError(
                 "record_gate_evaluation: the policy's alpha is not gated (agency_gate_step = 0)"
             )
-        gate = gated_agency_cap(self._gate(), float(success), self.alpha(), self.config.agency_gate_step)
+        gate = self._gate()
+        tolerance = gate_tolerance(gate.best_success, episodes, self.config.agency_gate_tolerance)
+        gate = gated_agency_cap(gate, float(success), self.alpha(), self.config.agency_gate_step, tolerance)
         self._store_gate(gate)
         return gate
 

@@ -6,6 +6,7 @@ checkpoint that stores the step reproduces every schedule value on resume.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 
@@ -48,12 +49,29 @@ class AgencyGate:
     """The alpha that best evaluation ran at."""
 
 
-def gated_agency_cap(gate: AgencyGate, success: float, alpha: float, step: float) -> AgencyGate:
-    """After a gate evaluation at `alpha` that scored `success`: at least as good as the best so
-    far -> that is the new best, and the cap moves one `step` beyond its alpha; worse -> the cap
-    falls back to the best evaluation's alpha (what the agent was doing when it last did best)."""
-    if success >= gate.best_success:
-        return AgencyGate(min(1.0, alpha + step), success, alpha)
+def gate_tolerance(best_success: float, episodes: int, standard_errors: float) -> float:
+    """How far below the best gate success an evaluation may score and still count as no worse:
+    `standard_errors` standard errors of an `episodes`-episode success rate at the best's rate,
+    Laplace-smoothed ((k + 1) / (n + 2)) so that a perfect best still allows for the noise of n
+    episodes. 0 before any evaluation (`best_success` < 0) or with `standard_errors` 0."""
+    if episodes < 1:
+        raise ValueError(f"episodes: expected >= 1, got {episodes}")
+    if standard_errors <= 0.0 or best_success < 0.0:
+        return 0.0
+    p = (best_success * episodes + 1.0) / (episodes + 2.0)
+    return standard_errors * math.sqrt(p * (1.0 - p) / episodes)
+
+
+def gated_agency_cap(
+    gate: AgencyGate, success: float, alpha: float, step: float, tolerance: float = 0.0
+) -> AgencyGate:
+    """After a gate evaluation at `alpha` that scored `success`: no worse than the best so far
+    (at least best - `tolerance`, see `gate_tolerance`) -> the cap moves one `step` beyond alpha,
+    and alpha becomes the one to fall back to; worse -> the cap falls back to that alpha (what
+    the agent was doing at its last evaluation that did no worse). The best success is the
+    highest seen, so accepting evaluations within the tolerance never lowers the bar."""
+    if success >= gate.best_success - tolerance:
+        return AgencyGate(min(1.0, alpha + step), max(success, gate.best_success), alpha)
     return AgencyGate(gate.best_alpha, gate.best_success, gate.best_alpha)
 
 

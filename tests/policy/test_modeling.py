@@ -181,11 +181,11 @@ def test_a_gated_alpha_stays_under_its_cap_and_the_cap_survives_a_checkpoint(tmp
     policy = ModemV2Policy(cfg)
     policy.set_env_step(80)  # the schedule says 0.8
     assert policy.agency_gated and policy.alpha() == 0.0  # nothing earned before an evaluation
-    policy.record_gate_evaluation(0.5)
+    policy.record_gate_evaluation(0.5, episodes=30)
     assert policy.alpha() == 0.25 and policy.plan_settings(explore=True).alpha == 0.25
-    policy.record_gate_evaluation(0.5)
+    policy.record_gate_evaluation(0.5, episodes=30)
     assert policy.alpha() == 0.5
-    policy.record_gate_evaluation(0.1)  # worse than the best (0.5, at alpha 0.25): back to 0.25
+    policy.record_gate_evaluation(0.1, episodes=30)  # worse than the best (0.5, at alpha 0.25): back to 0.25
     assert policy.alpha() == 0.25
     policy.save_pretrained(tmp_path)
     assert ModemV2Policy.from_pretrained(tmp_path).alpha() == 0.25
@@ -199,7 +199,7 @@ def test_methods_without_agency_transfer_are_never_gated(method):
     policy.set_env_step(10)
     assert not policy.agency_gated and policy.alpha() == 1.0
     with pytest.raises(RuntimeError, match="not gated"):
-        policy.record_gate_evaluation(1.0)
+        policy.record_gate_evaluation(1.0, episodes=30)
 
 
 def test_a_gate_with_a_fixed_evaluation_alpha_is_refused():
@@ -211,6 +211,29 @@ def test_an_evaluation_that_ties_the_best_counts_as_no_worse_after_the_state_rou
     """24/30 = 0.8 is not exactly representable: the stored best must compare equal to it."""
     policy = ModemV2Policy(tiny_config(seed_steps=0, agency_ramp_steps=100, agency_gate_step=0.25))
     policy.set_env_step(100)
-    policy.record_gate_evaluation(24 / 30)
-    policy.record_gate_evaluation(24 / 30)
+    policy.record_gate_evaluation(24 / 30, episodes=30)
+    policy.record_gate_evaluation(24 / 30, episodes=30)
     assert policy.alpha() == 0.5
+
+
+def test_a_tolerant_gate_hands_over_on_an_evaluation_one_standard_error_below_the_best():
+    """24/30 first, then 22/30: strictly worse (back to alpha 0), but within one standard error
+    (0.073 at 24/30 over 30 episodes) with `agency_gate_tolerance` 1."""
+    alphas = {}
+    for tolerance in (0.0, 1.0):
+        cfg = tiny_config(
+            seed_steps=0, agency_ramp_steps=100, agency_gate_step=0.25, agency_gate_tolerance=tolerance
+        )
+        policy = ModemV2Policy(cfg)
+        policy.set_env_step(100)
+        policy.record_gate_evaluation(24 / 30, episodes=30)
+        policy.record_gate_evaluation(22 / 30, episodes=30)
+        alphas[tolerance] = policy.alpha()
+        policy.record_gate_evaluation(19 / 30, episodes=30)  # 0.63: beyond a standard error of 0.8
+        alphas[tolerance, "after a worse one"] = policy.alpha()
+    assert alphas == {0.0: 0.0, 1.0: 0.5, (0.0, "after a worse one"): 0.0, (1.0, "after a worse one"): 0.25}
+
+
+def test_a_negative_gate_tolerance_is_refused():
+    with pytest.raises(ValueError, match="agency_gate_tolerance"):
+        tiny_config(agency_gate_step=0.25, agency_gate_tolerance=-1.0)

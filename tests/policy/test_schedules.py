@@ -1,3 +1,5 @@
+import math
+
 import pytest
 
 from lerobot_modem.policy.schedules import (
@@ -6,6 +8,7 @@ from lerobot_modem.policy.schedules import (
     agency_alpha,
     bc_branch_ess_floor,
     demo_fraction,
+    gate_tolerance,
     gated_agency_cap,
     linear,
     planning_horizon,
@@ -70,6 +73,27 @@ def test_the_agency_gate_gives_back_the_agency_an_evaluation_lost():
     assert worse == AgencyGate(cap=0.5, best_success=0.7, best_alpha=0.5)
     again = gated_agency_cap(worse, success=0.7, alpha=0.5, step=0.25)  # as good again: retry
     assert again.cap == 0.75
+
+
+def test_the_gate_tolerance_is_standard_errors_of_the_gate_evaluation_at_the_best_rate():
+    assert gate_tolerance(-1.0, 30, 1.0) == 0.0  # no evaluation yet
+    assert gate_tolerance(0.8, 30, 0.0) == 0.0  # the strict gate
+    p = 25 / 32  # (24 + 1) / (30 + 2)
+    assert gate_tolerance(0.8, 30, 1.0) == pytest.approx(math.sqrt(p * (1 - p) / 30))
+    assert gate_tolerance(0.8, 120, 1.0) < gate_tolerance(0.8, 30, 1.0) / 1.9  # more episodes, finer
+    assert 0.0 < gate_tolerance(1.0, 30, 1.0) < 0.05  # a perfect best still allows for noise
+    assert gate_tolerance(0.8, 30, 2.0) == pytest.approx(2 * gate_tolerance(0.8, 30, 1.0))
+    with pytest.raises(ValueError, match="episodes"):
+        gate_tolerance(0.8, 0, 1.0)
+
+
+def test_a_tolerant_gate_accepts_a_close_evaluation_and_keeps_the_highest_bar():
+    gate = AgencyGate(cap=0.25, best_success=0.8, best_alpha=0.0)
+    close = gated_agency_cap(gate, success=0.75, alpha=0.25, step=0.25, tolerance=0.08)
+    assert close == AgencyGate(cap=0.5, best_success=0.8, best_alpha=0.25)  # fall back to 0.25 now
+    assert gated_agency_cap(gate, success=0.75, alpha=0.25, step=0.25) == AgencyGate(0.0, 0.8, 0.0)
+    far = gated_agency_cap(close, success=0.7, alpha=0.5, step=0.25, tolerance=0.08)
+    assert far == AgencyGate(cap=0.25, best_success=0.8, best_alpha=0.25)
 
 
 def test_the_bc_branch_trust_region_widens_with_the_agency_schedule_only_when_asked():
