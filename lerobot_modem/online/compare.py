@@ -71,7 +71,7 @@ RESULT_COLUMNS = (
 )  # fmt: skip
 CURVE_COLUMNS = (
     "method", "seed", "env_step", "phase", "success", "violations_eval", "violations_train_cumulative",
-    "alpha", "planner", "gate_success", "agency_cap",
+    "alpha", "planner", "gate_alpha", "gate_success", "agency_cap",
 )  # fmt: skip
 
 # The paper's names of the methods (the presets' keys stay in the CSVs).
@@ -511,6 +511,7 @@ def curve_rows(method: str, seed: int, logs: RunLogs) -> list[dict]:
             "violations_train_cumulative": int(c),
             "alpha": e.get("alpha", ""),
             "planner": e.get("planner", ""),
+            "gate_alpha": e.get("gate_alpha", ""),
             "gate_success": e.get("gate_success", ""),
             "agency_cap": e.get("agency_cap", ""),
         }

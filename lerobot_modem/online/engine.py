@@ -971,11 +971,13 @@ def record_eval(run: Run) -> dict:
         # The gate reads its own episodes, so the evaluation above (the one reported) never
         # selects the alpha it is then run at.
         ev = run.cfg.eval
-        gate_eval = evaluate(
-            run.source.eval_env, policy, run.pre, run.post, ev.gate_episode_count, ev.gate_seed
-        )
+        with policy.gate_evaluation() as gate_alpha:
+            gate_eval = evaluate(
+                run.source.eval_env, policy, run.pre, run.post, ev.gate_episode_count, ev.gate_seed
+            )
         gate = policy.record_gate_evaluation(gate_eval["success_rate"], ev.gate_episode_count)
         result.update(
+            gate_alpha=gate_alpha,
             gate_success=gate_eval["success_rate"],
             gate_violations=gate_eval["violations_total"],
             agency_cap=gate.cap,
@@ -989,7 +991,8 @@ def record_eval(run: Run) -> dict:
         f"eval @ {state.env_step}: success {result['success_rate']:.2f} (official {result['success_rate_official']:.2f}), "
         f"violations {result['violations_total']} ({result['planner']}, alpha {result['alpha']:.2f})"
         + (
-            f"; gate: success {result['gate_success']:.2f}, alpha cap -> {result['agency_cap']:.2f}"
+            f"; gate: success {result['gate_success']:.2f} at alpha {result['gate_alpha']:.2f}, "
+            f"alpha cap -> {result['agency_cap']:.2f}"
             if "agency_cap" in result
             else ""
         )

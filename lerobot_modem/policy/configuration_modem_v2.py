@@ -333,7 +333,17 @@ class ModemV2Config(PreTrainedConfig):
     still count as no worse. 0: strictly at least the best. With 30 gate episodes one standard
     error is about 0.08 at a 0.7 success, as much as two evaluations of the same policy differ;
     the strict gate kept alpha at 0 for a whole run when the BC actor's first evaluation was a
-    lucky draw (planar push, state, 2 of 3 report seeds: 0.83 then 0.77-0.80)."""
+    lucky draw (planar push, state, 2 of 3 report seeds: 0.83 then 0.77-0.80). Tried at 1 on
+    the planar push (state) and not adopted: both tuning seeds then reached alpha 1 by 4000 steps,
+    where the learned actors lose (0.13 / 0.63 against BC 0.77 / 0.90; README, Results)."""
+    agency_gate_probe: bool = False
+    """Where the gate evaluation runs. False (the official order): at the current alpha, and an
+    evaluation no worse than the best moves the cap one `agency_gate_step` beyond it, so the
+    agent then trains and is evaluated at an alpha no evaluation has tried. True: once the
+    policy plans (env step >= seed_steps), at that next alpha, min(1, alpha + step), and the cap
+    moves there only if it did no worse (else back to the last alpha that did): every alpha the
+    agent acts at was first shown to do no worse on the gate's own episodes. The probe's
+    episodes run the riskier alpha the official order would train at anyway, for fewer steps."""
     agency_draw: str = "step"
     """How often the branch that acts is drawn with probability alpha. 'step' (the official
     code): at every control step, so the BC branch and the planner alternate within an episode.
@@ -452,6 +462,11 @@ class ModemV2Config(PreTrainedConfig):
         need(self.agency_ramp_steps >= 1, "agency_ramp_steps", "an int >= 1")
         need(0.0 <= self.agency_gate_step <= 1.0, "agency_gate_step", "a float in [0, 1] (0 = no gate)")
         need(self.agency_gate_tolerance >= 0.0, "agency_gate_tolerance", "a float >= 0 (standard errors)")
+        need(
+            not self.agency_gate_probe or self.agency_gate_step > 0,
+            "agency_gate_probe",
+            "False unless agency_gate_step > 0 (a probe needs a gate)",
+        )
         need(
             self.agency_gate_step == 0.0 or self.eval_agency_alpha is None,
             "eval_agency_alpha",

@@ -14,6 +14,8 @@ from __future__ import annotations
 import copy
 import logging
 from collections import deque
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -106,6 +108,7 @@ class ModemV2Policy(PreTrainedPolicy):
         # float64: a success rate such as 24/30 must compare equal to itself after a round trip
         self.register_buffer("agency_gate", torch.zeros(3, dtype=torch.float64))
         self._store_gate(AgencyGate())
+        self._gate_alpha_acting: float | None = None  # inside `gate_evaluation()`
         # The objective forward() optimises: the config's, until the online engine changes phase.
         self.objective = config.training_objective
         self.train_encoder = True
@@ -165,24 +168,48 @@ class ModemV2Policy(PreTrainedPolicy):
         alpha = agency_alpha(int(self.env_step), cfg.seed_steps, cfg.agency_ramp_steps, cfg.agency_transfer)
         return min(alpha, self._gate().cap) if self.agency_gated else alpha
 
+    def _probing(self) -> bool:
+        cfg = self.config
+        return cfg.agency_gate_probe and cfg.use_planner and int(self.env_step) >= cfg.seed_steps
+
+    def gate_alpha(self) -> float:
+        """The alpha the gate evaluation at the stored env step acts at: `alpha()`, or with
+        `agency_gate_probe` (once the policy plans) the one the cap would move to."""
+        alpha = self.alpha()
+        return min(1.0, alpha + self.config.agency_gate_step) if self._probing() else alpha
+
+    @contextmanager
+    def gate_evaluation(self) -> Iterator[float]:
+        """Act at `gate_alpha()` inside (the engine's gate evaluation); yields that alpha."""
+        self._gate_alpha_acting = self.gate_alpha()
+        try:
+            yield self._gate_alpha_acting
+        finally:
+            self._gate_alpha_acting = None
+
     def record_gate_evaluation(self, success: float, episodes: int) -> AgencyGate:
-        """The online engine's gate evaluation (deterministic, at `alpha()`, over `episodes`
+        """The online engine's gate evaluation (deterministic, at `gate_alpha()`, over `episodes`
         episodes) scored `success`: move the alpha cap (`schedules.gated_agency_cap`, within
-        `agency_gate_tolerance` standard errors of the best). Returns the new gate state."""
+        `agency_gate_tolerance` standard errors of the best; a probe's cap moves to the alpha it
+        tried, not a step beyond). Returns the new gate state."""
         if not self.agency_gated:
             raise RuntimeError(
                 "record_gate_evaluation: the policy's alpha is not gated (agency_gate_step = 0)"
             )
+        cfg = self.config
         gate = self._gate()
-        tolerance = gate_tolerance(gate.best_success, episodes, self.config.agency_gate_tolerance)
-        gate = gated_agency_cap(gate, float(success), self.alpha(), self.config.agency_gate_step, tolerance)
+        tolerance = gate_tolerance(gate.best_success, episodes, cfg.agency_gate_tolerance)
+        # without the probe the cap moves one step beyond the evaluated alpha; with it the step
+        # is already in the evaluated alpha (and while seeding it only sets the bar: cap 0)
+        step = 0.0 if cfg.agency_gate_probe else cfg.agency_gate_step
+        gate = gated_agency_cap(gate, float(success), self.gate_alpha(), step, tolerance)
         self._store_gate(gate)
         return gate
 
     def plan_settings(self, explore: bool) -> PlanSettings:
         """Schedules at the stored env step -> the planner's settings."""
         cfg, step = self.config, int(self.env_step)
-        alpha = self.alpha()
+        alpha = self.alpha() if self._gate_alpha_acting is None else self._gate_alpha_acting
         mode = "actor" if (not cfg.use_planner or step < cfg.seed_steps) else "plan"
         if not explore and cfg.eval_agency_alpha is not None and cfg.use_planner:
             alpha, mode = cfg.eval_agency_alpha, "plan"

@@ -238,6 +238,38 @@ def test_a_gated_alpha_moves_on_the_gate_episodes_only(tmp_path, monkeypatch):
     assert policy.agency_gate.tolist() == [0.5, 0.5, 0.0]
 
 
+def test_a_probing_gate_evaluates_the_next_alpha_before_the_agent_acts_at_it(tmp_path, monkeypatch):
+    """agency_gate_probe: once the policy plans, the gate's episodes run at the alpha the cap
+    would move to, and the cap moves there only when they did no worse; the reported
+    evaluation and the training episodes never run at an alpha no gate evaluation tried."""
+    from lerobot_modem.online import engine
+
+    scripted = iter([0.5, 0.5, 0.5, 0.0, 0.5])  # gate successes at steps 0, 50, 100, 150, 200
+    acted, real = [], engine.evaluate
+
+    def evaluate(env, policy, pre, post, episodes, seed):
+        acted.append((seed, policy.plan_settings(explore=False).alpha))
+        result = real(env, policy, pre, post, episodes, seed)
+        return {**result, "success_rate": next(scripted)} if seed == 60_000 else result
+
+    monkeypatch.setattr(engine, "evaluate", evaluate)
+    out = tmp_path / "run"
+    cfg = tiny(out, total=200)
+    cfg.env = ModemPlanarPushEnvConfig(obs_type="state")
+    cfg.policy = tiny_online_policy(seed_steps=100, agency_gate_step=0.5, agency_gate_probe=True)
+    cfg.eval = EvalConfig(freq=50, episodes=1, gate_episodes=2)
+    train(cfg)
+    # the schedule: 0 up to step 100, 0.5 at 150, 1 at 200. While seeding the gate only sets the
+    # bar (the BC actor acts); at 100 it tries 0.5 (no worse: cap 0.5), at 150 it tries 1 (worse:
+    # the cap stays at 0.5), at 200 it tries 1 again (no worse: cap 1)
+    assert [a for seed, a in acted if seed == 60_000] == [0.0, 0.0, 0.5, 1.0, 1.0]
+    assert [a for seed, a in acted if seed == 10_000] == [0.0, 0.0, 0.0, 0.5, 0.5]
+    evals = json.loads((out / "eval_log.json").read_text())
+    assert [e["gate_alpha"] for e in evals] == [0.0, 0.0, 0.5, 1.0, 1.0]
+    assert [e["agency_cap"] for e in evals] == [0.0, 0.0, 0.5, 0.5, 1.0]
+    assert [float(r["alpha"]) for r in read_log(out)] == [0.0, 0.0, 0.0, 0.5]
+
+
 @pytest.mark.parametrize(
     "gate_seed, gate_episodes, field",
     [(10_020, None, "eval.gate_seed"), (9_950, 100, "eval.gate_seed"), (60_000, 0, "eval.gate_episodes")],

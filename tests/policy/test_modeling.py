@@ -234,6 +234,31 @@ def test_a_tolerant_gate_hands_over_on_an_evaluation_one_standard_error_below_th
     assert alphas == {0.0: 0.0, 1.0: 0.5, (0.0, "after a worse one"): 0.0, (1.0, "after a worse one"): 0.25}
 
 
+def test_a_probing_gate_acts_at_the_next_alpha_and_moves_the_cap_only_where_it_did_no_worse():
+    cfg = tiny_config(seed_steps=10, agency_ramp_steps=100, agency_gate_step=0.25, agency_gate_probe=True)
+    policy = ModemV2Policy(cfg)
+    policy.set_env_step(0)  # seeding: the BC actor acts, so the evaluation only sets the bar
+    assert policy.gate_alpha() == 0.0
+    policy.record_gate_evaluation(0.5, episodes=30)
+    assert policy.alpha() == 0.0
+    policy.set_env_step(110)  # the schedule says 1
+    with policy.gate_evaluation() as alpha:
+        settings = policy.plan_settings(explore=False)
+        assert alpha == 0.25 and settings.alpha == 0.25 and settings.mode == "plan"
+    assert policy.plan_settings(explore=False).alpha == 0.0  # outside it: the cap
+    policy.record_gate_evaluation(0.5, episodes=30)  # 0.25 did no worse: the cap moves there
+    assert policy.alpha() == 0.25 and policy.gate_alpha() == 0.5
+    policy.record_gate_evaluation(0.3, episodes=30)  # 0.5 did worse: the cap stays at 0.25
+    assert policy.alpha() == 0.25 and policy.gate_alpha() == 0.5
+    policy.record_gate_evaluation(0.6, episodes=30)
+    assert policy.alpha() == 0.5 and policy.gate_alpha() == 0.75
+
+
+def test_a_gate_probe_without_a_gate_is_refused():
+    with pytest.raises(ValueError, match="agency_gate_probe"):
+        tiny_config(agency_gate_probe=True)
+
+
 def test_a_negative_gate_tolerance_is_refused():
     with pytest.raises(ValueError, match="agency_gate_tolerance"):
         tiny_config(agency_gate_step=0.25, agency_gate_tolerance=-1.0)
