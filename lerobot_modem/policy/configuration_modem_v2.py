@@ -343,7 +343,9 @@ class ModemV2Config(PreTrainedConfig):
     policy plans (env step >= seed_steps), at that next alpha, min(1, alpha + step), and the cap
     moves there only if it did no worse (else back to the last alpha that did): every alpha the
     agent acts at was first shown to do no worse on the gate's own episodes. The probe's
-    episodes run the riskier alpha the official order would train at anyway, for fewer steps."""
+    episodes run the riskier alpha the official order would train at anyway, for fewer steps.
+    Tried on the planar push (state, with `agency_gate_tolerance` 1) and not adopted: it never
+    re-tests the alpha the agent is at, which degraded between gates (README, Results)."""
     agency_draw: str = "step"
     """How often the branch that acts is drawn with probability alpha. 'step' (the official
     code): at every control step, so the BC branch and the planner alternate within an episode.
