@@ -2,6 +2,7 @@
 
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -207,16 +208,16 @@ def test_replay_caches_the_bc_encoders_features_of_every_stored_row(run):
     np.testing.assert_allclose(cached[rows], fresh.numpy(), rtol=1e-4, atol=1e-5)
 
 
-def test_a_gated_alpha_moves_on_the_gate_episodes_only(tmp_path, monkeypatch):
-    """agency_gate_step: each evaluation is followed by one on the gate's own seeds; its success
-    moves the alpha cap, which the next episodes act under, and the checkpoint keeps it."""
+def run_gated(tmp_path, monkeypatch, gate_successes: list[float], **policy) -> tuple[Path, list]:
+    """A 200-step state run (seeding to 100, the ramp to 200) that evaluates every 50 steps
+    under the success gate, its gate evaluations scoring `gate_successes`. Returns the run's
+    folder and (seed, episodes, alpha acted at) per evaluation."""
     from lerobot_modem.online import engine
 
-    scripted = iter([0.5, 0.5, 0.5, 0.0, 0.5])  # gate successes at steps 0, 50, 100, 150, 200
-    seeds, real = [], engine.evaluate
+    scripted, calls, real = iter(gate_successes), [], engine.evaluate
 
     def evaluate(env, policy, pre, post, episodes, seed):
-        seeds.append((seed, episodes))
+        calls.append((seed, episodes, policy.plan_settings(explore=False).alpha))
         result = real(env, policy, pre, post, episodes, seed)
         return {**result, "success_rate": next(scripted)} if seed == 60_000 else result
 
@@ -224,10 +225,18 @@ def test_a_gated_alpha_moves_on_the_gate_episodes_only(tmp_path, monkeypatch):
     out = tmp_path / "run"
     cfg = tiny(out, total=200)
     cfg.env = ModemPlanarPushEnvConfig(obs_type="state")
-    cfg.policy = tiny_online_policy(seed_steps=100, agency_gate_step=0.5)
+    cfg.policy = tiny_online_policy(seed_steps=100, agency_gate_step=0.5, **policy)
     cfg.eval = EvalConfig(freq=50, episodes=1, gate_episodes=2)
     train(cfg)
-    assert seeds == [(10_000, 1), (60_000, 2)] * 5
+    return out, calls
+
+
+def test_a_gated_alpha_moves_on_the_gate_episodes_only(tmp_path, monkeypatch):
+    """agency_gate_step: each evaluation is followed by one on the gate's own seeds; its success
+    moves the alpha cap, which the next episodes act under, and the checkpoint keeps it."""
+    # gate successes at steps 0, 50, 100, 150, 200
+    out, calls = run_gated(tmp_path, monkeypatch, [0.5, 0.5, 0.5, 0.0, 0.5])
+    assert [(seed, episodes) for seed, episodes, _ in calls] == [(10_000, 1), (60_000, 2)] * 5
     evals = json.loads((out / "eval_log.json").read_text())
     assert [e["agency_cap"] for e in evals] == [0.5, 0.5, 0.5, 0.0, 0.5]
     assert [e["gate_success"] for e in evals] == [0.5, 0.5, 0.5, 0.0, 0.5]
@@ -242,28 +251,12 @@ def test_a_probing_gate_evaluates_the_next_alpha_before_the_agent_acts_at_it(tmp
     """agency_gate_probe: once the policy plans, the gate's episodes run at the alpha the cap
     would move to, and the cap moves there only when they did no worse; the reported
     evaluation and the training episodes never run at an alpha no gate evaluation tried."""
-    from lerobot_modem.online import engine
-
-    scripted = iter([0.5, 0.5, 0.5, 0.0, 0.5])  # gate successes at steps 0, 50, 100, 150, 200
-    acted, real = [], engine.evaluate
-
-    def evaluate(env, policy, pre, post, episodes, seed):
-        acted.append((seed, policy.plan_settings(explore=False).alpha))
-        result = real(env, policy, pre, post, episodes, seed)
-        return {**result, "success_rate": next(scripted)} if seed == 60_000 else result
-
-    monkeypatch.setattr(engine, "evaluate", evaluate)
-    out = tmp_path / "run"
-    cfg = tiny(out, total=200)
-    cfg.env = ModemPlanarPushEnvConfig(obs_type="state")
-    cfg.policy = tiny_online_policy(seed_steps=100, agency_gate_step=0.5, agency_gate_probe=True)
-    cfg.eval = EvalConfig(freq=50, episodes=1, gate_episodes=2)
-    train(cfg)
+    out, calls = run_gated(tmp_path, monkeypatch, [0.5, 0.5, 0.5, 0.0, 0.5], agency_gate_probe=True)
     # the schedule: 0 up to step 100, 0.5 at 150, 1 at 200. While seeding the gate only sets the
     # bar (the BC actor acts); at 100 it tries 0.5 (no worse: cap 0.5), at 150 it tries 1 (worse:
     # the cap stays at 0.5), at 200 it tries 1 again (no worse: cap 1)
-    assert [a for seed, a in acted if seed == 60_000] == [0.0, 0.0, 0.5, 1.0, 1.0]
-    assert [a for seed, a in acted if seed == 10_000] == [0.0, 0.0, 0.0, 0.5, 0.5]
+    assert [a for seed, _, a in calls if seed == 60_000] == [0.0, 0.0, 0.5, 1.0, 1.0]
+    assert [a for seed, _, a in calls if seed == 10_000] == [0.0, 0.0, 0.0, 0.5, 0.5]
     evals = json.loads((out / "eval_log.json").read_text())
     assert [e["gate_alpha"] for e in evals] == [0.0, 0.0, 0.5, 1.0, 1.0]
     assert [e["agency_cap"] for e in evals] == [0.0, 0.0, 0.5, 0.5, 1.0]
