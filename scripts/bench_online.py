@@ -226,18 +226,18 @@ def main() -> None:
         prefix = "baseline_" if name.endswith("_baseline") else ""
         keys[f"{prefix}online_steps_per_s_{suffix[name]}"] = round(r["steps_per_s"], 3)
         for part in PARTS:
-            keys[f"{prefix}online_{part}_ms_per_step_{suffix[name]}"] = round(r["ms_per_step"][part], 2)
+            keys[f"{prefix}online_{part}_ms_per_step_{suffix[name]}"] = r["ms_per_step"][part]
     for name, r in results.items():
         if "update_gflop" not in r:
             continue
         prefix = "baseline_" if name.endswith("_baseline") else ""
         achieved = r["update_gflop"] / (r["ms_per_step"]["update"] * 1e-3)  # UTD 1: one update per step
-        keys[f"{prefix}online_update_gflop_{suffix[name]}"] = round(r["update_gflop"], 2)
-        keys[f"{prefix}online_update_gflops_{suffix[name]}"] = round(achieved, 1)
-        keys[f"{prefix}matmul_gflops_fp32_{suffix[name]}"] = round(r["matmul_gflops"], 1)
-        keys[f"{prefix}online_update_flop_efficiency_{suffix[name]}"] = round(
-            achieved / r["matmul_gflops"], 3
-        )
+        # unrounded: print_keys keeps 4 significant digits, so the printed rate stays the printed
+        # FLOPs over the printed time at any size (fixed decimals lost 2% at the smoke sizes)
+        keys[f"{prefix}online_update_gflop_{suffix[name]}"] = r["update_gflop"]
+        keys[f"{prefix}online_update_gflops_{suffix[name]}"] = achieved
+        keys[f"{prefix}matmul_gflops_fp32_{suffix[name]}"] = r["matmul_gflops"]
+        keys[f"{prefix}online_update_flop_efficiency_{suffix[name]}"] = achieved / r["matmul_gflops"]
     if "pixels_baseline" in results:
         keys["speedup_online_64"] = round(
             results["pixels"]["steps_per_s"] / results["pixels_baseline"]["steps_per_s"], 3
