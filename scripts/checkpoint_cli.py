@@ -42,9 +42,6 @@ def open_checkpoint(args: argparse.Namespace):
 def pin_alpha(policy, alpha: float | None) -> None:
     """Make the checkpoint's policy act at `alpha` deterministic and exploring alike (None: the
     alpha its schedule and gate give). `eval_agency_alpha` pins only the deterministic mode;
-    exploring, the planner reads `policy.alpha()`, so that is pinned too."""
+    exploring, the planner acts at `policy.acting_alpha`, so that is pinned too."""
     policy.config.eval_agency_alpha = alpha
-    if alpha is None:
-        policy.__dict__.pop("alpha", None)  # back to the class's schedule
-    else:
-        policy.alpha = lambda: alpha
+    policy.acting_alpha = alpha

@@ -108,7 +108,9 @@ class ModemV2Policy(PreTrainedPolicy):
         # float64: a success rate such as 24/30 must compare equal to itself after a round trip
         self.register_buffer("agency_gate", torch.zeros(3, dtype=torch.float64))
         self._store_gate(AgencyGate())
-        self._gate_alpha_acting: float | None = None  # inside `gate_evaluation()`
+        # Acting at a fixed alpha instead of `alpha()` (None: `alpha()`): the gate evaluation
+        # (`gate_evaluation()`) and the checkpoint scripts set it; training never does.
+        self.acting_alpha: float | None = None
         # The objective forward() optimises: the config's, until the online engine changes phase.
         self.objective = config.training_objective
         self.train_encoder = True
@@ -181,11 +183,11 @@ class ModemV2Policy(PreTrainedPolicy):
     @contextmanager
     def gate_evaluation(self) -> Iterator[float]:
         """Act at `gate_alpha()` inside (the engine's gate evaluation); yields that alpha."""
-        self._gate_alpha_acting = self.gate_alpha()
+        self.acting_alpha = self.gate_alpha()
         try:
-            yield self._gate_alpha_acting
+            yield self.acting_alpha
         finally:
-            self._gate_alpha_acting = None
+            self.acting_alpha = None
 
     def record_gate_evaluation(self, success: float, episodes: int) -> AgencyGate:
         """The online engine's gate evaluation (deterministic, at `gate_alpha()`, over `episodes`
@@ -209,7 +211,7 @@ class ModemV2Policy(PreTrainedPolicy):
     def plan_settings(self, explore: bool) -> PlanSettings:
         """Schedules at the stored env step -> the planner's settings."""
         cfg, step = self.config, int(self.env_step)
-        alpha = self.alpha() if self._gate_alpha_acting is None else self._gate_alpha_acting
+        alpha = self.alpha() if self.acting_alpha is None else self.acting_alpha
         mode = "actor" if (not cfg.use_planner or step < cfg.seed_steps) else "plan"
         if not explore and cfg.eval_agency_alpha is not None and cfg.use_planner:
             alpha, mode = cfg.eval_agency_alpha, "plan"
