@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from lerobot.utils.constants import ACTION, HF_LEROBOT_HOME, OBS_ENV_STATE, OBS_STATE, REWARD
+from lerobot.utils.constants import ACTION, HF_LEROBOT_HOME, OBS_ENV_STATE, OBS_STATE, REWARD, SUCCESS
 
 from lerobot_modem.control.depth import depth_to_uint8
 from lerobot_modem.online.replay import Episode
@@ -59,7 +59,8 @@ def open_episode_dataset(repo_id: str, root: str | Path | None, image_keys: list
 
 def read_episodes(ds, image_keys: list[str], num_episodes: int, first: int = 0) -> list[Episode]:
     """Episodes first .. first+num_episodes-1 of an `open_episode_dataset`, refusing non-finite
-    values."""
+    values. An episode's success is its last frame's `next.success` where the dataset records
+    one (our online datasets do); a dataset without it is taken as demonstrations: successes."""
     repo_id = ds.repo_id
     if ds.meta.total_episodes < first + num_episodes:
         raise ValueError(
@@ -68,6 +69,11 @@ def read_episodes(ds, image_keys: list[str], num_episodes: int, first: int = 0) 
         )
     columns = ds.hf_dataset.with_format(None)
     episode_index = np.asarray(columns["episode_index"])
+    solved = (
+        np.asarray(columns[SUCCESS]).reshape(len(episode_index), -1)[:, 0]
+        if SUCCESS in ds.meta.features
+        else None
+    )
     episodes = []
     for ep in np.unique(episode_index)[first : first + num_episodes]:
         rows = np.flatnonzero(episode_index == ep)
@@ -84,6 +90,7 @@ def read_episodes(ds, image_keys: list[str], num_episodes: int, first: int = 0) 
             action=np.stack([item[ACTION].numpy() for item in items]).astype(np.float32),
             reward=np.array([float(item[REWARD]) for item in items], dtype=np.float32),
             env_state=env_state,
+            success=True if solved is None else bool(solved[rows[-1]]),
         )
         arrays = {
             OBS_STATE: episode.state,

@@ -50,7 +50,12 @@ from lerobot_modem.online.model_hub import hub_model_push, snapshot_checkpoint
 from lerobot_modem.online.replay import Episode, EpisodeReplay
 from lerobot_modem.online.sources import EpisodeSource, open_source
 from lerobot_modem.online.wandb_logging import finish, log_checkpoint, scalars, wandb_logger
-from lerobot_modem.policy import ModemV2Config, ModemV2Policy, make_modem_v2_pre_post_processors
+from lerobot_modem.policy import (
+    EPISODE_SUCCESS,
+    ModemV2Config,
+    ModemV2Policy,
+    make_modem_v2_pre_post_processors,
+)
 from lerobot_modem.policy.schedules import demo_fraction
 
 if TYPE_CHECKING:
@@ -96,6 +101,8 @@ def replay_batch(arrays: dict[str, np.ndarray], image_keys: list[str]) -> dict[s
         batch[OBS_ENV_STATE] = torch.from_numpy(arrays["env_state"])
     batch[ACTION] = torch.from_numpy(arrays["action"])
     batch[REWARD] = torch.from_numpy(arrays["reward"])
+    if "success" in arrays:
+        batch[EPISODE_SUCCESS] = torch.from_numpy(arrays["success"])
     return batch
 
 
@@ -854,6 +861,7 @@ def collect_episode(run: Run) -> CollectedEpisode:
         action=np.stack(rows["action"]),
         reward=rewards,
         env_state=None if rows["env_state"][0] is None else np.stack(rows["env_state"]).astype(np.float32),
+        success=bool(info["is_success"]),
     )
     return CollectedEpisode(
         episode=episode,

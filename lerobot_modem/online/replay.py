@@ -31,6 +31,7 @@ class Episode:
     action: np.ndarray  # (T, A) float32
     reward: np.ndarray  # (T,) float32
     env_state: np.ndarray | None = None  # (T, E) float32: `observation.environment_state`, if any
+    success: bool = False  # the episode's success (ours: solved at its last step); demos: True
 
     def __len__(self) -> int:
         return len(self.action)
@@ -74,6 +75,8 @@ class EpisodeReplay:
         )
         self.action = self._array("action", (capacity, action_dim), np.float32)
         self.reward = self._array("reward", (capacity,), np.float32)
+        # each row's episode succeeded (what a pull towards successful actions reads)
+        self.success = self._array("success", (capacity,), np.bool_)
         # The frozen BC encoder's camera parts of every row's frame stack under every random
         # shift (ModemV2Policy.bc_camera_features), filled by the engine when a row is stored.
         self.bc_features = (
@@ -144,6 +147,7 @@ class EpisodeReplay:
             self.env_state[rows] = episode.env_state
         self.action[rows] = episode.action
         self.reward[rows] = episode.reward.reshape(-1)
+        self.success[rows] = bool(episode.success)
         self.episode_start[rows] = self.size
         self.priority[rows] = 0.0
         self.priority[self.size : self.size + n - self.horizon] = self.max_priority
@@ -157,7 +161,7 @@ class EpisodeReplay:
 
         Returns (arrays, start rows, importance weights (N P)^-beta / max). Arrays:
         images[key] (B, F-1+H+1, H, W, C) uint8, state (B, F-1+H+1, D), action (B, H, A),
-        reward (B, H)."""
+        reward (B, H), success (B,) bool: the window's episode succeeded."""
         valid = self.priority[: self.size]
         if not np.any(valid > 0):
             raise ValueError("replay: no complete window to sample yet")
@@ -211,6 +215,7 @@ class EpisodeReplay:
             out["env_state"] = np.asarray(self.env_state[obs_rows])
         out["action"] = np.asarray(self.action[act_rows])
         out["reward"] = np.asarray(self.reward[act_rows])
+        out["success"] = np.asarray(self.success[starts])
         out["obs_rows"] = obs_rows
         if self.bc_features is not None:
             out["bc_features"] = np.asarray(self.bc_features[starts[:, None] + np.arange(h + 1)[None]])
@@ -236,6 +241,7 @@ class EpisodeReplay:
             self.env_state,
             self.action,
             self.reward,
+            self.success,
             self.bc_features,
         )
         for arr in arrays:

@@ -71,6 +71,7 @@ METHOD_PRESETS: dict[str, dict[str, object]] = {
 SAMPLING_MODES = ("policy", "gaussian")
 EXPLORATION_MODES = ("sampled_elite", "planned_mean")
 AGENCY_DRAWS = ("step", "episode")
+ACTOR_PULL_TARGETS = ("replay", "bc_actor", "successes")
 TRAINING_OBJECTIVES = ("bc", "world_model")
 PLANNER_DTYPES = ("auto", "float32", "bfloat16")
 UPDATE_DTYPES = ("float32", "bfloat16")
@@ -192,10 +193,14 @@ class ModemV2Config(PreTrainedConfig):
     they train the paper's loss. See `schedules.actor_pull_weight`."""
     actor_pull_target: str = "replay"
     """What the actors' pull (`actor_bc_weight`) pulls towards: 'replay' (the batch's actions,
-    TD3+BC) or 'bc_actor' (the frozen BC actor's action at the same states). As alpha grows the
-    replay's actions are more and more the planner's own, so the 'replay' pull anchors the
-    actors to where they already drifted; 'bc_actor' keeps them near the BC policy, which is
-    what agency transfer hands over from."""
+    TD3+BC), 'bc_actor' (the frozen BC actor's action at the same states) or 'successes' (the
+    batch's actions in windows of episodes that succeeded -- the demos and the agent's own
+    successes -- and the BC actor's action elsewhere). As alpha grows the replay's actions are
+    more and more the planner's own, so the 'replay' pull anchors the actors to where they
+    already drifted; 'bc_actor' keeps them near the BC policy, which is what agency transfer
+    hands over from; 'successes' anchors them to what worked, so the anchor itself improves
+    with the agent's successful episodes (filtered BC; needs the online engine's replay, which
+    marks each window's episode)."""
     critic_target: str = "own"
     """TD target of the learned critics: 'own' (min of critic i's two target heads at pi_i's
     action, the official code) or 'ensemble_min' (min over every learned critic's target heads
@@ -444,7 +449,9 @@ class ModemV2Config(PreTrainedConfig):
         need(self.state_std_floor >= 0, "state_std_floor", "a float >= 0")
         need(self.actor_bc_weight >= 0, "actor_bc_weight", "a float >= 0")
         need(0.0 <= self.actor_bc_floor <= 1.0, "actor_bc_floor", "a float in [0, 1]")
-        need(self.actor_pull_target in ("replay", "bc_actor"), "actor_pull_target", "'replay' or 'bc_actor'")
+        need(
+            self.actor_pull_target in ACTOR_PULL_TARGETS, "actor_pull_target", f"one of {ACTOR_PULL_TARGETS}"
+        )
         need(self.critic_target in ("own", "ensemble_min"), "critic_target", "'own' or 'ensemble_min'")
         need(
             self.actor_objective in ("own_critic", "ensemble_rank"),

@@ -52,6 +52,9 @@ from lerobot_modem.utils import cpu
 logger = logging.getLogger(__name__)
 
 _DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
+EPISODE_SUCCESS = "episode_success"
+"""Batch key: (B,) bool, the window's episode succeeded (the online engine's replay sets it);
+read by the actors' pull when `actor_pull_target='successes'`."""
 _AUTO_LOGGED: set[str] = set()  # the "auto" choices already logged in this process
 
 
@@ -313,7 +316,17 @@ class ModemV2Policy(PreTrainedPolicy):
             if obs_pad is not None:
                 # Window index cfg.frame_stack - 1 + t + 1 is the observation after action t.
                 valid = valid & ~obs_pad[:, cfg.frame_stack : cfg.frame_stack + horizon]
-        seq = Sequence(images, state, action.transpose(0, 1), reward.transpose(0, 1), valid.transpose(0, 1))
+        success = batch.get(EPISODE_SUCCESS)
+        if cfg.actor_pull_target == "successes" and self.train_actors and not isinstance(success, Tensor):
+            raise ValueError(
+                f"batch['{EPISODE_SUCCESS}']: actor_pull_target='successes' needs each window's episode "
+                "success (B,) bool, which the online engine's replay provides; a dataset batch has none "
+                "(use actor_pull_target='bc_actor' or 'replay' there)"
+            )
+        seq = Sequence(
+            images, state, action.transpose(0, 1), reward.transpose(0, 1), valid.transpose(0, 1),
+            success=None if success is None else success.reshape(-1).bool(),
+        )  # fmt: skip
         # The BC critic's latents come from the same random-shifted frames as the learned ones
         # (official): cached un-augmented latents would let Q_0 memorise a thousand fixed inputs.
         alpha = self.alpha()

@@ -40,13 +40,15 @@ class Sequence:
 
     images[cam]: T = H + 1 frame-stack batches (B, F*C, H, W), as a (T, B, F*C, H, W) tensor or a
     list of T tensors (what `augment_steps` returns); state: (T, B, D); action: (H, B, A);
-    reward: (H, B); valid: (H, B) bool, False where a step is padding past the episode end."""
+    reward: (H, B); valid: (H, B) bool, False where a step is padding past the episode end;
+    success: (B,) bool, the window's episode succeeded (None where the batch does not say)."""
 
     images: dict[str, Tensor | list[Tensor]]
     state: Tensor
     action: Tensor
     reward: Tensor
     valid: Tensor
+    success: Tensor | None = None
 
 
 def augment(images: dict[str, Tensor], pad: int, enabled: bool) -> dict[str, Tensor]:
@@ -207,14 +209,26 @@ def world_model_loss(
     }
     loss = model_loss
     if train_actors:
-        pull_to = seq.action
-        if cfg.actor_pull_target == "bc_actor":  # the frozen BC actor's action at each window state
-            with torch.no_grad():
-                pull_to = model.pi_bc(z_bc[:horizon].reshape(rows, -1)).reshape(seq.action.shape)
+        pull_to = actor_pull_targets(model, seq, z_bc[:horizon])
         pi = actor_loss(model, z_roll.detach(), pull_to, seq.valid, actor_bc_weight)
         info["pi_loss"] = pi.detach()
         loss = loss + pi
     return loss, info
+
+
+@torch.no_grad()
+def actor_pull_targets(model: WorldModel, seq: Sequence, z_bc: Tensor) -> Tensor:
+    """The actions the actors' pull pulls towards (`cfg.actor_pull_target`) -> (H, B, A).
+    z_bc: (H, B, L) the BC latents of the window's first H observations."""
+    target = model.cfg.actor_pull_target
+    if target == "replay":
+        return seq.action
+    bc = model.pi_bc(z_bc.reshape(-1, z_bc.shape[-1])).reshape(seq.action.shape)
+    if target == "bc_actor":  # the frozen BC actor's action at each window state
+        return bc
+    if seq.success is None:
+        raise ValueError("actor_pull_target='successes': the sequence carries no episode success")
+    return torch.where(seq.success[None, :, None], seq.action, bc)
 
 
 def actor_loss(

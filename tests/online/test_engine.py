@@ -185,6 +185,37 @@ def test_violation_penalty_reaches_the_replay_and_the_dataset(tmp_path, monkeypa
     assert all(float(row["return"]) >= 0 for row in log)  # the task's return, without the cost
 
 
+def test_the_replay_and_a_resumed_read_mark_each_episodes_success(tmp_path, monkeypatch):
+    """Every replay row carries its episode's success (what actor_pull_target='successes' reads),
+    the same flag the online dataset's last frame records, and reading the dataset back (resume)
+    gives the same flags."""
+    from lerobot.datasets import LeRobotDataset
+
+    from lerobot_modem.envs.planar_push import PlanarPushEnv
+    from lerobot_modem.online.demos import read_episodes
+
+    real_reset = PlanarPushEnv.reset
+
+    def reset(self, **kwargs):  # every other episode of an env counts as solved
+        self._test_solved = not getattr(self, "_test_solved", True)
+        return real_reset(self, **kwargs)
+
+    monkeypatch.setattr(PlanarPushEnv, "reset", reset)
+    monkeypatch.setattr(PlanarPushEnv, "_is_solved", lambda self: getattr(self, "_test_solved", False))
+    out = tmp_path / "run"
+    result = train(tiny(out, total=200))
+    online = LeRobotDataset("local/modem_planar_push_online", root=result["dataset"])
+    rows = online.hf_dataset.with_format(None)
+    index = np.asarray(rows["episode_index"])
+    last = np.asarray(rows["next.success"]).reshape(-1)[
+        [np.flatnonzero(index == e)[-1] for e in np.unique(index)]
+    ]
+    assert last.any() and not last.all()
+    replay = np.fromfile(out / "replay" / "success.bin", dtype=np.bool_)[: len(index)]
+    np.testing.assert_array_equal(replay, last[index])
+    assert [e.success for e in read_episodes(online, [], len(last))] == last.tolist()
+
+
 def test_replay_caches_the_bc_encoders_features_of_every_stored_row(run):
     """Each stored row holds the frozen BC encoder's camera parts under every shift: what the
     BC critic's latents are read from at an update (they must equal a fresh computation)."""

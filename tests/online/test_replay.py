@@ -6,7 +6,7 @@ from lerobot_modem.online.replay import Episode, EpisodeReplay
 H, F = 3, 2
 
 
-def episode(length: int, offset: float) -> Episode:
+def episode(length: int, offset: float, success: bool = False) -> Episode:
     t = np.arange(length, dtype=np.float32) + offset
     return Episode(
         images={
@@ -16,13 +16,14 @@ def episode(length: int, offset: float) -> Episode:
         state=np.stack([t, t], 1),
         action=np.stack([t, -t], 1),
         reward=(t % 2).astype(np.float32),
+        success=success,
     )
 
 
 def make(directory=None, capacity=100) -> EpisodeReplay:
     r = EpisodeReplay({"observation.images.cam": (4, 4, 3)}, 2, 2, capacity, H, F, directory=directory)
     r.add_episode(episode(10, 0))
-    r.add_episode(episode(8, 100))
+    r.add_episode(episode(8, 100, success=True))
     r.add_episode(episode(12, 200))
     return r
 
@@ -38,6 +39,13 @@ def test_windows_never_cross_an_episode_boundary():
     # the last H rows of every episode are never window starts
     assert not np.isin(starts, [7, 8, 9, 15, 16, 17, 27, 28, 29]).any()
     assert set(np.unique(starts)) == set(range(0, 7)) | set(range(10, 15)) | set(range(18, 27))
+
+
+def test_windows_carry_their_episodes_success():
+    r = make()
+    arrays, starts, _ = r.sample(500, np.random.default_rng(0))
+    assert arrays["success"].dtype == np.bool_ and arrays["success"].shape == (500,)
+    assert np.array_equal(arrays["success"], (starts >= 10) & (starts < 18))  # the second episode
 
 
 def test_frame_stack_repeats_the_episode_start():
@@ -122,6 +130,7 @@ def test_disk_backed_replay_resumes_from_its_state(tmp_path):
     reopened.load_state_dict(saved)
     assert len(reopened) == 30 and reopened.num_episodes == 3 and reopened.priority[2] == 7.0
     assert np.array_equal(reopened.state[:30], r.state[:30])
+    assert np.array_equal(reopened.success[:30], r.success[:30]) and reopened.success[10:18].all()
     assert np.array_equal(
         reopened.images["observation.images.cam"][:30], r.images["observation.images.cam"][:30]
     )

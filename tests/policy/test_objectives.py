@@ -362,6 +362,42 @@ def test_actor_pull_target_bc_actor_pulls_towards_the_bc_actors_action():
         assert (pulled["distance"] > 1e-3) == moved, target
 
 
+def test_actor_pull_target_successes_pulls_towards_successful_actions_and_the_bc_actor_elsewhere():
+    """actor_pull_target=successes: windows of successful episodes pull towards their actions,
+    the others towards the frozen BC actor's action at the same states."""
+    from lerobot_modem.policy.objectives import Sequence, actor_pull_targets
+
+    policy = make(actor_pull_target="successes")
+    model, h, b = policy.model, policy.config.horizon, 6
+    z_bc = torch.randn(h, b, policy.config.latent_dim)
+    action = torch.rand(h, b, model.action_dim) * 2 - 1
+    success = torch.tensor([True, False, True, False, False, True])
+    seq = Sequence(
+        {}, torch.zeros(h + 1, b, 1), action, torch.zeros(h, b), torch.ones(h, b, dtype=torch.bool), success
+    )
+    pulled = actor_pull_targets(model, seq, z_bc)
+    bc = model.pi_bc(z_bc.reshape(h * b, -1)).reshape(h, b, -1)
+    assert torch.equal(pulled[:, success], action[:, success])
+    assert torch.allclose(pulled[:, ~success], bc[:, ~success])
+    assert not torch.allclose(pulled, bc) and not torch.allclose(pulled, action)
+    with pytest.raises(ValueError, match="no episode success"):
+        actor_pull_targets(model, Sequence({}, seq.state, action, seq.reward, seq.valid), z_bc)
+
+
+def test_a_successes_pull_needs_the_episode_success_in_the_batch():
+    """The policy's losses name the missing batch key (a dataset batch has none); with it, the
+    pull trains."""
+    from lerobot_modem.policy import EPISODE_SUCCESS
+
+    policy = make(actor_pull_target="successes")
+    policy.set_phase("online")
+    batch = training_batch(policy.config)
+    with pytest.raises(ValueError, match=EPISODE_SUCCESS):
+        policy.losses(batch)
+    batch[EPISODE_SUCCESS] = torch.tensor([True, False, True, False])
+    assert torch.isfinite(policy.losses(batch).loss)
+
+
 def test_the_pull_fades_with_the_agency_schedule():
     """Weight actor_bc_weight * (1 - alpha): full at alpha = 0, none for the v1 presets (alpha = 1
     after seeding), so they train the paper's loss."""
