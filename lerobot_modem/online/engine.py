@@ -101,8 +101,6 @@ def replay_batch(arrays: dict[str, np.ndarray], image_keys: list[str]) -> dict[s
         batch[OBS_ENV_STATE] = torch.from_numpy(arrays["env_state"])
     batch[ACTION] = torch.from_numpy(arrays["action"])
     batch[REWARD] = torch.from_numpy(arrays["reward"])
-    if "success" in arrays:
-        batch[EPISODE_SUCCESS] = torch.from_numpy(arrays["success"])
     return batch
 
 
@@ -687,6 +685,8 @@ def fill_bc_features(run: Run, replay: EpisodeReplay, start: int, stop: int, chu
         arrays["action"] = np.zeros((len(rows), 1, replay.action.shape[1]), np.float32)
         arrays["reward"] = np.zeros((len(rows), 1), np.float32)
         batch = run.pre(replay_batch(arrays, run.image_keys))
+    if "success" in arrays:  # after the processor, which keeps only LeRobot's own keys
+        batch[EPISODE_SUCCESS] = torch.from_numpy(arrays["success"])
         replay.bc_features[rows] = run.policy.bc_camera_features(batch).float().cpu().numpy()
 
 
@@ -935,6 +935,8 @@ def update(run: Run, fraction: float) -> dict:
             run.demos, run.online, cfg.batch_size, fraction, run.rng
         )
     batch = run.pre(replay_batch(arrays, run.image_keys))
+    if "success" in arrays:  # after the processor, which keeps only LeRobot's own keys
+        batch[EPISODE_SUCCESS] = torch.from_numpy(arrays["success"])
     result = learner.update(batch, weights, arrays.get("bc_features"))
     for buffer, starts, rows in parts:
         buffer.update_priorities(starts, result.priorities[rows])

@@ -186,9 +186,9 @@ def test_violation_penalty_reaches_the_replay_and_the_dataset(tmp_path, monkeypa
 
 
 def test_the_replay_and_a_resumed_read_mark_each_episodes_success(tmp_path, monkeypatch):
-    """Every replay row carries its episode's success (what actor_pull_target='successes' reads),
-    the same flag the online dataset's last frame records, and reading the dataset back (resume)
-    gives the same flags."""
+    """Every replay row carries its episode's success, the same flag the online dataset's last
+    frame records, and reading the dataset back (resume) gives the same flags; a run whose
+    actors' pull reads them (actor_pull_target='successes') trains through every phase."""
     from lerobot.datasets import LeRobotDataset
 
     from lerobot_modem.envs.planar_push import PlanarPushEnv
@@ -203,7 +203,10 @@ def test_the_replay_and_a_resumed_read_mark_each_episodes_success(tmp_path, monk
     monkeypatch.setattr(PlanarPushEnv, "reset", reset)
     monkeypatch.setattr(PlanarPushEnv, "_is_solved", lambda self: getattr(self, "_test_solved", False))
     out = tmp_path / "run"
-    result = train(tiny(out, total=200))
+    cfg = tiny(out, total=200)
+    cfg.policy = tiny_online_policy(seed_steps=100, actor_pull_target="successes")
+    result = train(cfg)
+    assert [e["env_step"] for e in result["state"].evals] == [0, 100, 200]
     online = LeRobotDataset("local/modem_planar_push_online", root=result["dataset"])
     rows = online.hf_dataset.with_format(None)
     index = np.asarray(rows["episode_index"])
