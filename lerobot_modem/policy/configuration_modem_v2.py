@@ -72,6 +72,7 @@ SAMPLING_MODES = ("policy", "gaussian")
 EXPLORATION_MODES = ("sampled_elite", "planned_mean")
 AGENCY_DRAWS = ("step", "episode")
 ACTOR_PULL_TARGETS = ("replay", "bc_actor", "successes")
+MODEL_FIRST_ACTIONS = ("learned_actors", "bc_actor")
 TRAINING_OBJECTIVES = ("bc", "world_model")
 PLANNER_DTYPES = ("auto", "float32", "bfloat16")
 UPDATE_DTYPES = ("float32", "bfloat16")
@@ -241,6 +242,15 @@ class ModemV2Config(PreTrainedConfig):
     of moving ~1.6 sigma along the critics' gradient at every step. Measured on the planar push
     (state, checkpoint after 3000 env steps, 50 seeded episodes): model branch alone 0.06
     success at 0, 0.56 at 0.9 (BC actor 0.52); the CPU comparison scales use 0.9."""
+    model_branch_first_action: str = "learned_actors"
+    """Where the model branch draws each trajectory's first action (the one the robot executes):
+    'learned_actors' (policy-centred sampling, the paper) or 'bc_actor' (around the frozen BC
+    actor's action with the BC policy's noise; the later steps still follow the learned actors,
+    the values are the same model rollouts and learned critics, the soft selection is centred
+    at pi_0). Why: on the planar push (state) learned actors pulled to within 0.02 of pi_0
+    still lost up to half its success alone (0.30-0.47 vs 0.57, 30 held-out episodes), a task
+    whose success turns on action differences that small; 'bc_actor' makes the model branch
+    refine pi_0's own action, as the BC branch does with Q_0."""
     bc_branch_min_ess: float = 0.9
     """Trust region of the BC branch: the softmax temperature is lowered, per observation, until
     the weights' effective sample size is at least this fraction of the samples, so an early,
@@ -436,6 +446,11 @@ class ModemV2Config(PreTrainedConfig):
             "None (the shared `temperature`) or a finite float > 0",
         )
         need(0.0 <= self.model_branch_min_ess <= 1.0, "model_branch_min_ess", "a float in [0, 1]")
+        need(
+            self.model_branch_first_action in MODEL_FIRST_ACTIONS,
+            "model_branch_first_action",
+            f"one of {MODEL_FIRST_ACTIONS}",
+        )
         need(self.iterations >= 1, "iterations", "an int >= 1")
         need(self.planner_chunk_rows >= 1, "planner_chunk_rows", "an int >= 1")
         need(self.planner_rescore >= 0, "planner_rescore", "an int >= 0")

@@ -161,7 +161,11 @@ def plan(
             rescore = None
             if reference is not None and reference is not model and cfg.planner_rescore > 0:
                 rescore = (reference, z_full)
-            action[rows] = _policy_branch(model, z, settings, generator, info, rescore)
+            pi0 = None
+            if cfg.model_branch_first_action == "bc_actor":  # in float32 where there is a reference
+                bc_net = reference if reference is not None else model
+                pi0 = bc_net.pi_bc(bc_net.encode(*_rows(images, state, rows), which="bc")).float()
+            action[rows] = _policy_branch(model, z, settings, generator, info, rescore, pi0)
         else:
             warm = planner_state.mean is not None and planner_state.mean.shape[0] == batch
             prev = planner_state.mean[rows] if warm else None
@@ -379,19 +383,31 @@ def _policy_branch(
     generator,
     info: PlanInfo,
     rescore: tuple[WorldModel, Tensor] | None = None,
+    pi0: Tensor | None = None,
 ) -> Tensor:
     """Policy-centred rollouts: N/(K-1) trajectories per learned actor, a_t ~ pi_i(z_t).
 
     `rescore`: (float32 reference model, float32 latent) to re-evaluate the trajectories at the
-    elite boundary with (see `plan`)."""
+    elite boundary with (see `plan`). `pi0` (b, A) float32, the BC actor's action, with
+    `cfg.model_branch_first_action == 'bc_actor'`: every trajectory's first action is drawn
+    around it instead (the BC policy's noise, `bc_noise_std`), the later ones from the learned
+    actors, and the soft selection is centred at it."""
     cfg = model.cfg
     b, kl, latent, a_dim = z.shape[0], cfg.num_learned, z.shape[-1], model.action_dim
     n = cfg.num_samples // kl
     z_0 = z[None, :, None].expand(kl, b, n, latent).reshape(kl * b * n, latent)  # actor-major rows
     noise, actions = [], []
+    if pi0 is not None:
+        first_bc = truncated_noise_action(
+            pi0[None, :, None].expand(kl, b, n, a_dim), bc_noise_std(cfg), cfg.noise_clip, generator
+        ).reshape(kl, b * n, a_dim)
 
     def learned_actors(t: int, z_t: Tensor) -> Tensor:
         # The noise is drawn here (as pi would draw it) and kept, so a re-score can replay it.
+        if t == 0 and pi0 is not None:  # kept in float32: a re-score replays these very actions
+            noise.append(None)
+            actions.append(first_bc)
+            return first_bc.reshape(-1, a_dim).to(z_t.dtype)
         noise.append(_actor_noise((kl, b * n, a_dim), z.device, generator, cfg.actor_std))
         actions.append(model.pi_learned(z_t.view(kl, b * n, latent), cfg.actor_std, noise=noise[-1]))
         return actions[-1].reshape(-1, a_dim)
@@ -403,12 +419,14 @@ def _policy_branch(
     # Samples are actor-major (Kl, b, n); the selection wants (b, Kl * n).
     values = rank_estimates(model, estimates).reshape(kl, b, n).permute(1, 0, 2).reshape(b, kl * n)
     if rescore is not None:
-        values = _rescore_boundary(*rescore, values, noise, settings.horizon, info)
+        given = None if pi0 is None else first
+        values = _rescore_boundary(*rescore, values, noise, settings.horizon, info, given)
     first = first.reshape(kl, b, n, a_dim).permute(1, 0, 2, 3).reshape(b, kl * n, a_dim)
     info.candidates, info.values["model"] = first.float(), values
     if cfg.model_branch_min_ess > 0:
         # soft selection within a trust region around the learned actors' own (noise-free) mean
-        centre = model.pi_learned(z[None].expand(kl, -1, -1)).float().mean(0)
+        # (or the BC actor's action, which the first actions were then drawn around)
+        centre = pi0 if pi0 is not None else model.pi_learned(z[None].expand(kl, -1, -1)).float().mean(0)
         return _select(values, first, settings, model, generator, kl * n, cfg.model_branch_min_ess, centre)
     return _select(values, first, settings, model, generator)
 
@@ -419,12 +437,19 @@ def _actor_noise(shape: tuple[int, ...], device: torch.device, generator, std: f
 
 
 def _rescore_boundary(
-    reference: WorldModel, z: Tensor, values: Tensor, noise: list[Tensor | None], horizon: int, info: PlanInfo
+    reference: WorldModel,
+    z: Tensor,
+    values: Tensor,
+    noise: list[Tensor | None],
+    horizon: int,
+    info: PlanInfo,
+    first: Tensor | None = None,
 ) -> Tensor:
     """Re-evaluate in float32 the `planner_rescore` trajectories ranked around the elite
     boundary: same start latent z (b, latent), same actors' noise (`noise`: one (Kl, b*n, A)
     per step, then the terminal proposals' (Kl, Kl*b*n, A)), so each gets the value the float32
-    planner would give it. values: (b, Kl*n) in the selection layout -> values with those replaced."""
+    planner would give it. values: (b, Kl*n) in the selection layout -> values with those replaced.
+    `first` (Kl, b*n, A): the trajectories' given first actions (drawn around the BC actor)."""
     cfg = reference.cfg
     b, total = values.shape
     kl, n = cfg.num_learned, total // cfg.num_learned
@@ -437,6 +462,8 @@ def _rescore_boundary(
     pick = torch.arange(m, device=z.device)
 
     def own_actor(t: int, z_t: Tensor) -> Tensor:
+        if t == 0 and first is not None:
+            return first[actor, row].to(z_t.dtype)
         # every learned actor on every row, then each row's own actor (5x a small actor pass
         # instead of one weight gather per row)
         mu = reference.pi_learned(z_t[None].expand(kl, -1, -1))[actor, pick]

@@ -273,6 +273,38 @@ def test_policy_centred_samples_split_evenly_over_learned_actors():
         assert torch.allclose(first[i * n : (i + 1) * n], torch.full((n,), 0.1 * (i + 1)), atol=1e-5)
 
 
+def test_a_model_branch_drawn_around_the_bc_actor_refines_pi0s_action():
+    """model_branch_first_action=bc_actor: every trajectory's first action is pi_0's plus the BC
+    noise (the learned actors' proposals elsewhere), and with equal values the soft selection
+    returns exactly pi_0's action; the default draws them around the learned actors."""
+    k = None
+    for first_action, centre in (("bc_actor", -0.3), ("learned_actors", None)):
+        policy = make(
+            actor_std=0.0, bc_noise_std=0.05, model_branch_min_ess=0.9, model_branch_first_action=first_action
+        )
+        k = policy.config.num_learned
+        set_constant_actors(policy.model, [[-0.3] * 4] + [[0.1 * (i + 1)] * 4 for i in range(k)])
+        images, state = inputs(policy)
+        settings = PlanSettings(alpha=1.0, horizon=2, deterministic=True)
+        action, _, info = plan(
+            policy.model, images, state, settings, generator=torch.Generator().manual_seed(0)
+        )
+        first = info.candidates[0]
+        if centre is None:  # the learned actors' own (noise-free) actions, their mean at the end
+            n = policy.config.num_samples // k
+            assert torch.allclose(first[:n, 0], torch.full((n,), 0.1), atol=1e-5)
+            assert torch.allclose(action, torch.full_like(action, 0.1 * (k + 1) / 2), atol=1e-5)
+            continue
+        assert (first - centre).abs().max() > 0.01  # drawn with the BC noise ...
+        assert abs(float(first.mean()) - centre) < 0.01  # ... around pi_0
+        assert torch.allclose(action, torch.full_like(action, centre), atol=1e-6)  # zero critics: ties
+
+
+def test_the_model_branch_first_action_is_checked():
+    with pytest.raises(ValueError, match="model_branch_first_action"):
+        tiny_config(model_branch_first_action="elites")
+
+
 @pytest.mark.parametrize("method, expect_own", [("modem_v2", False), ("centering", True)])
 def test_terminal_scoring_excludes_the_own_actor(method, expect_own, monkeypatch):
     policy = make(method, actor_std=0.0)
@@ -617,9 +649,11 @@ def plan_pair(policy, rescore, seed=0, batch=1):
     return (a32, i32), (a16, i16)
 
 
-@pytest.mark.parametrize("batch", [1, 3])
-def test_bf16_rescore_of_every_trajectory_gives_the_float32_plan(batch):
-    policy = valued(make(num_samples=40, num_elites=8))
+@pytest.mark.parametrize(
+    "batch, first_action", [(1, "learned_actors"), (3, "learned_actors"), (3, "bc_actor")]
+)
+def test_bf16_rescore_of_every_trajectory_gives_the_float32_plan(batch, first_action):
+    policy = valued(make(num_samples=40, num_elites=8, model_branch_first_action=first_action))
     (a32, i32), (a16, i16) = plan_pair(policy, rescore=40, batch=batch)
     v32, v16 = i32.values["model"], i16.values["model"]
     assert i16.rescored == 40 * batch
