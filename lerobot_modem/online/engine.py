@@ -685,8 +685,6 @@ def fill_bc_features(run: Run, replay: EpisodeReplay, start: int, stop: int, chu
         arrays["action"] = np.zeros((len(rows), 1, replay.action.shape[1]), np.float32)
         arrays["reward"] = np.zeros((len(rows), 1), np.float32)
         batch = run.pre(replay_batch(arrays, run.image_keys))
-    if "success" in arrays:  # after the processor, which keeps only LeRobot's own keys
-        batch[EPISODE_SUCCESS] = torch.from_numpy(arrays["success"])
         replay.bc_features[rows] = run.policy.bc_camera_features(batch).float().cpu().numpy()
 
 
