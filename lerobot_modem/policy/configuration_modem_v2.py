@@ -201,7 +201,9 @@ class ModemV2Config(PreTrainedConfig):
     already drifted; 'bc_actor' keeps them near the BC policy, which is what agency transfer
     hands over from; 'successes' anchors them to what worked, so the anchor itself improves
     with the agent's successful episodes (filtered BC; needs the online engine's replay, which
-    marks each window's episode)."""
+    marks each window's episode). Tried on the planar push (state, weight 25, floor 1, tuning
+    seeds 1 / 5): 0.67 / 0.90 against BC 0.77 / 0.90, its actors alone 0.30-0.47 against the BC
+    actor's 0.57 after 4000 steps; not adopted (README, Results)."""
     critic_target: str = "own"
     """TD target of the learned critics: 'own' (min of critic i's two target heads at pi_i's
     action, the official code) or 'ensemble_min' (min over every learned critic's target heads
@@ -250,7 +252,9 @@ class ModemV2Config(PreTrainedConfig):
     at pi_0). Why: on the planar push (state) learned actors pulled to within 0.02 of pi_0
     still lost up to half its success alone (0.30-0.47 vs 0.57, 30 held-out episodes), a task
     whose success turns on action differences that small; 'bc_actor' makes the model branch
-    refine pi_0's own action, as the BC branch does with Q_0."""
+    refine pi_0's own action, as the BC branch does with Q_0. Measured there (30 held-out
+    episodes, 3000-step checkpoints): model branch alone 0.70 / 0.93 against the BC actor's
+    0.57 / 0.97 (tuning seeds 1 / 5; 0.27-0.40 / 0.60 with 'learned_actors')."""
     bc_branch_min_ess: float = 0.9
     """Trust region of the BC branch: the softmax temperature is lowered, per observation, until
     the weights' effective sample size is at least this fraction of the samples, so an early,
