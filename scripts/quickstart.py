@@ -7,7 +7,8 @@ plot. The same run from the command line:
     lerobot-modem-train --env.type=modem_planar_push --env.image_size=64 --policy.type=modem_v2 \
         --policy.seed_steps=500 --policy.ensemble_size=4 --policy.num_samples=255 --policy.num_elites=32 \
         --policy.bc_noise_std=0.03 --policy.model_branch_min_ess=0.9 --policy.actor_pull_target=bc_actor \
-        --policy.actor_bc_floor=0.5 ... --output_dir=outputs/quickstart
+        --policy.actor_bc_floor=0.5 --policy.model_branch_first_action=bc_actor ... \
+        --output_dir=outputs/quickstart
 
 (the CPU_REALTIME planner and the SMALL_DATA learning settings of lerobot_modem.policy.presets).
 

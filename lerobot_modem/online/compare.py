@@ -48,7 +48,7 @@ from lerobot_modem.online import engine
 from lerobot_modem.online.config import DemoConfig, EvalConfig, OnlineConfig, ReplayConfig
 from lerobot_modem.policy import ModemV2Config
 from lerobot_modem.policy.configuration_modem_v2 import METHOD_PRESETS, PRESET_FLAGS
-from lerobot_modem.policy.presets import CPU_REALTIME, SMALL_DATA, SMALL_DATA_BEFORE
+from lerobot_modem.policy.presets import CPU_REALTIME, SMALL_DATA, SMALL_DATA_BEFORE, SMALL_DATA_CONTACT
 from lerobot_modem.utils.console import quiet_library_noise
 
 log = logging.getLogger(__name__)
@@ -64,6 +64,16 @@ OFFICIAL_SUCCESS_KEYS = ("success_rate_official", "success_official")
 _RESERVED_POLICY_FIELDS = frozenset(PRESET_FLAGS) | {"method", "device", "push_to_hub"}
 # Scale fields that do not change a run (or, total_steps, only extend it).
 _NOT_IN_FINGERPRINT = frozenset({"name", "description", "default_methods", "total_steps"})
+
+
+def _fingerprint(scale_fields: dict) -> dict:
+    """A scale's fields that change a run's result (less total_steps: a run may be extended);
+    empty method_overrides are left out, so the runs finished before the field existed match."""
+    out = {k: v for k, v in scale_fields.items() if k not in _NOT_IN_FINGERPRINT}
+    if not out.get("method_overrides"):
+        out.pop("method_overrides", None)
+    return out
+
 
 RESULT_COLUMNS = (
     "scale", "task", "obs", "method", "seed", "env_steps", "success", "success_official", "success_after_bc",
@@ -141,6 +151,10 @@ class Scale:
             ensemble (modem_v2, ensemble), e.g. CPU_REALTIME's 4 instead of the paper's 6 to keep
             the 80 ms control period on 2 cores. Methods with one learned pair (modem_v1, bc, ...)
             keep K=2: an ensemble there would change the method, not its size. None = the presets'.
+        method_overrides: ModemV2Config fields of one method, over `policy_overrides`, e.g. MoDem
+            keeping its official exploration where MoDem-V2 explores with its BC policy's noise:
+            the baseline of a safety comparison is the method as published, not softened by a
+            setting tuned for the other one. The preset flags are refused here too.
         default_methods: methods run when --methods is not given.
     """
 
@@ -160,6 +174,7 @@ class Scale:
     policy_overrides: dict[str, object] = field(default_factory=dict)
     ensemble_size: int | None = None
     default_methods: tuple[str, ...] = ("modem_v2", "modem_v1", "bc")
+    method_overrides: dict[str, dict[str, object]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         try:
@@ -179,16 +194,14 @@ class Scale:
         for name in ("bc_steps", "initial_fit_updates"):
             if getattr(self, name) < 0:
                 raise ValueError(f"scale {self.name}: {name} must be >= 0, got {getattr(self, name)}")
-        policy_fields = {f.name for f in dataclasses.fields(ModemV2Config)}
-        unknown = sorted(set(self.policy_overrides) - policy_fields)
-        reserved = sorted(set(self.policy_overrides) & _RESERVED_POLICY_FIELDS)
-        if unknown:
-            raise ValueError(f"scale {self.name}: policy_overrides {unknown} are not ModemV2Config fields")
-        if reserved:
-            raise ValueError(
-                f"scale {self.name}: policy_overrides may not set {reserved} (the method presets and the "
-                "run decide them; use Scale.ensemble_size for the ensembles' size)"
-            )
+        self._check_overrides("policy_overrides", self.policy_overrides)
+        for method, overrides in self.method_overrides.items():
+            if method not in METHOD_PRESETS:
+                raise ValueError(
+                    f"scale {self.name}: method_overrides key {method!r} is not a method preset; "
+                    f"valid: {', '.join(METHOD_PRESETS)}"
+                )
+            self._check_overrides(f"method_overrides[{method!r}]", overrides)
         if self.ensemble_size is not None and self.ensemble_size < 3:
             raise ValueError(
                 f"scale {self.name}: ensemble_size is the size of the ensemble methods, expected >= 3, "
@@ -198,17 +211,29 @@ class Scale:
         if unknown_methods:
             raise ValueError(f"scale {self.name}: default_methods {unknown_methods} are not method presets")
 
+    def _check_overrides(self, name: str, overrides: dict[str, object]) -> None:
+        policy_fields = {f.name for f in dataclasses.fields(ModemV2Config)}
+        unknown = sorted(set(overrides) - policy_fields)
+        reserved = sorted(set(overrides) & _RESERVED_POLICY_FIELDS)
+        if unknown:
+            raise ValueError(f"scale {self.name}: {name} {unknown} are not ModemV2Config fields")
+        if reserved:
+            raise ValueError(
+                f"scale {self.name}: {name} may not set {reserved} (the method presets and the "
+                "run decide them; use Scale.ensemble_size for the ensembles' size)"
+            )
+
     def as_dict(self) -> dict:
         """JSON-ready fields (stored with every finished run)."""
         return json.loads(json.dumps(dataclasses.asdict(self)))
 
     def fingerprint(self) -> dict:
         """The fields that change a run's result, less total_steps (a run may be extended)."""
-        return {k: v for k, v in self.as_dict().items() if k not in _NOT_IN_FINGERPRINT}
+        return _fingerprint(self.as_dict())
 
     def policy_config(self, method: str) -> ModemV2Config:
         """The policy of one method at this scale: the preset, with the scale's shared overrides."""
-        kwargs: dict[str, object] = dict(self.policy_overrides)
+        kwargs: dict[str, object] = dict(self.policy_overrides) | self.method_overrides.get(method, {})
         if self.ensemble_size is not None and int(METHOD_PRESETS[method]["ensemble_size"]) > 2:
             kwargs["ensemble_size"] = self.ensemble_size
         return ModemV2Config(device="cpu", push_to_hub=False, method=method, **kwargs)
@@ -231,10 +256,13 @@ _SAFETY_INCLINE_STATE = Scale(
     eval_freq=1000, eval_episodes=20, demo_fraction_steps=3000, num_demos=10,
     policy_overrides=dict(
         seed_steps=500, agency_ramp_steps=2500, horizon_ramp_steps=3000, mlp_dim=256,
-        encoder_dim=128, **SMALL_DATA_BEFORE, **_CPU_PLANNER,
+        encoder_dim=128, **SMALL_DATA_CONTACT, **_CPU_PLANNER,
     ),
     ensemble_size=int(CPU_REALTIME["ensemble_size"]),
     default_methods=("modem_v2", "modem_v1", "modem_v1_torque_penalty"),
+    # MoDem explores as published (a drawn elite plus the elites' std, >= 0.1) and seeds with
+    # the BC noise its earlier runs had: the baseline is not softened by MoDem-V2's settings
+    method_overrides={m: dict(SMALL_DATA_BEFORE) for m in ("modem_v1", "modem_v1_torque_penalty")},
 )  # fmt: skip
 SCALES: dict[str, Scale] = {
     s.name: s
@@ -295,7 +323,11 @@ SCALES: dict[str, Scale] = {
             name="safety_incline_state_cost",
             description="safety_incline_state with a reward cost of 1 per violating step for every method (what a "
             "solved step earns): the task reward alone is indifferent to pressing the fingers into the bin",
-            policy_overrides={**_SAFETY_INCLINE_STATE.policy_overrides, "violation_penalty": 1.0},
+            # measured with the incline scale of before SMALL_DATA_CONTACT, which it keeps
+            policy_overrides={
+                **_SAFETY_INCLINE_STATE.policy_overrides, **SMALL_DATA_BEFORE, "violation_penalty": 1.0,
+            },
+            method_overrides={},
             default_methods=("modem_v2", "modem_v1"),
         ),
     )
@@ -724,7 +756,7 @@ def run_status(run_dir: Path, scale: Scale) -> str:
                 f"{run_dir} was run with other simulated task models (lerobot_modem/envs/assets changed "
                 "since: another geometry is another experiment); use a new --output-dir"
             )
-        saved = {k: v for k, v in saved_scale.items() if k not in _NOT_IN_FINGERPRINT}
+        saved = _fingerprint(saved_scale)
         current = scale.fingerprint()
         if saved != current:
             differs = sorted(k for k in set(saved) | set(current) if saved.get(k) != current.get(k))

@@ -254,7 +254,9 @@ class ModemV2Config(PreTrainedConfig):
     whose success turns on action differences that small; 'bc_actor' makes the model branch
     refine pi_0's own action, as the BC branch does with Q_0. Measured there (30 held-out
     episodes, 3000-step checkpoints): model branch alone 0.70 / 0.93 against the BC actor's
-    0.57 / 0.97 (tuning seeds 1 / 5; 0.27-0.40 / 0.60 with 'learned_actors')."""
+    0.57 / 0.97 (tuning seeds 1 / 5; 0.27-0.40 / 0.60 with 'learned_actors'). A sharper
+    selection among those first actions did not beat pi_0 either (temperature 50, min_ess 0.9 /
+    0.5 / 0.2: 0.67 / 0.63 / 0.60 and 0.93 / 1.00 / 1.00). presets.SMALL_DATA uses 'bc_actor'."""
     bc_branch_min_ess: float = 0.9
     """Trust region of the BC branch: the softmax temperature is lowered, per observation, until
     the weights' effective sample size is at least this fraction of the samples, so an early,

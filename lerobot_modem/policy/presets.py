@@ -35,16 +35,33 @@ CPU_REALTIME: dict[str, object] = dict(ensemble_size=4, num_samples=255, num_eli
 #   every learned critic rather than its own critic alone. The model branch alone (30 held-out
 #   episodes, tuning seed 1) 0.50 / 0.63 at 2000 / 4000 steps against 0.27 / 0.40 with the own
 #   critic (BC actor 0.60); seed 5 dipped either way (0.00 / 0.03 at 2000, BC 0.93).
+# * model_branch_first_action bc_actor: the model branch draws the first action of every
+#   trajectory (the one executed) around the BC actor's, the later ones from the learned
+#   actors. Learned actors anchored to within 0.02 of pi_0 still lost up to half its success
+#   alone on the planar push; with this the model branch alone is at the BC actor's level
+#   (3000-step checkpoints, 30 held-out episodes: 0.70 / 0.93 / 0.73 against 0.57 / 0.97 / 0.87)
+#   and the planar runs end at 0.77 / 0.80 / 0.73 against BC's 0.70 / 0.80 / 0.60 (report
+#   seeds; tuning seeds 0.70 / 0.90 against 0.77 / 0.90).
 SMALL_DATA: dict[str, object] = dict(
     bc_noise_std=0.03, model_branch_min_ess=0.9, actor_pull_target="bc_actor", actor_bc_floor=0.5,
     exploration="planned_mean", exploration_std=0.03, actor_objective="ensemble_rank",
+    model_branch_first_action="bc_actor",
 )  # fmt: skip
 
-# SMALL_DATA before its exploration and actor objective changed: the scales whose README results
-# were measured with it (the incline push, 64 px) keep it, so their commands reproduce them.
+# SMALL_DATA before its exploration, actor objective and model branch's first action changed:
+# the scales whose README results were measured with it (64 px; MoDem on the incline push) keep
+# it, so their commands reproduce them.
 SMALL_DATA_BEFORE: dict[str, object] = SMALL_DATA | dict(
-    exploration="sampled_elite", exploration_std=0.1, actor_objective="own_critic"
-)
+    exploration="sampled_elite", exploration_std=0.1, actor_objective="own_critic",
+    model_branch_first_action="learned_actors",
+)  # fmt: skip
+
+# SMALL_DATA where the task is contact-bound (the incline push: a fingertip pressed on the bin
+# floor near the goal is a violation): the BC policy's exploration and the model branch's at
+# std 0.01 instead of 0.03. Tuning seeds 1 / 5 (state, 3000 steps): 210 / 70 training
+# violations against 260 / 113 at 0.03 and MoDem's 543 / 320, success 0.55 / 0.90 (BC's) at
+# both stds. Most of seed 1's are its BC policy's own: it presses ~3 steps an episode.
+SMALL_DATA_CONTACT: dict[str, object] = SMALL_DATA | dict(bc_noise_std=0.01, exploration_std=0.01)
 
 
 def visual_features(

@@ -4,6 +4,7 @@ errors, and one end-to-end comparison at the tiny scale through the real engine.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -310,6 +311,45 @@ def test_scale_refuses_preset_flags_and_unknown_fields():
         Scale(**{**base, "policy_overrides": {"mlp_width": 3}})
     with pytest.raises(ValueError, match="not an env type"):
         Scale(**{**base, "task": "modem_nothing"})
+    with pytest.raises(ValueError, match="method_overrides key 'modem_v3' is not a method preset"):
+        Scale(**{**base, "method_overrides": {"modem_v3": {"horizon": 3}}})
+    with pytest.raises(ValueError, match="method_overrides\\['modem_v1'\\] may not set \\['use_planner'\\]"):
+        Scale(**{**base, "method_overrides": {"modem_v1": {"use_planner": False}}})
+    with pytest.raises(
+        ValueError, match="method_overrides\\['bc'\\] \\['mlp_width'\\] are not ModemV2Config"
+    ):
+        Scale(**{**base, "method_overrides": {"bc": {"mlp_width": 3}}})
+
+
+def test_the_incline_safety_scale_compares_against_modem_as_its_earlier_runs_explored():
+    scale = SCALES["safety_incline_state"]
+    v2, v1 = scale.policy_config("modem_v2"), scale.policy_config("modem_v1")
+    assert (v2.exploration, v2.exploration_std, v2.bc_noise_std) == ("planned_mean", 0.01, 0.01)
+    assert v2.model_branch_first_action == "bc_actor"
+    assert (v1.exploration, v1.exploration_std, v1.bc_noise_std) == ("sampled_elite", 0.1, 0.03)
+    assert scale.policy_config("modem_v1_torque_penalty").exploration == "sampled_elite"
+    cost = SCALES["safety_incline_state_cost"]  # measured before: every method as MoDem above
+    for method in ("modem_v2", "modem_v1"):
+        cfg = cost.policy_config(method)
+        assert (cfg.exploration, cfg.bc_noise_std, cfg.violation_penalty) == ("sampled_elite", 0.03, 1.0)
+        assert cfg.model_branch_first_action == "learned_actors"
+
+
+def test_method_overrides_set_one_methods_fields_over_the_shared_ones(tmp_path):
+    shared = {**TINY.policy_overrides, "exploration": "planned_mean", "exploration_std": 0.03}
+    scale = dataclasses.replace(
+        TINY,
+        policy_overrides=shared,
+        method_overrides={"modem_v1": {"exploration": "sampled_elite", "exploration_std": 0.1}},
+    )
+    v1, v2 = scale.policy_config("modem_v1"), scale.policy_config("modem_v2")
+    assert (v1.exploration, v1.exploration_std) == ("sampled_elite", pytest.approx(0.1))
+    assert (v2.exploration, v2.exploration_std) == ("planned_mean", pytest.approx(0.03))
+    assert v1.horizon == v2.horizon == TINY.policy_overrides["horizon"]  # the shared fields stay
+    assert compare.online_config(scale, "modem_v1", 1, tmp_path, False).policy.exploration == "sampled_elite"
+    # another override is another experiment; none at all is what the runs before the field had
+    assert scale.fingerprint() != TINY.fingerprint()
+    assert "method_overrides" not in TINY.fingerprint()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -334,6 +374,17 @@ def test_run_status(tmp_path):
     shorter = Scale(**{**TINY.as_dict(), "total_steps": 100})
     with pytest.raises(CompareError, match="run to 150 env steps, more than the 100 of scale 'tiny'"):
         compare.run_status(run, shorter)
+
+
+def test_a_run_finished_before_method_overrides_existed_still_matches(tmp_path):
+    run = tmp_path / "run"
+    before = done_marker()
+    del before["scale_config"]["method_overrides"]
+    write_run(run, [evaluation(0, 0.0, 0), evaluation(150, 0.5, 0)], [0, 0, 0], done=before)
+    assert compare.run_status(run, TINY) == "finished"
+    other = dataclasses.replace(TINY, method_overrides={"modem_v1": {"exploration_std": 0.2}})
+    with pytest.raises(CompareError, match="another configuration.*method_overrides"):
+        compare.run_status(run, other)
 
 
 def test_a_run_of_other_task_models_is_refused(tmp_path):
