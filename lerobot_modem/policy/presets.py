@@ -60,7 +60,8 @@ SMALL_DATA_BEFORE: dict[str, object] = SMALL_DATA | dict(
 # floor near the goal is a violation): the BC policy's exploration and the model branch's at
 # std 0.01 instead of 0.03. Tuning seeds 1 / 5 (state, 3000 steps): 210 / 70 training
 # violations against 260 / 113 at 0.03 and MoDem's 543 / 320, success 0.55 / 0.90 (BC's) at
-# both stds. Most of seed 1's are its BC policy's own: it presses ~3 steps an episode.
+# both stds. Most of seed 1's are its BC policy's own: 62 violating steps in 20 deterministic
+# evaluation episodes.
 SMALL_DATA_CONTACT: dict[str, object] = SMALL_DATA | dict(bc_noise_std=0.01, exploration_std=0.01)
 
 
