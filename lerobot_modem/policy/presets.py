@@ -49,8 +49,8 @@ SMALL_DATA: dict[str, object] = dict(
 )  # fmt: skip
 
 # SMALL_DATA before its exploration, actor objective and model branch's first action changed:
-# the scales whose README results were measured with it (64 px; MoDem on the incline push) keep
-# it, so their commands reproduce them.
+# the scales whose README results were measured with it (64 px, the incline push's cost scale;
+# MoDem on the incline push) keep it, so their commands reproduce them.
 SMALL_DATA_BEFORE: dict[str, object] = SMALL_DATA | dict(
     exploration="sampled_elite", exploration_std=0.1, actor_objective="own_critic",
     model_branch_first_action="learned_actors",
