@@ -300,6 +300,8 @@ SCALES: dict[str, Scale] = {
             eval_freq=2000, eval_episodes=30, demo_fraction_steps=8000, num_demos=10,
             policy_overrides=dict(
                 seed_steps=1000, agency_ramp_steps=7000, horizon_ramp_steps=8000, agency_gate_step=2000 / 7000,
+                # the current SMALL_DATA (first action around pi_0) was no better here: seeds 2 / 3
+                # ended at 0.13 / 0.17 against BC's 0.07 / 0.30 (docs/results/cpu_pixels64_bc_first_action.*)
                 **SMALL_DATA_BEFORE, **_CPU_PLANNER,
             ),
             ensemble_size=int(CPU_REALTIME["ensemble_size"]),
