@@ -68,10 +68,13 @@ _NOT_IN_FINGERPRINT = frozenset({"name", "description", "default_methods", "tota
 
 def _fingerprint(scale_fields: dict) -> dict:
     """A scale's fields that change a run's result (less total_steps: a run may be extended);
-    empty method_overrides are left out, so the runs finished before the field existed match."""
+    fields at the value runs had before the field existed (empty method_overrides, UTD 1) are
+    left out, so those runs still match."""
     out = {k: v for k, v in scale_fields.items() if k not in _NOT_IN_FINGERPRINT}
     if not out.get("method_overrides"):
         out.pop("method_overrides", None)
+    if out.get("utd_ratio", 1) == 1:
+        out.pop("utd_ratio", None)
     return out
 
 
@@ -138,6 +141,8 @@ class Scale:
         bc_steps: BC gradient steps of phase 1.
         initial_fit_updates: model updates on frozen BC features after seeding (official: seed_steps).
         batch_size: batch of every gradient step (BC, initial fit, online).
+        utd_ratio: online gradient updates per env step (official: 1); more re-uses the same data
+            for the critics at the cost of update time.
         eval_freq: evaluate every this many env steps (the engine also evaluates at 0 and the end);
             checkpoints are written at the same steps, so a stopped run loses at most one interval.
         eval_episodes: deterministic evaluation episodes per evaluation (the same seeds every time).
@@ -175,6 +180,7 @@ class Scale:
     ensemble_size: int | None = None
     default_methods: tuple[str, ...] = ("modem_v2", "modem_v1", "bc")
     method_overrides: dict[str, dict[str, object]] = field(default_factory=dict)
+    utd_ratio: int = 1
 
     def __post_init__(self) -> None:
         try:
@@ -191,6 +197,8 @@ class Scale:
         ):  # fmt: skip
             if getattr(self, name) <= 0:
                 raise ValueError(f"scale {self.name}: {name} must be > 0, got {getattr(self, name)}")
+        if isinstance(self.utd_ratio, bool) or not isinstance(self.utd_ratio, int) or self.utd_ratio < 1:
+            raise ValueError(f"scale {self.name}: utd_ratio must be an int >= 1, got {self.utd_ratio!r}")
         for name in ("bc_steps", "initial_fit_updates"):
             if getattr(self, name) < 0:
                 raise ValueError(f"scale {self.name}: {name} must be >= 0, got {getattr(self, name)}")
@@ -353,6 +361,7 @@ def online_config(scale: Scale, method: str, seed: int, run_dir: Path, resume: b
         bc_steps=scale.bc_steps,
         initial_fit_updates=scale.initial_fit_updates,
         batch_size=scale.batch_size,
+        utd_ratio=scale.utd_ratio,
         save_freq=scale.eval_freq,
         resume=resume,
     )

@@ -179,6 +179,11 @@ class OnlineConfig:
     initial_fit_updates: int | None = None
     """Model updates on frozen BC features after seeding; None = seed_steps (official)."""
     batch_size: int = 256
+    utd_ratio: int = 1
+    """Gradient updates per online env step, run after each episode (`utd_ratio` x its length);
+    1 = the official MoDem-V2 (and TD-MPC). More reuses the same data for the critics' ranking
+    at the cost of update time, which is most of the loop on a CPU. The initial fit is
+    `initial_fit_updates` whatever this is."""
     save_freq: int = 2500
     """Checkpoint every this many env steps (at episode ends)."""
     resume: bool = False
@@ -213,7 +218,11 @@ class OnlineConfig:
             raise ValueError("policy: expected --policy.type=modem_v2 or --policy.path=<BC checkpoint>")
         if self.policy.type != "modem_v2":
             raise ValueError(f"policy: expected a modem_v2 policy, got type {self.policy.type!r}")
-        for name in ("total_steps", "batch_size", "save_freq"):
+        if isinstance(self.utd_ratio, bool) or not isinstance(self.utd_ratio, int):
+            raise ValueError(
+                f"utd_ratio: expected an int >= 1 (updates per env step), got {self.utd_ratio!r}"
+            )
+        for name in ("total_steps", "batch_size", "save_freq", "utd_ratio"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name}: expected > 0, got {getattr(self, name)}")
         if self.wandb.mode not in (None, "online", "offline", "disabled"):

@@ -6,8 +6,9 @@ checkpoint. Phases (paper):
 1. BC pretraining of the BC encoder + actor on the demos (skipped with --policy.path=<BC ckpt>).
 2. Seeding: `seed_steps` env steps with the noisy BC policy.
 3. Initial fit: `initial_fit_updates` model updates on frozen BC features.
-4. Online: the planner acts (alpha from the agency schedule); after every episode, one update per
-   env step of that episode (UTD 1) -- never inside the control loop, as on a real robot.
+4. Online: the planner acts (alpha from the agency schedule); after every episode, `utd_ratio`
+   updates per env step of that episode (official: 1) -- never inside the control loop, as on a
+   real robot.
 Batches mix demos and online data (demo fraction 0.75 -> 0.25), each buffer with its own PER.
 The optimisers and the phases' objectives live in the `Learner` (online/learner.py).
 """
@@ -899,7 +900,7 @@ def store_episode(run: Run, collected: CollectedEpisode) -> None:
 
 def train_after_episode(run: Run, length: int) -> dict:
     """Seeding: nothing, until the step count reaches seed_steps, then the initial fit on frozen
-    BC features and the switch to online training. Online: `length` updates (UTD 1)."""
+    BC features and the switch to online training. Online: `utd_ratio` x `length` updates."""
     state, learner, pcfg = run.state, run.learner, run.policy.config
     fraction = current_demo_fraction(run)
     infos: dict = {}
@@ -911,7 +912,7 @@ def train_after_episode(run: Run, length: int) -> dict:
         learner.set_phase("online")  # (the model optimiser and its moments carry over)
         state.phase = "online"
     elif state.phase == "online":
-        for _ in range(length):
+        for _ in range(run.cfg.utd_ratio * length):
             infos = update(run, fraction)
     return infos
 

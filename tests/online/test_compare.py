@@ -589,3 +589,15 @@ def test_tiny_comparison_end_to_end(tmp_path, monkeypatch, capsys, one_torch_thr
     compare.main(argv)
     assert read_csv(out / "results.csv") == rows
     assert "modem_v2 seed 1: finished" in capsys.readouterr().out
+
+
+def test_utd_ratio_reaches_the_engine_and_names_another_experiment(tmp_path):
+    scale = dataclasses.replace(TINY, utd_ratio=2)
+    assert compare.online_config(scale, "modem_v2", 1, tmp_path, False).utd_ratio == 2
+    assert compare.online_config(TINY, "modem_v2", 1, tmp_path, False).utd_ratio == 1
+    # UTD 2 is another experiment; UTD 1 is what the runs before the field had
+    assert scale.fingerprint() != TINY.fingerprint()
+    assert "utd_ratio" not in TINY.fingerprint()
+    for bad in (0, 1.5):
+        with pytest.raises(ValueError, match="utd_ratio must be an int >= 1"):
+            dataclasses.replace(TINY, utd_ratio=bad)

@@ -307,3 +307,29 @@ def test_a_gate_whose_episodes_overlap_the_evaluation_is_refused(tmp_path, gate_
     cfg.eval = EvalConfig(freq=50, episodes=30, seed=10_000, gate_seed=gate_seed, gate_episodes=gate_episodes)
     with pytest.raises(ValueError, match=field):
         cfg.validate()
+
+
+@pytest.mark.parametrize("utd_ratio", [1, 3])
+def test_online_updates_per_episode_follow_the_utd_ratio(utd_ratio, monkeypatch, tmp_path):
+    """`utd_ratio` x the episode's length updates online; the initial fit keeps its own count."""
+    from types import SimpleNamespace
+
+    from lerobot_modem.online import engine
+
+    calls = []
+    monkeypatch.setattr(engine, "update", lambda run, fraction: calls.append(fraction) or {"loss": 0.0})
+    cfg = tiny(tmp_path, utd_ratio=utd_ratio)
+    learner = SimpleNamespace(set_phase=lambda phase: None)
+    state = SimpleNamespace(phase="seeding", env_step=100)
+    run = SimpleNamespace(cfg=cfg, state=state, learner=learner, policy=SimpleNamespace(config=cfg.policy))
+    engine.train_after_episode(run, 50)  # the seeding steps are done: the initial fit
+    assert (len(calls), state.phase) == (cfg.initial_fit_updates, "online")
+    engine.train_after_episode(run, 50)
+    assert len(calls) == cfg.initial_fit_updates + utd_ratio * 50
+
+
+@pytest.mark.parametrize("value", [0, -1, 1.5, True])
+def test_utd_ratio_must_be_a_positive_int(value, tmp_path):
+    cfg = tiny(tmp_path, utd_ratio=value)
+    with pytest.raises(ValueError, match="utd_ratio: expected"):
+        cfg.validate()
