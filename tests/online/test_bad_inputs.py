@@ -110,6 +110,7 @@ CASES = [
      "demos.num_episodes: 5 requested, local/bad has 1", lambda t: tiny_dataset(t / "ds")),
     ("total_steps 0", lambda t: with_base(t / "o", "--total_steps=0"), "total_steps: expected > 0", None),
     ("batch_size negative", lambda t: with_base(t / "o", "--batch_size=-4"), "batch_size: expected > 0", None),
+    ("utd_ratio 0", lambda t: with_base(t / "o", "--utd_ratio=0"), "utd_ratio: expected > 0", None),
     ("eval.freq 0", lambda t: with_base(t / "o", "--eval.freq=0"), "eval: expected freq > 0", None),
     ("dataset.push_every 0", lambda t: with_base(t / "o", "--dataset.push_every=0"),
      "dataset.push_every: expected > 0", None),
