@@ -67,15 +67,20 @@ _NOT_IN_FINGERPRINT = frozenset({"name", "description", "default_methods", "tota
 
 
 def _fingerprint(scale_fields: dict) -> dict:
-    """A scale's fields that change a run's result (less total_steps: a run may be extended);
-    fields at the value runs had before the field existed (empty method_overrides, UTD 1) are
-    left out, so those runs still match."""
-    out = {k: v for k, v in scale_fields.items() if k not in _NOT_IN_FINGERPRINT}
-    if not out.get("method_overrides"):
-        out.pop("method_overrides", None)
-    if out.get("utd_ratio", 1) == 1:
-        out.pop("utd_ratio", None)
-    return out
+    """A scale's fields that change a run's result (less total_steps: a run may be extended).
+    Fields at their default are left out: a field added later (method_overrides, utd_ratio)
+    defaults to what the runs before it had, so those runs, whose stored scale lacks it, match."""
+    defaults = {
+        f.name: f.default if f.default_factory is dataclasses.MISSING else f.default_factory()
+        for f in dataclasses.fields(Scale)
+        if f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
+    }
+    defaults = json.loads(json.dumps(defaults))  # compared as stored (tuples become lists)
+    return {
+        k: v
+        for k, v in scale_fields.items()
+        if k not in _NOT_IN_FINGERPRINT and not (k in defaults and v == defaults[k])
+    }
 
 
 RESULT_COLUMNS = (

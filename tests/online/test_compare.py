@@ -376,14 +376,17 @@ def test_run_status(tmp_path):
         compare.run_status(run, shorter)
 
 
-def test_a_run_finished_before_method_overrides_existed_still_matches(tmp_path):
+@pytest.mark.parametrize(
+    "name, value", [("method_overrides", {"modem_v1": {"exploration_std": 0.2}}), ("utd_ratio", 2)]
+)
+def test_a_run_finished_before_a_field_existed_still_matches(tmp_path, name, value):
     run = tmp_path / "run"
     before = done_marker()
-    del before["scale_config"]["method_overrides"]
+    del before["scale_config"][name]
     write_run(run, [evaluation(0, 0.0, 0), evaluation(150, 0.5, 0)], [0, 0, 0], done=before)
     assert compare.run_status(run, TINY) == "finished"
-    other = dataclasses.replace(TINY, method_overrides={"modem_v1": {"exploration_std": 0.2}})
-    with pytest.raises(CompareError, match="another configuration.*method_overrides"):
+    other = dataclasses.replace(TINY, **{name: value})
+    with pytest.raises(CompareError, match=f"another configuration.*{name}"):
         compare.run_status(run, other)
 
 

@@ -3,11 +3,13 @@
 import csv
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from lerobot_modem.envs import ModemPlanarPushEnvConfig
+from lerobot_modem.online import engine
 from lerobot_modem.online.config import DemoConfig, EvalConfig, OnlineConfig
 from lerobot_modem.online.engine import train
 from lerobot_modem.policy import ModemV2Policy
@@ -312,10 +314,6 @@ def test_a_gate_whose_episodes_overlap_the_evaluation_is_refused(tmp_path, gate_
 @pytest.mark.parametrize("utd_ratio", [1, 3])
 def test_online_updates_per_episode_follow_the_utd_ratio(utd_ratio, monkeypatch, tmp_path):
     """`utd_ratio` x the episode's length updates online; the initial fit keeps its own count."""
-    from types import SimpleNamespace
-
-    from lerobot_modem.online import engine
-
     calls = []
     monkeypatch.setattr(engine, "update", lambda run, fraction: calls.append(fraction) or {"loss": 0.0})
     cfg = tiny(tmp_path, utd_ratio=utd_ratio)
