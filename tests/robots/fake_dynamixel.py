@@ -20,6 +20,7 @@ import select
 import struct
 import sys
 import threading
+import time
 import tty
 
 HEADER = b"\xff\xff\xfd\x00"
@@ -28,6 +29,24 @@ PING, READ, WRITE, STATUS, SYNC_READ, SYNC_WRITE = 0x01, 0x02, 0x03, 0x55, 0x82,
 ERROR_DATA_RANGE, ERROR_ACCESS = 0x04, 0x07
 TORQUE_ENABLE, GOAL_POSITION, PRESENT_POSITION, HOMING_OFFSET = 64, 116, 132, 20
 MAX_LIMIT, MIN_LIMIT, EEPROM_END = 48, 52, 64
+# The SDK waits 2 x LATENCY_TIMER + 2 ms for a reply (the FTDI adapter's 16 ms latency timer: 34
+# ms). A real motor answers in microseconds; this fake answers once the OS schedules its thread or
+# process, which on a loaded 2-core CI machine has taken longer than 34 ms (a CI run failed on
+# one such reply at connect). While a fake is up, the SDK's timer is 100 ms (202 ms timeout): the
+# slack covers scheduling, and a motor that does not answer (unplug) still times out quickly.
+FAKE_LATENCY_TIMER_MS = 100
+
+
+@contextlib.contextmanager
+def _sdk_reply_slack():
+    from dynamixel_sdk import port_handler
+
+    saved = port_handler.LATENCY_TIMER
+    port_handler.LATENCY_TIMER = FAKE_LATENCY_TIMER_MS
+    try:
+        yield
+    finally:
+        port_handler.LATENCY_TIMER = saved
 
 
 def crc16(data: bytes) -> int:
@@ -98,11 +117,14 @@ class FakeDynamixelDevice:
         os.set_blocking(self._master, False)  # a full line drops a reply instead of hanging the bus
         self.port = os.ttyname(self._slave)
         self._buffer = bytearray()
+        self.next_reply_delay_s = 0.0  # one late reply (a slow scheduler), for the SDK-slack test
         # The SDK waits for a reply in a busy loop holding the GIL; a real motor answers in
         # microseconds, this thread only once it gets the GIL. A short switch interval keeps the
         # reply well inside the SDK's ~34 ms packet timeout.
         self._switch_interval = sys.getswitchinterval()
         sys.setswitchinterval(1e-4)
+        self._slack = contextlib.ExitStack()
+        self._slack.enter_context(_sdk_reply_slack())
         self._running = True
         self._thread = threading.Thread(target=self._serve, daemon=True, name="fake-dynamixel")
         self._thread.start()
@@ -127,6 +149,7 @@ class FakeDynamixelDevice:
         os.close(self._master)
         os.close(self._slave)
         sys.setswitchinterval(self._switch_interval)
+        self._slack.close()
 
     # ------------------------------------------------------------------ protocol
     def _serve(self) -> None:
@@ -160,6 +183,9 @@ class FakeDynamixelDevice:
     def _reply(self, motor: FakeMotor, error: int = 0, params: bytes = b"") -> None:
         if not motor.connected:
             return
+        if self.next_reply_delay_s:
+            time.sleep(self.next_reply_delay_s)
+            self.next_reply_delay_s = 0.0
         body = stuff(bytes([STATUS, error]) + params)
         packet = HEADER + bytes([motor.get(7, 1)]) + struct.pack("<H", len(body) + 2) + body
         with contextlib.suppress(BlockingIOError):  # nobody reads the line: lost, as on a real bus
@@ -229,8 +255,11 @@ class FakeDynamixelProcess:
         self._process.start()
         self.port: str = self._connection.recv()
         self.refused_goals: list[tuple[int, int]] = []
+        self._slack = contextlib.ExitStack()
+        self._slack.enter_context(_sdk_reply_slack())  # the SDK runs in this process
 
     def close(self) -> None:
         self._connection.send("stop")
         self.refused_goals = self._connection.recv()
         self._process.join(timeout=5)
+        self._slack.close()

@@ -226,3 +226,13 @@ def test_bad_config_names_the_field():
     with pytest.raises(ValueError, match="inverted_joints"):
         ModemDManusConfig(inverted_joints=["wrist"])
     assert np.isclose(counts_to_rad(rad_to_counts(1.0)), 1.0, atol=1e-3)
+
+
+def test_a_reply_later_than_the_adapters_34_ms_still_arrives(device, hand):
+    # The fake answers when the OS schedules it; on a loaded CI machine that once took longer than
+    # the SDK's 34 ms (16 ms latency timer) for a write at connect, which lerobot does not retry.
+    # The fake widens the SDK's timer while it is up.
+    device.next_reply_delay_s = 0.06
+    hand.configure()  # torque off, one WRITE per motor (no retry), torque on
+    assert device.next_reply_delay_s == 0.0  # the delayed reply was the one waited for
+    assert device.register(21, 11, 1) == 3

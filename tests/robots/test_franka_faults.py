@@ -17,7 +17,15 @@ import pytest
 from lerobot_modem.control import action_space_for
 from lerobot_modem.robots import ModemFranka, SafetyStopError
 from tests.robots.conftest import sim_franka_config
-from tests.robots.helpers import JITTER_FAULTS, PERIOD, assert_back_filled, normalised, run_at_12hz, tcp
+from tests.robots.helpers import (
+    JITTER_FAULTS,
+    PERIOD,
+    assert_back_filled,
+    normalised,
+    run_at_12hz,
+    run_without_jitter_faults,
+    tcp,
+)
 
 
 def test_provoked_reflex_is_counted_and_recovered(franka_sim_host, tmp_path):
@@ -50,7 +58,8 @@ def test_provoked_reflex_is_counted_and_recovered(franka_sim_host, tmp_path):
         assert not robot.in_reflex
         before = robot.safety_violations
         here, _ = tcp(robot.get_observation())
-        run_at_12hz(robot, [normalised(here + [0.0, 0.0, -0.03], math.pi / 4)] * 15)
+        # a jitter reflex that aborts this stream leaves the arm short: stream again (as elsewhere)
+        run_without_jitter_faults(robot, [normalised(here + [0.0, 0.0, -0.03], math.pi / 4)] * 15)
         later = robot.safety.faults[before:]  # at most a rare timing-jitter reflex (test_franka_sim.py)
         assert len(later) <= JITTER_FAULTS and all(f.recovered for f in later)
         assert tcp(robot.get_observation())[0][2] < here[2] - 0.01
