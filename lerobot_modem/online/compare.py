@@ -68,8 +68,9 @@ _NOT_IN_FINGERPRINT = frozenset({"name", "description", "default_methods", "tota
 
 def _fingerprint(scale_fields: dict) -> dict:
     """A scale's fields that change a run's result (less total_steps: a run may be extended).
-    Fields at their default are left out: a field added later (method_overrides, utd_ratio)
-    defaults to what the runs before it had, so those runs, whose stored scale lacks it, match."""
+    Fields at their default are left out: a field added later (method_overrides, utd_ratio,
+    gate_episodes) defaults to what the runs before it had, so those runs, whose stored scale
+    lacks it, match."""
     defaults = {
         f.name: f.default if f.default_factory is dataclasses.MISSING else f.default_factory()
         for f in dataclasses.fields(Scale)
@@ -151,6 +152,9 @@ class Scale:
         eval_freq: evaluate every this many env steps (the engine also evaluates at 0 and the end);
             checkpoints are written at the same steps, so a stopped run loses at most one interval.
         eval_episodes: deterministic evaluation episodes per evaluation (the same seeds every time).
+        gate_episodes: episodes of the success gate's evaluation after each reported one, where
+            the policy gates its alpha (None: eval_episodes). More episodes make the gate's
+            success rates less noisy (standard error ~0.08 at 30 on a 0.7 task) at their cost.
         demo_fraction_steps: env steps over which the demo share of a batch goes 0.75 -> 0.25.
         num_demos: scripted-expert demonstrations recorded for (and used by) each run.
         policy_overrides: ModemV2Config fields set for every method, e.g. seed_steps,
@@ -186,6 +190,7 @@ class Scale:
     default_methods: tuple[str, ...] = ("modem_v2", "modem_v1", "bc")
     method_overrides: dict[str, dict[str, object]] = field(default_factory=dict)
     utd_ratio: int = 1
+    gate_episodes: int | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -204,6 +209,9 @@ class Scale:
                 raise ValueError(f"scale {self.name}: {name} must be > 0, got {getattr(self, name)}")
         if isinstance(self.utd_ratio, bool) or not isinstance(self.utd_ratio, int) or self.utd_ratio < 1:
             raise ValueError(f"scale {self.name}: utd_ratio must be an int >= 1, got {self.utd_ratio!r}")
+        gate = self.gate_episodes
+        if gate is not None and (isinstance(gate, bool) or not isinstance(gate, int) or gate < 1):
+            raise ValueError(f"scale {self.name}: gate_episodes must be None or an int >= 1, got {gate!r}")
         for name in ("bc_steps", "initial_fit_updates"):
             if getattr(self, name) < 0:
                 raise ValueError(f"scale {self.name}: {name} must be >= 0, got {getattr(self, name)}")
@@ -358,7 +366,9 @@ def online_config(scale: Scale, method: str, seed: int, run_dir: Path, resume: b
         env=scale.env_config(),
         policy=policy,
         demos=DemoConfig(num_episodes=scale.num_demos, fraction_steps=scale.demo_fraction_steps),
-        eval=EvalConfig(freq=scale.eval_freq, episodes=scale.eval_episodes),
+        eval=EvalConfig(
+            freq=scale.eval_freq, episodes=scale.eval_episodes, gate_episodes=scale.gate_episodes
+        ),
         replay=ReplayConfig(on_disk=True),  # resume needs the on-disk replay
         output_dir=run_dir,
         seed=seed,

@@ -377,7 +377,8 @@ def test_run_status(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "name, value", [("method_overrides", {"modem_v1": {"exploration_std": 0.2}}), ("utd_ratio", 2)]
+    "name, value",
+    [("method_overrides", {"modem_v1": {"exploration_std": 0.2}}), ("utd_ratio", 2), ("gate_episodes", 4)],
 )
 def test_a_run_finished_before_a_field_existed_still_matches(tmp_path, name, value):
     run = tmp_path / "run"
@@ -592,6 +593,17 @@ def test_tiny_comparison_end_to_end(tmp_path, monkeypatch, capsys, one_torch_thr
     compare.main(argv)
     assert read_csv(out / "results.csv") == rows
     assert "modem_v2 seed 1: finished" in capsys.readouterr().out
+
+
+def test_gate_episodes_reach_the_engine_and_name_another_experiment(tmp_path):
+    scale = dataclasses.replace(TINY, gate_episodes=5)
+    assert compare.online_config(scale, "modem_v2", 1, tmp_path, False).eval.gate_episode_count == 5
+    default = compare.online_config(TINY, "modem_v2", 1, tmp_path, False).eval
+    assert default.gate_episodes is None and default.gate_episode_count == TINY.eval_episodes
+    assert scale.fingerprint() != TINY.fingerprint() and "gate_episodes" not in TINY.fingerprint()
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match="gate_episodes must be None or an int >= 1"):
+            dataclasses.replace(TINY, gate_episodes=bad)
 
 
 def test_utd_ratio_reaches_the_engine_and_names_another_experiment(tmp_path):
