@@ -135,3 +135,94 @@ def test_eval_branches_explores_at_the_modes_alpha(tmp_path):
     # exploring, the planner reads the schedule: the script pins it to the mode's alpha
     assert "alpha_0.5      success" in proc.stdout and "alpha 0.50 (plan)" in proc.stdout
     assert "as_trained     success" in proc.stdout and "alpha 0.05 (plan)" in proc.stdout
+
+
+def test_eval_failures_sorts_the_episodes_and_counts_the_demos_per_start_bin(tmp_path):
+    import gymnasium as gym
+
+    from lerobot_modem.datasets import record
+    from lerobot_modem.envs.experts import make_expert
+
+    state_checkpoint(tmp_path / "ckpt")
+    env = gym.make("lerobot_modem/incline_push-v0", obs_type="state")
+    record(env, make_expert("incline_push"), tmp_path / "demos", "local/incline_demos", [], 2, seed=3,
+           fps=12.5, task_description=env.unwrapped.task_description)  # fmt: skip
+    env.close()
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPTS / "eval_failures.py"), str(tmp_path / "ckpt"),
+         "--env.type", "modem_incline_push", "--obs", "state", "--episodes", "2", "--bins", "2",
+         "--axis", "y", "--demos", str(tmp_path / "demos")],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    keys = dict(line.split("=", 1) for line in proc.stdout.splitlines() if "=" in line and " " not in line)
+    outcomes = [int(keys[f"episodes_{o}"]) for o in ("solved", "lost", "never")]
+    assert sum(outcomes) == 2 and float(keys["success"]) == outcomes[0] / 2
+    assert sum(int(keys[f"episodes_bin_{b}"]) for b in range(2)) == 2
+    assert sum(int(keys[f"demos_bin_{b}"]) for b in range(2)) == 2  # both demos fall in a bin
+    assert float(keys["bin_0_low"]) < float(keys["bin_0_high"]) == float(keys["bin_1_low"])
+
+
+def test_eval_failures_outcome_and_bins():
+    sys.path.insert(0, str(SCRIPTS))
+    from eval_failures import bin_counts, bin_edges, outcome
+
+    assert [outcome(s) for s in ([False, True], [True, False], [False, False])] == ["solved", "lost", "never"]
+    edges = bin_edges([0.0, 1.0, 0.5], 2)
+    counts, index = bin_counts([0.0, 0.49, 0.5, 1.0], edges)
+    assert list(edges) == [0.0, 0.5, 1.0] and list(counts) == [2, 2] and list(index) == [0, 0, 1, 1]
+    assert len(bin_edges([0.3, 0.3], 3)) == 4  # one start value: bins around it, not a zero width
+
+
+def test_eval_failures_refuses_a_task_without_an_object_and_bad_bins(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPTS / "eval_failures.py"), str(tmp_path / "none"), "--bins", "0"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 2 and "--bins: expected an int >= 1, got 0" in proc.stderr
+    state_checkpoint(tmp_path / "ckpt")  # refused before it acts: the env is checked first
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPTS / "eval_failures.py"), str(tmp_path / "ckpt"),
+         "--env.type", "modem_in_hand_reorient", "--obs", "state", "--episodes", "1"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert (
+        proc.returncode == 1
+        and "--env.type modem_in_hand_reorient: the env has no object_position" in proc.stderr
+    )
+
+
+def test_bc_data_check_retrains_the_bc_phase_on_more_demos_or_added_successes(tmp_path):
+    def check(out, *extra):
+        proc = subprocess.run(
+            [sys.executable, str(SCRIPTS / "bc_data_check.py"), "--scale", "tiny", "--seed", "1",
+             "--output-dir", str(out), "--episodes", "1", *extra],
+            capture_output=True, text=True, timeout=600,
+        )  # fmt: skip
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        return dict(
+            line.split("=", 1) for line in proc.stdout.splitlines() if "=" in line and " " not in line
+        )
+
+    keys = check(tmp_path / "more", "--num-demos", "3", "--train-seed", "7")
+    assert (keys["demos"], keys["extra_episodes"], keys["train_seed"]) == ("3", "0", "7")
+    assert 0.0 <= float(keys["success_eval"]) <= 1.0 and 0.0 <= float(keys["success_heldout"]) <= 1.0
+    # a dataset without a success column is taken as demonstrations: every episode is added
+    keys = check(tmp_path / "added", "--add-successes", str(tmp_path / "more" / "demos"))
+    assert (keys["demos"], keys["extra_episodes"]) == ("2", "3")  # the tiny scale's 2 demos + 3
+    assert keys["train_seed"] == "1"  # the run's own
+
+
+def test_bc_data_check_refuses_a_used_folder_and_an_unknown_scale(tmp_path):
+    (tmp_path / "used").mkdir()
+    (tmp_path / "used" / "file").write_text("")
+    for extra, message in (
+        (["--output-dir", str(tmp_path / "used")], "is not empty; pass a new folder"),
+        (["--output-dir", str(tmp_path / "new"), "--scale", "huge"], "--scale: 'huge' is not a scale"),
+        (["--output-dir", str(tmp_path / "new"), "--num-demos", "0"], "--num-demos: expected an int >= 1"),
+    ):
+        proc = subprocess.run(
+            [sys.executable, str(SCRIPTS / "bc_data_check.py"), "--seed", "1", *extra],
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        assert proc.returncode == 2 and message in proc.stderr, proc.stderr

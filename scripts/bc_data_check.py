@@ -1,0 +1,123 @@
+"""Would the BC policy be better with other data? Retrain a comparison's BC phase and evaluate it.
+
+MoDem-V2 starts from the BC policy of its demos and, through its trust regions, acts close to
+it. This retrains that BC phase as a `lerobot-modem-compare` run of the same scale and seed does
+(the same initial weights, the same batches, the same number of BC steps) on other data:
+
+* `--num-demos N`: N scripted-expert demos (the run's own demos are the first ten of them:
+  the same seeds);
+* `--add-successes <dataset>`: the scale's demos plus the successful episodes of an online
+  dataset (a run's `online_dataset` folder): BC filtered on the agent's own successes;
+* `--train-seed S`: the same demos, other initial weights and batches (how much of BC's success
+  is its training's luck);
+
+and evaluates the BC actor deterministically on the scale's evaluation seeds and on held-out
+ones (`--seed`, `--episodes`). Where the BC policy fails because the demos did not start
+there (`scripts/eval_failures.py`), more demos measure how much of the gap is coverage.
+
+    python scripts/bc_data_check.py --scale cpu_state --seed 1 --num-demos 20 --output-dir outputs/bc20
+    python scripts/bc_data_check.py --scale cpu_state --seed 1 --output-dir outputs/bc_succ \\
+        --add-successes outputs/compare/runs/modem_v2/seed1/online_dataset
+
+Keys: demos, extra_episodes, train_seed, success_eval, success_official_eval, success_heldout,
+success_official_heldout, violations_heldout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--scale", default="cpu_state", help="a lerobot-modem-compare scale")
+    parser.add_argument("--seed", type=int, required=True, help="the run seed whose BC phase is retrained")
+    parser.add_argument("--output-dir", type=Path, required=True, help="a new folder (demos, nothing else)")
+    parser.add_argument("--num-demos", type=int, default=None, help="scripted demos (default: the scale's)")
+    parser.add_argument("--add-successes", default=None, help="an online dataset folder")
+    parser.add_argument(
+        "--train-seed", type=int, default=None,
+        help="seed of the BC training's initial weights and batches (default: --seed, the run's own); "
+        "the demos stay the run's",
+    )  # fmt: skip
+    parser.add_argument("--episodes", type=int, default=100, help="held-out evaluation episodes")
+    parser.add_argument("--heldout-seed", type=int, default=71_000)
+    args = parser.parse_args()
+    if args.num_demos is not None and args.num_demos < 1:
+        parser.error(f"--num-demos: expected an int >= 1, got {args.num_demos}")
+    if args.episodes < 1:
+        parser.error(f"--episodes: expected an int >= 1, got {args.episodes}")
+    if args.output_dir.exists() and any(args.output_dir.iterdir()):
+        parser.error(f"--output-dir: {args.output_dir} exists and is not empty; pass a new folder")
+
+    import random
+    from unittest import mock
+
+    import numpy as np
+    import torch
+
+    from lerobot_modem.online import compare, engine
+    from lerobot_modem.online.demos import open_episode_dataset, read_episodes
+    from lerobot_modem.utils.bench import print_keys
+
+    if args.scale not in compare.SCALES:
+        parser.error(f"--scale: {args.scale!r} is not a scale; known: {sorted(compare.SCALES)}")
+    scale = compare.SCALES[args.scale]
+    cfg = compare.online_config(scale, "modem_v2", args.seed, args.output_dir, False)
+    if args.num_demos is not None:
+        cfg.demos.num_episodes = args.num_demos
+    cfg.validate()
+    scale_demos = engine._demos
+    extra = []
+
+    def demos_and_successes(cfg_, source, image_keys):
+        episodes, stats = scale_demos(cfg_, source, image_keys)
+        if args.add_successes is not None:
+            ds = open_episode_dataset("local/online", args.add_successes, image_keys)
+            online = read_episodes(ds, image_keys, ds.meta.total_episodes)
+            extra.extend(e for e in online if e.success)
+            print(
+                f"{args.add_successes}: {len(extra)} of {len(online)} episodes succeeded; BC on them and the demos"
+            )
+        return episodes + extra, stats  # the demos' normalisation, as the run's
+
+    # the seeds engine.train sets, so the BC phase is the run's own (or, with --train-seed,
+    # the same demos with other initial weights and batches)
+    train_seed = cfg.seed if args.train_seed is None else args.train_seed
+    random.seed(train_seed)
+    torch.manual_seed(train_seed)
+    rng = np.random.default_rng(train_seed)
+    args.output_dir.mkdir(parents=True, exist_ok=True)
+    source = engine.open_source(cfg)
+    try:
+        with mock.patch.object(engine, "_demos", demos_and_successes):
+            run = engine.build_run(cfg, source, rng)
+        engine.train_bc(run)
+        keys: dict[str, float | int] = {
+            "demos": cfg.demos.num_episodes, "extra_episodes": len(extra), "train_seed": train_seed,
+        }  # fmt: skip
+        for name, episodes, seed in (
+            ("eval", scale.eval_episodes, cfg.eval.seed),
+            ("heldout", args.episodes, args.heldout_seed),
+        ):
+            result = engine.evaluate(run.source.eval_env, run.policy, run.pre, run.post, episodes, seed)
+            keys[f"success_{name}"] = result["success_rate"]
+            keys[f"success_official_{name}"] = result["success_rate_official"]
+            keys[f"violations_{name}"] = result["violations_total"]
+            print(
+                f"BC actor on {episodes} episodes from seed {seed}: success {result['success_rate']:.2f} "
+                f"(official {result['success_rate_official']:.2f}), {result['violations_total']} violations"
+            )
+    finally:
+        source.close()
+    print_keys(keys)
+
+
+if __name__ == "__main__":
+    main()
