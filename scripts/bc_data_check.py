@@ -20,7 +20,7 @@ there (`scripts/eval_failures.py`), more demos measure how much of the gap is co
         --add-successes outputs/compare/runs/modem_v2/seed1/online_dataset
 
 Keys: demos, extra_episodes, train_seed, success_eval, success_official_eval, success_heldout,
-success_official_heldout, violations_heldout.
+success_official_heldout, violations_heldout and, with --explore-episodes, success_explore.
 """
 
 from __future__ import annotations
@@ -48,11 +48,17 @@ def main() -> None:
     )  # fmt: skip
     parser.add_argument("--episodes", type=int, default=100, help="held-out evaluation episodes")
     parser.add_argument("--heldout-seed", type=int, default=71_000)
+    parser.add_argument(
+        "--explore-episodes", type=int, default=0,
+        help="also act as the seeding policy does (the BC actor + the BC noise) on this many held-out episodes",
+    )  # fmt: skip
     args = parser.parse_args()
     if args.num_demos is not None and args.num_demos < 1:
         parser.error(f"--num-demos: expected an int >= 1, got {args.num_demos}")
     if args.episodes < 1:
         parser.error(f"--episodes: expected an int >= 1, got {args.episodes}")
+    if args.explore_episodes < 0:
+        parser.error(f"--explore-episodes: expected an int >= 0, got {args.explore_episodes}")
     if args.output_dir.exists() and any(args.output_dir.iterdir()):
         parser.error(f"--output-dir: {args.output_dir} exists and is not empty; pass a new folder")
 
@@ -102,16 +108,22 @@ def main() -> None:
         keys: dict[str, float | int] = {
             "demos": cfg.demos.num_episodes, "extra_episodes": len(extra), "train_seed": train_seed,
         }  # fmt: skip
-        for name, episodes, seed in (
+        evaluations = [
             ("eval", scale.eval_episodes, cfg.eval.seed),
             ("heldout", args.episodes, args.heldout_seed),
-        ):
-            result = engine.evaluate(run.source.eval_env, run.policy, run.pre, run.post, episodes, seed)
+        ]
+        if args.explore_episodes:
+            evaluations.append(("explore", args.explore_episodes, args.heldout_seed))
+        for name, episodes, seed in evaluations:
+            torch.manual_seed(seed)  # the exploring episodes' noise (the global RNG), reproducible
+            result = engine.evaluate(
+                run.source.eval_env, run.policy, run.pre, run.post, episodes, seed, explore=name == "explore"
+            )
             keys[f"success_{name}"] = result["success_rate"]
             keys[f"success_official_{name}"] = result["success_rate_official"]
             keys[f"violations_{name}"] = result["violations_total"]
             print(
-                f"BC actor on {episodes} episodes from seed {seed}: success {result['success_rate']:.2f} "
+                f"BC actor{' exploring' if name == 'explore' else ''} on {episodes} episodes from seed {seed}: success {result['success_rate']:.2f} "
                 f"(official {result['success_rate_official']:.2f}), {result['violations_total']} violations"
             )
     finally:

@@ -204,13 +204,14 @@ def test_bc_data_check_retrains_the_bc_phase_on_more_demos_or_added_successes(tm
             line.split("=", 1) for line in proc.stdout.splitlines() if "=" in line and " " not in line
         )
 
-    keys = check(tmp_path / "more", "--num-demos", "3", "--train-seed", "7")
+    keys = check(tmp_path / "more", "--num-demos", "3", "--train-seed", "7", "--explore-episodes", "1")
     assert (keys["demos"], keys["extra_episodes"], keys["train_seed"]) == ("3", "0", "7")
+    assert 0.0 <= float(keys["success_explore"]) <= 1.0
     assert 0.0 <= float(keys["success_eval"]) <= 1.0 and 0.0 <= float(keys["success_heldout"]) <= 1.0
     # a dataset without a success column is taken as demonstrations: every episode is added
     keys = check(tmp_path / "added", "--add-successes", str(tmp_path / "more" / "demos"))
     assert (keys["demos"], keys["extra_episodes"]) == ("2", "3")  # the tiny scale's 2 demos + 3
-    assert keys["train_seed"] == "1"  # the run's own
+    assert keys["train_seed"] == "1" and "success_explore" not in keys  # the run's own; no exploring
 
 
 def test_bc_data_check_refuses_a_used_folder_and_an_unknown_scale(tmp_path):
