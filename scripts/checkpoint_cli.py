@@ -1,11 +1,25 @@
-"""The command line and the loading shared by the checkpoint diagnostics in scripts/
-(`eval_branches.py`, `eval_violations.py`): a pretrained_model folder, the env it was trained on,
-seeded episodes. It imports nothing heavy until a checkpoint is opened, so `--help` and argument
+"""The command line, the loading and the acting modes shared by the checkpoint diagnostics in
+scripts/ (`eval_branches.py`, `eval_violations.py`, `eval_failures.py`): a pretrained_model
+folder, the env it was trained on, seeded episodes. It imports nothing heavy until a checkpoint is opened, so `--help` and argument
 errors stay fast (importing lerobot_modem alone takes seconds)."""
 
 from __future__ import annotations
 
 import argparse
+
+# A checkpoint's acting modes: the BC actor alone, the BC branch (alpha 0), the model branch
+# (alpha 1), the alpha its schedule and gate give; `alpha_<a>` modes pin another alpha.
+MODES = ("bc_actor", "bc_branch", "model_branch", "as_trained")
+
+
+def fixed_alpha(mode: str) -> float | None:
+    """The alpha of an `alpha_<a>` mode (None: not one, or a outside [0, 1])."""
+    prefix, _, value = mode.partition("_")
+    try:
+        alpha = float(value)
+    except ValueError:
+        return None
+    return alpha if prefix == "alpha" and 0.0 <= alpha <= 1.0 else None
 
 
 def checkpoint_parser(
@@ -45,3 +59,12 @@ def pin_alpha(policy, alpha: float | None) -> None:
     exploring, the planner acts at `policy.acting_alpha`, so that is pinned too."""
     policy.config.eval_agency_alpha = alpha
     policy.acting_alpha = alpha
+
+
+def act_in_mode(policy, mode: str) -> None:
+    """Make the checkpoint's policy act in `mode` (one of MODES or `alpha_<a>`): the planner off
+    for the BC actor alone, the alpha pinned for the branches and `alpha_<a>`, the checkpoint's
+    schedule for `as_trained`."""
+    policy.config.use_planner = mode != "bc_actor"
+    # None (bc_actor, as_trained): the checkpoint's schedule
+    pin_alpha(policy, {"bc_branch": 0.0, "model_branch": 1.0}.get(mode, fixed_alpha(mode)))

@@ -29,18 +29,6 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-MODES = ("bc_actor", "bc_branch", "model_branch", "as_trained")
-
-
-def fixed_alpha(mode: str) -> float | None:
-    """The alpha of an `alpha_<a>` mode (None: not one, or a outside [0, 1])."""
-    prefix, _, value = mode.partition("_")
-    try:
-        alpha = float(value)
-    except ValueError:
-        return None
-    return alpha if prefix == "alpha" and 0.0 <= alpha <= 1.0 else None
-
 
 def field_value(current, value: str):
     """`value` parsed as the type of the field's `current` value ('None' clears it; a field that
@@ -56,7 +44,7 @@ def field_value(current, value: str):
 
 
 def main() -> None:
-    from checkpoint_cli import checkpoint_parser, open_checkpoint, pin_alpha  # scripts/, beside this file
+    from checkpoint_cli import MODES, act_in_mode, checkpoint_parser, fixed_alpha, open_checkpoint  # scripts/
 
     parser = checkpoint_parser(__doc__, env_type="modem_planar_push", obs="pixels", episodes=50, seed=70_000)
     parser.add_argument("--modes", default=",".join(MODES))
@@ -102,9 +90,7 @@ def main() -> None:
     )
     keys = {}
     for mode in modes:
-        cfg.use_planner = mode != "bc_actor"
-        alpha = {"bc_branch": 0.0, "model_branch": 1.0}.get(mode, fixed_alpha(mode))
-        pin_alpha(policy, alpha)  # None (bc_actor, as_trained): the checkpoint's schedule
+        act_in_mode(policy, mode)
         torch.manual_seed(args.seed)  # each mode explores from the same RNG state
         result = evaluate(env, policy, pre, post, args.episodes, args.seed, explore=args.explore)
         print(

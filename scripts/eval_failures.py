@@ -72,12 +72,15 @@ def demo_starts(root: str, axis: int):
 
 
 def main() -> None:
-    from checkpoint_cli import checkpoint_parser, open_checkpoint, pin_alpha  # scripts/, beside this file
+    from checkpoint_cli import (
+        MODES,
+        act_in_mode,
+        checkpoint_parser,
+        open_checkpoint,
+    )  # scripts/, beside this file
 
     parser = checkpoint_parser(__doc__, env_type="modem_planar_push", obs="state", episodes=100, seed=71_000)
-    parser.add_argument(
-        "--mode", default="bc_actor", choices=("bc_actor", "bc_branch", "model_branch", "as_trained")
-    )
+    parser.add_argument("--mode", default="bc_actor", choices=MODES)
     parser.add_argument("--axis", default="x", choices=tuple(AXES))
     parser.add_argument("--bins", type=int, default=4)
     parser.add_argument("--demos", default=None, help="the demos' LeRobot dataset folder (its root)")
@@ -99,8 +102,7 @@ def main() -> None:
             f"--env.type {args.env_type}: the env has no object_position / goal_position; this "
             "diagnostic is for the object-to-goal tasks (planar push, incline push, bin pick)"
         )
-    policy.config.use_planner = args.mode != "bc_actor"
-    pin_alpha(policy, {"bc_branch": 0.0, "model_branch": 1.0}.get(args.mode))
+    act_in_mode(policy, args.mode)
     policy.eval()
 
     axis = AXES[args.axis]

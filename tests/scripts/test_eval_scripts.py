@@ -34,15 +34,25 @@ def state_checkpoint(path: Path, env_step: int = 0) -> None:
     post.save_pretrained(path)
 
 
+def run_script(name: str, *args: str, timeout: int = 600) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, str(SCRIPTS / name), *args], capture_output=True, text=True, timeout=timeout
+    )
+
+
+def printed_keys(stdout: str) -> dict[str, str]:
+    """The `key=value` lines a script ends with."""
+    return dict(line.split("=", 1) for line in stdout.splitlines() if "=" in line and " " not in line)
+
+
 def test_eval_learned_actors_reports_every_actor_and_the_critics(tmp_path):
     state_checkpoint(tmp_path / "ckpt")
-    proc = subprocess.run(
-        [sys.executable, str(SCRIPTS / "eval_learned_actors.py"), str(tmp_path / "ckpt"),
-         "--env.type", "modem_incline_push", "--episodes", "1"],
-        capture_output=True, text=True, timeout=600,
+    proc = run_script(
+        "eval_learned_actors.py", str(tmp_path / "ckpt"),
+        "--env.type", "modem_incline_push", "--episodes", "1",
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
-    keys = dict(line.split("=", 1) for line in proc.stdout.splitlines() if "=" in line and " " not in line)
+    keys = printed_keys(proc.stdout)
     assert set(keys) == {f"success_actor_{i}" for i in range(3)} | {
         "q_bc_of_pi0",
         "q_learned_of_pi0",
@@ -57,13 +67,12 @@ def test_eval_learned_actors_reports_every_actor_and_the_critics(tmp_path):
 
 def test_eval_violations_splits_the_violations_by_mode_and_branch(tmp_path):
     state_checkpoint(tmp_path / "ckpt", env_step=10_000)  # past seeding: the planner acts
-    proc = subprocess.run(
-        [sys.executable, str(SCRIPTS / "eval_violations.py"), str(tmp_path / "ckpt"),
-         "--env.type", "modem_incline_push", "--episodes", "1", "--alpha", "0.5"],
-        capture_output=True, text=True, timeout=600,
+    proc = run_script(
+        "eval_violations.py", str(tmp_path / "ckpt"),
+        "--env.type", "modem_incline_push", "--episodes", "1", "--alpha", "0.5",
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
-    keys = dict(line.split("=", 1) for line in proc.stdout.splitlines() if "=" in line and " " not in line)
+    keys = printed_keys(proc.stdout)
     for mode in ("explore", "deterministic"):
         assert int(keys[f"steps_{mode}"]) == 50  # one incline-push episode
         branches = [k for k in keys if k.startswith(f"violations_{mode}_")]
@@ -72,23 +81,22 @@ def test_eval_violations_splits_the_violations_by_mode_and_branch(tmp_path):
 
 
 def test_eval_violations_refuses_an_alpha_outside_0_1(tmp_path):
-    proc = subprocess.run(
-        [sys.executable, str(SCRIPTS / "eval_violations.py"), str(tmp_path / "none"), "--alpha", "1.5"],
-        capture_output=True, text=True, timeout=120,
+    proc = run_script(
+        "eval_violations.py", str(tmp_path / "none"), "--alpha", "1.5",
+        timeout=120,
     )  # fmt: skip
     assert proc.returncode == 2 and "--alpha: expected a float in [0, 1], got 1.5" in proc.stderr
 
 
 def test_eval_branches_reports_each_mode(tmp_path):
     state_checkpoint(tmp_path / "ckpt", env_step=10_000)
-    proc = subprocess.run(
-        [sys.executable, str(SCRIPTS / "eval_branches.py"), str(tmp_path / "ckpt"),
-         "--env.type", "modem_incline_push", "--obs", "state", "--episodes", "1",
-        "--modes", "bc_actor,bc_branch,alpha_0.5"],
-        capture_output=True, text=True, timeout=600,
+    proc = run_script(
+        "eval_branches.py", str(tmp_path / "ckpt"),
+        "--env.type", "modem_incline_push", "--obs", "state", "--episodes", "1",
+        "--modes", "bc_actor,bc_branch,alpha_0.5",
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
-    keys = dict(line.split("=", 1) for line in proc.stdout.splitlines() if "=" in line and " " not in line)
+    keys = printed_keys(proc.stdout)
     assert set(keys) == {
         f"{k}_{m}"
         for k in ("success", "success_official", "violations")
@@ -99,36 +107,32 @@ def test_eval_branches_reports_each_mode(tmp_path):
 
 def test_eval_branches_refuses_an_unknown_mode_or_an_alpha_outside_0_1(tmp_path):
     for mode in ("alpha_1.5", "branch"):
-        proc = subprocess.run(
-            [sys.executable, str(SCRIPTS / "eval_branches.py"), str(tmp_path / "none"), "--modes", mode],
-            capture_output=True, text=True, timeout=120,
+        proc = run_script(
+            "eval_branches.py", str(tmp_path / "none"), "--modes", mode,
+            timeout=120,
         )  # fmt: skip
         assert proc.returncode == 2 and f"--modes: unknown ['{mode}']" in proc.stderr, proc.stderr
 
 
 def test_eval_branches_sets_boolean_fields_by_name_and_refuses_other_words(tmp_path):
     state_checkpoint(tmp_path / "ckpt", env_step=10_000)
-    run = [sys.executable, str(SCRIPTS / "eval_branches.py"), str(tmp_path / "ckpt"),
+    run = [str(tmp_path / "ckpt"),
            "--env.type", "modem_incline_push", "--obs", "state", "--episodes", "1", "--modes", "bc_actor"]  # fmt: skip
-    proc = subprocess.run(
-        [*run, "--set", "bc_branch_trust_ramp=False", "--set", "bc_branch_temperature=50"],
-        capture_output=True, text=True, timeout=600,
-    )  # fmt: skip
+    proc = run_script(
+        "eval_branches.py", *run, "--set", "bc_branch_trust_ramp=False", "--set", "bc_branch_temperature=50"
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "set bc_branch_trust_ramp=False" in proc.stdout and "set bc_branch_temperature=50.0" in proc.stdout
-    proc = subprocess.run(
-        [*run, "--set", "bc_branch_trust_ramp=maybe"], capture_output=True, text=True, timeout=600
-    )
+    proc = run_script("eval_branches.py", *run, "--set", "bc_branch_trust_ramp=maybe")
     assert proc.returncode == 2 and "bc_branch_trust_ramp=maybe: expected true or false" in proc.stderr
 
 
 def test_eval_branches_explores_at_the_modes_alpha(tmp_path):
     state_checkpoint(tmp_path / "ckpt", env_step=10_000)  # the schedule gives alpha 0.05 there
-    proc = subprocess.run(
-        [sys.executable, str(SCRIPTS / "eval_branches.py"), str(tmp_path / "ckpt"),
-         "--env.type", "modem_incline_push", "--obs", "state", "--episodes", "1",
-         "--modes", "alpha_0.5,as_trained", "--explore"],
-        capture_output=True, text=True, timeout=600,
+    proc = run_script(
+        "eval_branches.py", str(tmp_path / "ckpt"),
+        "--env.type", "modem_incline_push", "--obs", "state", "--episodes", "1",
+        "--modes", "alpha_0.5,as_trained", "--explore",
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "1 exploring episodes" in proc.stdout
@@ -148,14 +152,13 @@ def test_eval_failures_sorts_the_episodes_and_counts_the_demos_per_start_bin(tmp
     record(env, make_expert("incline_push"), tmp_path / "demos", "local/incline_demos", [], 2, seed=3,
            fps=12.5, task_description=env.unwrapped.task_description)  # fmt: skip
     env.close()
-    proc = subprocess.run(
-        [sys.executable, str(SCRIPTS / "eval_failures.py"), str(tmp_path / "ckpt"),
-         "--env.type", "modem_incline_push", "--obs", "state", "--episodes", "2", "--bins", "2",
-         "--axis", "y", "--demos", str(tmp_path / "demos")],
-        capture_output=True, text=True, timeout=600,
+    proc = run_script(
+        "eval_failures.py", str(tmp_path / "ckpt"),
+        "--env.type", "modem_incline_push", "--obs", "state", "--episodes", "2", "--bins", "2",
+        "--axis", "y", "--demos", str(tmp_path / "demos"),
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
-    keys = dict(line.split("=", 1) for line in proc.stdout.splitlines() if "=" in line and " " not in line)
+    keys = printed_keys(proc.stdout)
     outcomes = [int(keys[f"episodes_{o}"]) for o in ("solved", "lost", "never")]
     assert sum(outcomes) == 2 and float(keys["success"]) == outcomes[0] / 2
     assert sum(int(keys[f"episodes_bin_{b}"]) for b in range(2)) == 2
@@ -175,16 +178,15 @@ def test_eval_failures_outcome_and_bins():
 
 
 def test_eval_failures_refuses_a_task_without_an_object_and_bad_bins(tmp_path):
-    proc = subprocess.run(
-        [sys.executable, str(SCRIPTS / "eval_failures.py"), str(tmp_path / "none"), "--bins", "0"],
-        capture_output=True, text=True, timeout=120,
+    proc = run_script(
+        "eval_failures.py", str(tmp_path / "none"), "--bins", "0",
+        timeout=120,
     )  # fmt: skip
     assert proc.returncode == 2 and "--bins: expected an int >= 1, got 0" in proc.stderr
     state_checkpoint(tmp_path / "ckpt")  # refused before it acts: the env is checked first
-    proc = subprocess.run(
-        [sys.executable, str(SCRIPTS / "eval_failures.py"), str(tmp_path / "ckpt"),
-         "--env.type", "modem_in_hand_reorient", "--obs", "state", "--episodes", "1"],
-        capture_output=True, text=True, timeout=600,
+    proc = run_script(
+        "eval_failures.py", str(tmp_path / "ckpt"),
+        "--env.type", "modem_in_hand_reorient", "--obs", "state", "--episodes", "1",
     )  # fmt: skip
     assert (
         proc.returncode == 1
@@ -194,15 +196,12 @@ def test_eval_failures_refuses_a_task_without_an_object_and_bad_bins(tmp_path):
 
 def test_bc_data_check_retrains_the_bc_phase_on_more_demos_or_added_successes(tmp_path):
     def check(out, *extra):
-        proc = subprocess.run(
-            [sys.executable, str(SCRIPTS / "bc_data_check.py"), "--scale", "tiny", "--seed", "1",
-             "--output-dir", str(out), "--episodes", "1", *extra],
-            capture_output=True, text=True, timeout=600,
+        proc = run_script(
+            "bc_data_check.py", "--scale", "tiny", "--seed", "1",
+            "--output-dir", str(out), "--episodes", "1", *extra,
         )  # fmt: skip
         assert proc.returncode == 0, proc.stderr[-3000:]
-        return dict(
-            line.split("=", 1) for line in proc.stdout.splitlines() if "=" in line and " " not in line
-        )
+        return printed_keys(proc.stdout)
 
     keys = check(tmp_path / "more", "--num-demos", "3", "--train-seed", "7", "--explore-episodes", "1")
     assert (keys["demos"], keys["extra_episodes"], keys["train_seed"]) == ("3", "0", "7")
@@ -222,8 +221,8 @@ def test_bc_data_check_refuses_a_used_folder_and_an_unknown_scale(tmp_path):
         (["--output-dir", str(tmp_path / "new"), "--scale", "huge"], "--scale: 'huge' is not a scale"),
         (["--output-dir", str(tmp_path / "new"), "--num-demos", "0"], "--num-demos: expected an int >= 1"),
     ):
-        proc = subprocess.run(
-            [sys.executable, str(SCRIPTS / "bc_data_check.py"), "--seed", "1", *extra],
-            capture_output=True, text=True, timeout=120,
+        proc = run_script(
+            "bc_data_check.py", "--seed", "1", *extra,
+            timeout=120,
         )  # fmt: skip
         assert proc.returncode == 2 and message in proc.stderr, proc.stderr
