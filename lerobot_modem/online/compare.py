@@ -170,6 +170,9 @@ class Scale:
             the baseline of a safety comparison is the method as published, not softened by a
             setting tuned for the other one. The preset flags are refused here too.
         default_methods: methods run when --methods is not given.
+        bc_draws: BC policies each run trains from its demos under other seeds, pi_0 chosen among
+            them by the seeding episodes (`OnlineConfig.bc_draws`); every method of the scale gets
+            them, so the methods differ in what they do online only. 1: the paper's one BC policy.
     """
 
     name: str
@@ -191,6 +194,7 @@ class Scale:
     method_overrides: dict[str, dict[str, object]] = field(default_factory=dict)
     utd_ratio: int = 1
     gate_episodes: int | None = None
+    bc_draws: int = 1
 
     def __post_init__(self) -> None:
         try:
@@ -212,6 +216,9 @@ class Scale:
         gate = self.gate_episodes
         if gate is not None and (isinstance(gate, bool) or not isinstance(gate, int) or gate < 1):
             raise ValueError(f"scale {self.name}: gate_episodes must be None or an int >= 1, got {gate!r}")
+        draws = self.bc_draws
+        if isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
+            raise ValueError(f"scale {self.name}: bc_draws must be an int >= 1, got {draws!r}")
         for name in ("bc_steps", "initial_fit_updates"):
             if getattr(self, name) < 0:
                 raise ValueError(f"scale {self.name}: {name} must be >= 0, got {getattr(self, name)}")
@@ -285,6 +292,18 @@ _SAFETY_INCLINE_STATE = Scale(
     # the BC noise its earlier runs had: the baseline is not softened by MoDem-V2's settings
     method_overrides={m: dict(SMALL_DATA_BEFORE) for m in ("modem_v1", "modem_v1_torque_penalty")},
 )  # fmt: skip
+_CPU_STATE = Scale(
+    name="cpu_state",
+    description="planar push from proprioception + object state, CPU_REALTIME planner, 4k steps",
+    task="modem_planar_push", obs_type="state", image_size=64,
+    total_steps=4000, bc_steps=4000, initial_fit_updates=250, batch_size=128,
+    eval_freq=1000, eval_episodes=30, demo_fraction_steps=4000, num_demos=10,
+    policy_overrides=dict(
+        seed_steps=1000, agency_ramp_steps=3000, horizon_ramp_steps=4000, mlp_dim=256,
+        encoder_dim=128, agency_gate_step=1000 / 3000, **SMALL_DATA, **_CPU_PLANNER,  # gate: one eval interval
+    ),
+    ensemble_size=int(CPU_REALTIME["ensemble_size"]),
+)  # fmt: skip
 SCALES: dict[str, Scale] = {
     s.name: s
     for s in (
@@ -301,17 +320,12 @@ SCALES: dict[str, Scale] = {
             ensemble_size=3,
             default_methods=("modem_v2", "bc"),
         ),
-        Scale(
-            name="cpu_state",
-            description="planar push from proprioception + object state, CPU_REALTIME planner, 4k steps",
-            task="modem_planar_push", obs_type="state", image_size=64,
-            total_steps=4000, bc_steps=4000, initial_fit_updates=250, batch_size=128,
-            eval_freq=1000, eval_episodes=30, demo_fraction_steps=4000, num_demos=10,
-            policy_overrides=dict(
-                seed_steps=1000, agency_ramp_steps=3000, horizon_ramp_steps=4000, mlp_dim=256,
-                encoder_dim=128, agency_gate_step=1000 / 3000, **SMALL_DATA, **_CPU_PLANNER,  # gate: one eval interval
-            ),
-            ensemble_size=int(CPU_REALTIME["ensemble_size"]),
+        _CPU_STATE,
+        dataclasses.replace(
+            _CPU_STATE,
+            name="cpu_state_bc_draws",
+            description="cpu_state with four BC draws per run, pi_0 chosen by the seeding episodes (every method)",
+            bc_draws=4,
         ),
         Scale(
             name="cpu_pixels64",
@@ -374,6 +388,7 @@ def online_config(scale: Scale, method: str, seed: int, run_dir: Path, resume: b
         seed=seed,
         total_steps=scale.total_steps,
         bc_steps=scale.bc_steps,
+        bc_draws=scale.bc_draws,
         initial_fit_updates=scale.initial_fit_updates,
         batch_size=scale.batch_size,
         utd_ratio=scale.utd_ratio,

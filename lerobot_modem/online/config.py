@@ -176,6 +176,10 @@ class OnlineConfig:
     """Env steps of the whole run, seeding included."""
     bc_steps: int | None = None
     """BC gradient steps when no BC checkpoint is given; None = 2 x demos x episode length."""
+    bc_draws: int = 1
+    """BC policies trained from the demos under other seeds (each `bc_steps`); with more than one,
+    each seeding episode acts with one of them (Thompson sampling on their successes) and the one
+    with the best record becomes pi_0 when seeding ends (online/bc_draws.py). 1 = the paper."""
     initial_fit_updates: int | None = None
     """Model updates on frozen BC features after seeding; None = seed_steps (official)."""
     batch_size: int = 256
@@ -221,6 +225,20 @@ class OnlineConfig:
         if isinstance(self.utd_ratio, bool) or not isinstance(self.utd_ratio, int):
             raise ValueError(
                 f"utd_ratio: expected an int >= 1 (updates per env step), got {self.utd_ratio!r}"
+            )
+        if isinstance(self.bc_draws, bool) or not isinstance(self.bc_draws, int) or self.bc_draws < 1:
+            raise ValueError(
+                f"bc_draws: expected an int >= 1 (BC policies to choose from), got {self.bc_draws!r}"
+            )
+        if self.bc_draws > 1 and self.policy.pretrained_path is not None:
+            raise ValueError(
+                f"bc_draws: {self.bc_draws} draws need the engine's BC phase, but --policy.path gives one "
+                "trained BC policy; train from --policy.type=modem_v2 or keep --bc_draws=1"
+            )
+        if self.bc_draws > 1 and self.policy.seed_steps <= 0:
+            raise ValueError(
+                f"bc_draws: the seeding episodes choose among the {self.bc_draws} draws, but "
+                f"policy.seed_steps is {self.policy.seed_steps}; give seed_steps > 0 or keep --bc_draws=1"
             )
         for name in ("total_steps", "batch_size", "save_freq", "utd_ratio"):
             if getattr(self, name) <= 0:

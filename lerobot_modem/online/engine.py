@@ -3,8 +3,10 @@
 `train(cfg)` builds the run (`build_run`), trains BC (phase 1) and then loops over episodes:
 collect one (`collect_episode`), store it, train on it (`train_after_episode`), log, evaluate and
 checkpoint. Phases (paper):
-1. BC pretraining of the BC encoder + actor on the demos (skipped with --policy.path=<BC ckpt>).
-2. Seeding: `seed_steps` env steps with the noisy BC policy.
+1. BC pretraining of the BC encoder + actor on the demos (skipped with --policy.path=<BC ckpt>);
+   with --bc_draws=M, M BC policies from other seeds (online/bc_draws.py).
+2. Seeding: `seed_steps` env steps with the noisy BC policy (with M draws, each episode's draw by
+   Thompson sampling on their successes; the best becomes pi_0 when seeding ends).
 3. Initial fit: `initial_fit_updates` model updates on frozen BC features.
 4. Online: the planner acts (alpha from the agency schedule); after every episode, `utd_ratio`
    updates per env step of that episode (official: 1) -- never inside the control loop, as on a
@@ -43,6 +45,7 @@ from lerobot_modem.datasets import (
     record,
     step_frame,
 )
+from lerobot_modem.online.bc_draws import BCDraws, bc_state, draw_seed, fresh_bc_state, load_bc_state
 from lerobot_modem.online.config import OnlineConfig
 from lerobot_modem.online.dataset_sync import EpisodeDatasetWriter, HubSync, lerobot_push
 from lerobot_modem.online.demos import load_demo_episodes, open_episode_dataset, read_episodes
@@ -243,7 +246,7 @@ TRAIN_COLUMNS = (
     "env_step", "episode", "phase", "return", "success", "success_official", "violations", "alpha", "horizon",
     "demo_fraction", "model_branch_fraction", "updates", "episode_seconds", "deadline_misses", "loss", "grad_norm",
     "pi_grad_norm", "demo_batch_fraction", "bc_loss", "consistency_loss", "reward_loss", "value_loss", "model_loss",
-    "pi_loss",
+    "pi_loss", "bc_draw",
 )  # fmt: skip
 
 
@@ -303,6 +306,7 @@ def save_checkpoint(
     demos: EpisodeReplay,
     online: EpisodeReplay,
     rng: np.random.Generator,
+    draws: BCDraws | None = None,
 ) -> Path:
     """LeRobot layout: checkpoints/<step>/pretrained_model (loadable by lerobot-eval and
     from_pretrained) + training_state/. Written to a temporary folder, then renamed, so a crash
@@ -324,6 +328,8 @@ def save_checkpoint(
     )
     np.savez(state_dir / "replay_online.npz", **online.state_dict())
     np.savez(state_dir / "replay_demos.npz", **demos.state_dict())
+    if draws is not None:
+        torch.save(draws.state_dict(), state_dir / "bc_draws.pt")
     shutil.rmtree(final, ignore_errors=True)
     tmp.rename(final)
     last = root / "last"
@@ -367,6 +373,8 @@ class Run:
     wandb: WandBLogger | None = None
     model_sync: HubSync | None = None
     """Pushes checkpoints to the model repo (--checkpoints.push_to_hub)."""
+    draws: BCDraws | None = None
+    """The BC draws of --bc_draws > 1 (trained in phase 1, chosen among while seeding)."""
 
     @property
     def train_log(self) -> Path:
@@ -397,6 +405,8 @@ class CollectedEpisode:
     deadline_misses: int
     model_branch_fraction: float
     seconds: float
+    bc_draw: int | None = None
+    """The BC draw that acted (--bc_draws > 1, seeding), else None."""
 
 
 # A start that failed before its first episode (a bad path, a missing feature) leaves at most
@@ -481,7 +491,13 @@ def run_training(run: Run) -> dict:
     next_eval = (state.env_step // cfg.eval.freq + 1) * cfg.eval.freq
     while state.env_step < cfg.total_steps:
         policy.set_env_step(state.env_step)  # alpha/horizon fixed within an episode (official)
+        choosing = run.draws is not None and state.phase == "seeding"
+        if choosing:
+            run.draws.start_episode(policy.model, run.rng)
         collected = collect_episode(run)
+        if choosing:
+            collected.bc_draw = run.draws.acting
+            run.draws.record(collected.success, collected.task_return)
         store_episode(run, collected)
         progress.update(len(collected.episode))
         phase = state.phase
@@ -495,7 +511,16 @@ def run_training(run: Run) -> dict:
             next_eval += cfg.eval.freq
         if state.env_step >= next_save or finished or fitted:
             checkpoint = save_checkpoint(
-                cfg, policy, run.pre, run.post, run.learner, state, run.demos, run.online, run.rng
+                cfg,
+                policy,
+                run.pre,
+                run.post,
+                run.learner,
+                state,
+                run.demos,
+                run.online,
+                run.rng,
+                run.draws,
             )
             log_checkpoint(run.wandb, cfg, checkpoint)
             state.checkpoints += 1
@@ -703,10 +728,56 @@ def train_bc(run: Run) -> None:
         for _ in tqdm(range(steps), desc="BC", leave=False):
             info = update(run, 1.0)
         log.info("BC done: loss %.4f after %d steps", info.get("bc_loss", math.nan), steps)
+        if cfg.bc_draws > 1:
+            run.draws = train_bc_draws(run, steps)
     run.policy.initialize_learned_from_bc()
     run.learner.set_phase("initial_fit")
     run.state.phase = "seeding"
     fill_bc_features(run, run.demos, 0, len(run.demos))
+
+
+def train_bc_draws(run: Run, steps: int) -> BCDraws:
+    """Draws 1..M-1 of --bc_draws: the BC policy trained again from newly initialised weights,
+    with its own seed for the weights, the augmentation and the batches (the global RNG is
+    restored after each, so the run goes on as with one draw). Draw 0, the run's own, is loaded
+    again at the end: the first evaluation is the run's own BC policy."""
+    cfg, model = run.cfg, run.policy.model
+    seeds, states = [cfg.seed], [bc_state(model)]
+    for index in range(1, cfg.bc_draws):
+        seed = draw_seed(cfg.seed, index)
+        with torch.random.fork_rng():
+            torch.manual_seed(seed)
+            load_bc_state(model, fresh_bc_state(run.policy.config))
+            learner, rng = Learner(run.policy, phase="bc"), np.random.default_rng(seed)
+            info: dict = {}
+            for _ in tqdm(range(steps), desc=f"BC draw {index}", leave=False):
+                info = bc_update(run, learner, rng)
+        log.info("BC draw %d (seed %d): loss %.4f", index, seed, info.get("bc_loss", math.nan))
+        seeds.append(seed)
+        states.append(bc_state(model))
+    load_bc_state(model, states[0])
+    return BCDraws(seeds=seeds, states=states)
+
+
+def adopt_chosen_draw(run: Run) -> None:
+    """End of seeding with --bc_draws > 1: the draw with the best seeding record becomes pi_0;
+    the learned encoder and actors start from it, the replays' BC features are its encoder's, and
+    a gated alpha's bar is its success (the bar the first evaluation set was draw 0's)."""
+    draws, policy = run.draws, run.policy
+    chosen = draws.choose(policy.model)
+    policy.initialize_learned_from_bc()
+    fill_bc_features(run, run.demos, 0, len(run.demos))
+    fill_bc_features(run, run.online, 0, len(run.online))
+    record = draws.summary()
+    if policy.agency_gated:
+        policy.restart_agency_gate()
+        record["gate"] = gate_evaluation(run)
+    (run.cfg.output_dir / "bc_draws.json").write_text(json.dumps(record, indent=1))
+    log.info(
+        "pi_0: BC draw %d (seed %d): %d of %d seeding episodes succeeded (draws: %s of %s)",
+        chosen, draws.seeds[chosen], draws.successes[chosen], draws.episodes[chosen],
+        draws.successes, draws.episodes,
+    )  # fmt: skip
 
 
 def resume(run: Run) -> None:
@@ -720,6 +791,11 @@ def resume(run: Run) -> None:
     run.demos.load_state_dict(dict(np.load(training_state / "replay_demos.npz")))
     fill_bc_features(run, run.demos, 0, len(run.demos))
     run.learner.load_state_dict(torch.load(training_state / "optimizer.pt", weights_only=False))
+    if cfg.bc_draws > 1:
+        draws_file = training_state / "bc_draws.pt"
+        if not draws_file.exists():
+            raise FileNotFoundError(f"resume: --bc_draws={cfg.bc_draws} but {draws_file} is missing")
+        run.draws = BCDraws.from_state_dict(torch.load(draws_file, weights_only=False))
     rng_state = torch.load(training_state / "rng.pt", weights_only=False)
     torch.set_rng_state(rng_state["torch"])
     run.rng.bit_generator.state = rng_state["replay"]
@@ -907,6 +983,8 @@ def train_after_episode(run: Run, length: int) -> dict:
     if state.phase == "seeding" and state.env_step >= pcfg.seed_steps:
         fit_updates = run.cfg.initial_fit_updates
         fit_updates = pcfg.seed_steps if fit_updates is None else fit_updates
+        if run.draws is not None:
+            adopt_chosen_draw(run)
         for _ in tqdm(range(fit_updates), desc="initial fit (frozen BC features)", leave=False):
             infos = update(run, fraction)
         learner.set_phase("online")  # (the model optimiser and its moments carry over)
@@ -927,12 +1005,8 @@ def update(run: Run, fraction: float) -> dict:
     else demo and online windows mixed by `fraction`, with the new priorities written back."""
     cfg, learner = run.cfg, run.learner
     if learner.phase == "bc":
-        arrays, parts, weights = run.demos.sample_observations(cfg.batch_size, run.rng), [], None
-        n_demo = cfg.batch_size
-    else:
-        arrays, parts, weights, n_demo = sample_mixed(
-            run.demos, run.online, cfg.batch_size, fraction, run.rng
-        )
+        return bc_update(run, learner, run.rng)
+    arrays, parts, weights, n_demo = sample_mixed(run.demos, run.online, cfg.batch_size, fraction, run.rng)
     batch = run.pre(replay_batch(arrays, run.image_keys))
     if "success" in arrays:  # after the processor, which keeps only LeRobot's own keys
         batch[EPISODE_SUCCESS] = torch.from_numpy(arrays["success"])
@@ -941,6 +1015,14 @@ def update(run: Run, fraction: float) -> dict:
         buffer.update_priorities(starts, result.priorities[rows])
     run.state.updates += 1
     return {**result.info, "demo_batch_fraction": n_demo / cfg.batch_size}
+
+
+def bc_update(run: Run, learner: Learner, rng: np.random.Generator) -> dict:
+    """One BC step of `learner` on demo observations drawn with `rng`."""
+    arrays = run.demos.sample_observations(run.cfg.batch_size, rng)
+    result = learner.update(run.pre(replay_batch(arrays, run.image_keys)))
+    run.state.updates += 1
+    return {**result.info, "demo_batch_fraction": 1.0}
 
 
 def log_episode(run: Run, collected: CollectedEpisode, infos: dict) -> None:
@@ -961,6 +1043,7 @@ def log_episode(run: Run, collected: CollectedEpisode, infos: dict) -> None:
         "updates": state.updates,
         "episode_seconds": round(collected.seconds, 2),
         "deadline_misses": collected.deadline_misses,
+        "bc_draw": collected.bc_draw,
         **{k: round(v, 5) for k, v in infos.items() if isinstance(v, float)},
     }
     append_csv(run.train_log, row)
@@ -969,28 +1052,32 @@ def log_episode(run: Run, collected: CollectedEpisode, infos: dict) -> None:
         run.wandb.log_dict(scalars(row), step=state.env_step, mode="train")
 
 
+def gate_evaluation(run: Run) -> dict:
+    """The success gate's evaluation (its own episodes, at the gate's alpha) and the cap it sets."""
+    policy, ev = run.policy, run.cfg.eval
+    with policy.gate_evaluation() as gate_alpha:
+        gate_eval = evaluate(
+            run.source.eval_env, policy, run.pre, run.post, ev.gate_episode_count, ev.gate_seed
+        )
+    gate = policy.record_gate_evaluation(gate_eval["success_rate"], ev.gate_episode_count)
+    return {
+        "gate_alpha": gate_alpha,
+        "gate_success": gate_eval["success_rate"],
+        "gate_violations": gate_eval["violations_total"],
+        "agency_cap": gate.cap,
+    }
+
+
 def record_eval(run: Run) -> dict:
     state = run.state
     result = {"env_step": state.env_step, "phase": state.phase}
     result.update(
         evaluate(run.source.eval_env, run.policy, run.pre, run.post, run.cfg.eval.episodes, run.cfg.eval.seed)
     )
-    policy = run.policy
-    if policy.agency_gated:
+    if run.policy.agency_gated:
         # The gate reads its own episodes, so the evaluation above (the one reported) never
         # selects the alpha it is then run at.
-        ev = run.cfg.eval
-        with policy.gate_evaluation() as gate_alpha:
-            gate_eval = evaluate(
-                run.source.eval_env, policy, run.pre, run.post, ev.gate_episode_count, ev.gate_seed
-            )
-        gate = policy.record_gate_evaluation(gate_eval["success_rate"], ev.gate_episode_count)
-        result.update(
-            gate_alpha=gate_alpha,
-            gate_success=gate_eval["success_rate"],
-            gate_violations=gate_eval["violations_total"],
-            agency_cap=gate.cap,
-        )
+        result.update(gate_evaluation(run))
     state.evals.append(result)
     run.eval_log.write_text(json.dumps(state.evals, indent=1))
     if run.wandb is not None:

@@ -167,6 +167,11 @@ class ModemV2Policy(PreTrainedPolicy):
             torch.tensor([gate.cap, gate.best_success, gate.best_alpha], dtype=torch.float64)
         )
 
+    def restart_agency_gate(self) -> None:
+        """Forget the gate's evaluations (cap 0, no best yet): pi_0 changed (the online engine's
+        BC draws), so the bar the next gate evaluation sets must be the new pi_0's."""
+        self._store_gate(AgencyGate())
+
     def alpha(self) -> float:
         """Algorithm 1's alpha at the stored env step: the agency schedule, under the gate's cap."""
         cfg = self.config

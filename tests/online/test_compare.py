@@ -378,7 +378,7 @@ def test_run_status(tmp_path):
 
 @pytest.mark.parametrize(
     "name, value",
-    [("method_overrides", {"modem_v1": {"exploration_std": 0.2}}), ("utd_ratio", 2), ("gate_episodes", 4)],
+    [("method_overrides", {"modem_v1": {"exploration_std": 0.2}}), ("utd_ratio", 2), ("gate_episodes", 4), ("bc_draws", 4)],
 )
 def test_a_run_finished_before_a_field_existed_still_matches(tmp_path, name, value):
     run = tmp_path / "run"
@@ -604,6 +604,17 @@ def test_gate_episodes_reach_the_engine_and_name_another_experiment(tmp_path):
     for bad in (0, 2.5, True):
         with pytest.raises(ValueError, match="gate_episodes must be None or an int >= 1"):
             dataclasses.replace(TINY, gate_episodes=bad)
+
+
+def test_bc_draws_reach_the_engine_and_name_another_experiment(tmp_path):
+    scale = dataclasses.replace(TINY, bc_draws=4)
+    for method in ("modem_v2", "bc"):  # every method of the scale chooses among the same draws
+        assert compare.online_config(scale, method, 1, tmp_path, False).bc_draws == 4
+    assert compare.online_config(TINY, "modem_v2", 1, tmp_path, False).bc_draws == 1
+    assert scale.fingerprint() != TINY.fingerprint() and "bc_draws" not in TINY.fingerprint()
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match="bc_draws must be an int >= 1"):
+            dataclasses.replace(TINY, bc_draws=bad)
 
 
 def test_utd_ratio_reaches_the_engine_and_names_another_experiment(tmp_path):
