@@ -304,6 +304,20 @@ _CPU_STATE = Scale(
     ),
     ensemble_size=int(CPU_REALTIME["ensemble_size"]),
 )  # fmt: skip
+_CPU_PIXELS64 = Scale(
+    name="cpu_pixels64",
+    description="planar push from one 64 px camera (the paper's input), CPU_REALTIME planner, 8k steps",
+    task="modem_planar_push", obs_type="pixels", image_size=64,
+    total_steps=8000, bc_steps=4000, initial_fit_updates=250, batch_size=64,
+    eval_freq=2000, eval_episodes=30, demo_fraction_steps=8000, num_demos=10,
+    policy_overrides=dict(
+        seed_steps=1000, agency_ramp_steps=7000, horizon_ramp_steps=8000, agency_gate_step=2000 / 7000,
+        # the current SMALL_DATA (first action around pi_0) was no better here: seeds 2 / 3
+        # ended at 0.13 / 0.17 against BC's 0.07 / 0.30 (docs/results/cpu_pixels64_bc_first_action.*)
+        **SMALL_DATA_BEFORE, **_CPU_PLANNER,
+    ),
+    ensemble_size=int(CPU_REALTIME["ensemble_size"]),
+)  # fmt: skip
 SCALES: dict[str, Scale] = {
     s.name: s
     for s in (
@@ -327,19 +341,12 @@ SCALES: dict[str, Scale] = {
             description="cpu_state with four BC draws per run, pi_0 chosen by the seeding episodes (every method)",
             bc_draws=4,
         ),
-        Scale(
-            name="cpu_pixels64",
-            description="planar push from one 64 px camera (the paper's input), CPU_REALTIME planner, 8k steps",
-            task="modem_planar_push", obs_type="pixels", image_size=64,
-            total_steps=8000, bc_steps=4000, initial_fit_updates=250, batch_size=64,
-            eval_freq=2000, eval_episodes=30, demo_fraction_steps=8000, num_demos=10,
-            policy_overrides=dict(
-                seed_steps=1000, agency_ramp_steps=7000, horizon_ramp_steps=8000, agency_gate_step=2000 / 7000,
-                # the current SMALL_DATA (first action around pi_0) was no better here: seeds 2 / 3
-                # ended at 0.13 / 0.17 against BC's 0.07 / 0.30 (docs/results/cpu_pixels64_bc_first_action.*)
-                **SMALL_DATA_BEFORE, **_CPU_PLANNER,
-            ),
-            ensemble_size=int(CPU_REALTIME["ensemble_size"]),
+        _CPU_PIXELS64,
+        dataclasses.replace(
+            _CPU_PIXELS64,
+            name="cpu_pixels64_bc_draws",
+            description="cpu_pixels64 with four BC draws per run, pi_0 chosen by the seeding episodes (every method)",
+            bc_draws=4,
         ),
         Scale(
             name="safety_incline",
