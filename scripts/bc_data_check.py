@@ -12,7 +12,10 @@ it. This retrains that BC phase as a `lerobot-modem-compare` run of the same sca
   is its training's luck);
 
 and evaluates the BC actor deterministically on the scale's evaluation seeds and on held-out
-ones (`--seed`, `--episodes`). Where the BC policy fails because the demos did not start
+ones (`--seed`, `--episodes`). At a scale with BC draws (`Scale.bc_draws`, e.g.
+`cpu_state_bc_draws`, or `--bc-draws M`) it evaluates every draw the run trained, the very weights the run's
+seeding episodes chose among (keys with a `_draw<i>` suffix), so the choice can be checked
+against what each draw scores. Where the BC policy fails because the demos did not start
 there (`scripts/eval_failures.py`), more demos measure how much of the gap is coverage.
 
     python scripts/bc_data_check.py --scale cpu_state --seed 1 --num-demos 20 --output-dir outputs/bc20
@@ -20,7 +23,8 @@ there (`scripts/eval_failures.py`), more demos measure how much of the gap is co
         --add-successes outputs/compare/runs/modem_v2/seed1/online_dataset
 
 Keys: demos, extra_episodes, train_seed, success_eval, success_official_eval, success_heldout,
-success_official_heldout, violations_heldout and, with --explore-episodes, success_explore.
+success_official_heldout, violations_heldout and, with --explore-episodes, success_explore
+(per draw: success_eval_draw<i>, ...).
 """
 
 from __future__ import annotations
@@ -46,6 +50,10 @@ def main() -> None:
         help="seed of the BC training's initial weights and batches (default: --seed, the run's own); "
         "the demos stay the run's",
     )  # fmt: skip
+    parser.add_argument(
+        "--bc-draws", type=int, default=None,
+        help="BC policies the run trains and chooses among (default: the scale's); each is evaluated",
+    )  # fmt: skip
     parser.add_argument("--episodes", type=int, default=100, help="held-out evaluation episodes")
     parser.add_argument("--heldout-seed", type=int, default=71_000)
     parser.add_argument(
@@ -55,6 +63,8 @@ def main() -> None:
     args = parser.parse_args()
     if args.num_demos is not None and args.num_demos < 1:
         parser.error(f"--num-demos: expected an int >= 1, got {args.num_demos}")
+    if args.bc_draws is not None and args.bc_draws < 1:
+        parser.error(f"--bc-draws: expected an int >= 1, got {args.bc_draws}")
     if args.episodes < 1:
         parser.error(f"--episodes: expected an int >= 1, got {args.episodes}")
     if args.explore_episodes < 0:
@@ -69,6 +79,7 @@ def main() -> None:
     import torch
 
     from lerobot_modem.online import compare, engine
+    from lerobot_modem.online.bc_draws import load_bc_state
     from lerobot_modem.online.demos import open_episode_dataset, read_episodes
     from lerobot_modem.utils.bench import print_keys
 
@@ -78,6 +89,8 @@ def main() -> None:
     cfg = compare.online_config(scale, "modem_v2", args.seed, args.output_dir, False)
     if args.num_demos is not None:
         cfg.demos.num_episodes = args.num_demos
+    if args.bc_draws is not None:
+        cfg.bc_draws = args.bc_draws
     cfg.validate()
     scale_demos = engine._demos
     extra = []
@@ -114,18 +127,34 @@ def main() -> None:
         ]
         if args.explore_episodes:
             evaluations.append(("explore", args.explore_episodes, args.heldout_seed))
-        for name, episodes, seed in evaluations:
-            torch.manual_seed(seed)  # the exploring episodes' noise (the global RNG), reproducible
-            result = engine.evaluate(
-                run.source.eval_env, run.policy, run.pre, run.post, episodes, seed, explore=name == "explore"
-            )
-            keys[f"success_{name}"] = result["success_rate"]
-            keys[f"success_official_{name}"] = result["success_rate_official"]
-            keys[f"violations_{name}"] = result["violations_total"]
-            print(
-                f"BC actor{' exploring' if name == 'explore' else ''} on {episodes} episodes from seed {seed}: success {result['success_rate']:.2f} "
-                f"(official {result['success_rate_official']:.2f}), {result['violations_total']} violations"
-            )
+        # one BC policy, or each of the run's draws (the engine's own, in its order)
+        draws = [(None, "")] if run.draws is None else [
+            (state, f"_draw{i}") for i, state in enumerate(run.draws.states)
+        ]  # fmt: skip
+        if run.draws is not None:
+            keys["draws"] = len(draws)
+        for state, suffix in draws:
+            if state is not None:
+                load_bc_state(run.policy.model, state)
+            for name, episodes, seed in evaluations:
+                torch.manual_seed(seed)  # the exploring episodes' noise (the global RNG), reproducible
+                result = engine.evaluate(
+                    run.source.eval_env,
+                    run.policy,
+                    run.pre,
+                    run.post,
+                    episodes,
+                    seed,
+                    explore=name == "explore",
+                )
+                keys[f"success_{name}{suffix}"] = result["success_rate"]
+                keys[f"success_official_{name}{suffix}"] = result["success_rate_official"]
+                keys[f"violations_{name}{suffix}"] = result["violations_total"]
+                print(
+                    f"BC actor{suffix.replace('_', ' ')}{' exploring' if name == 'explore' else ''} on {episodes} "
+                    f"episodes from seed {seed}: success {result['success_rate']:.2f} "
+                    f"(official {result['success_rate_official']:.2f}), {result['violations_total']} violations"
+                )
     finally:
         source.close()
     print_keys(keys)

@@ -213,6 +213,20 @@ def test_bc_data_check_retrains_the_bc_phase_on_more_demos_or_added_successes(tm
     assert keys["train_seed"] == "1" and "success_explore" not in keys  # the run's own; no exploring
 
 
+def test_bc_data_check_evaluates_each_bc_draw_of_the_run(tmp_path):
+    proc = run_script(
+        "bc_data_check.py", "--scale", "tiny", "--seed", "1", "--bc-draws", "2",
+        "--output-dir", str(tmp_path / "draws"), "--episodes", "1",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    keys = printed_keys(proc.stdout)
+    assert keys["draws"] == "2" and "success_eval" not in keys
+    for i in (0, 1):
+        assert 0.0 <= float(keys[f"success_eval_draw{i}"]) <= 1.0
+        assert 0.0 <= float(keys[f"success_heldout_draw{i}"]) <= 1.0
+    assert "success_eval_draw2" not in keys
+
+
 def test_bc_data_check_refuses_a_used_folder_and_an_unknown_scale(tmp_path):
     (tmp_path / "used").mkdir()
     (tmp_path / "used" / "file").write_text("")
@@ -220,6 +234,7 @@ def test_bc_data_check_refuses_a_used_folder_and_an_unknown_scale(tmp_path):
         (["--output-dir", str(tmp_path / "used")], "is not empty; pass a new folder"),
         (["--output-dir", str(tmp_path / "new"), "--scale", "huge"], "--scale: 'huge' is not a scale"),
         (["--output-dir", str(tmp_path / "new"), "--num-demos", "0"], "--num-demos: expected an int >= 1"),
+        (["--output-dir", str(tmp_path / "new"), "--bc-draws", "0"], "--bc-draws: expected an int >= 1"),
     ):
         proc = run_script(
             "bc_data_check.py", "--seed", "1", *extra,
