@@ -378,7 +378,12 @@ def test_run_status(tmp_path):
 
 @pytest.mark.parametrize(
     "name, value",
-    [("method_overrides", {"modem_v1": {"exploration_std": 0.2}}), ("utd_ratio", 2), ("gate_episodes", 4), ("bc_draws", 4)],
+    [
+        ("method_overrides", {"modem_v1": {"exploration_std": 0.2}}),
+        ("utd_ratio", 2),
+        ("gate_episodes", 4),
+        ("bc_draws", 4),
+    ],
 )
 def test_a_run_finished_before_a_field_existed_still_matches(tmp_path, name, value):
     run = tmp_path / "run"
@@ -505,7 +510,7 @@ def test_report_only_without_a_finished_run_is_one_error_line(tmp_path, monkeypa
         (
             ["--scale", "huge"],
             "--scale: unknown scale 'huge'",
-            "tiny, cpu_state, cpu_pixels64, safety_incline",
+            "tiny, cpu_state, cpu_state_bc_draws, cpu_pixels64, cpu_pixels64_bc_draws, safety_incline",
         ),
         ([], "--scale: not given", "tiny"),
         (

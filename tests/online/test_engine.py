@@ -319,7 +319,9 @@ def test_online_updates_per_episode_follow_the_utd_ratio(utd_ratio, monkeypatch,
     cfg = tiny(tmp_path, utd_ratio=utd_ratio)
     learner = SimpleNamespace(set_phase=lambda phase: None)
     state = SimpleNamespace(phase="seeding", env_step=100)
-    run = SimpleNamespace(cfg=cfg, state=state, learner=learner, policy=SimpleNamespace(config=cfg.policy))
+    run = SimpleNamespace(
+        cfg=cfg, state=state, learner=learner, policy=SimpleNamespace(config=cfg.policy), draws=None
+    )
     engine.train_after_episode(run, 50)  # the seeding steps are done: the initial fit
     assert (len(calls), state.phase) == (cfg.initial_fit_updates, "online")
     engine.train_after_episode(run, 50)
