@@ -194,7 +194,7 @@ def test_eval_failures_refuses_a_task_without_an_object_and_bad_bins(tmp_path):
     )
 
 
-def test_bc_data_check_retrains_the_bc_phase_on_more_demos_or_added_successes(tmp_path):
+def test_bc_data_check_retrains_the_bc_phase_on_more_demos_added_successes_or_bc_draws(tmp_path):
     def check(out, *extra):
         proc = run_script(
             "bc_data_check.py", "--scale", "tiny", "--seed", "1",
@@ -207,24 +207,15 @@ def test_bc_data_check_retrains_the_bc_phase_on_more_demos_or_added_successes(tm
     assert (keys["demos"], keys["extra_episodes"], keys["train_seed"]) == ("3", "0", "7")
     assert 0.0 <= float(keys["success_explore"]) <= 1.0
     assert 0.0 <= float(keys["success_eval"]) <= 1.0 and 0.0 <= float(keys["success_heldout"]) <= 1.0
-    # a dataset without a success column is taken as demonstrations: every episode is added
-    keys = check(tmp_path / "added", "--add-successes", str(tmp_path / "more" / "demos"))
+    # a dataset without a success column is taken as demonstrations: every episode is added;
+    # with two BC draws, each is evaluated
+    keys = check(tmp_path / "added", "--add-successes", str(tmp_path / "more" / "demos"), "--bc-draws", "2")
     assert (keys["demos"], keys["extra_episodes"]) == ("2", "3")  # the tiny scale's 2 demos + 3
-    assert keys["train_seed"] == "1" and "success_explore" not in keys  # the run's own; no exploring
-
-
-def test_bc_data_check_evaluates_each_bc_draw_of_the_run(tmp_path):
-    proc = run_script(
-        "bc_data_check.py", "--scale", "tiny", "--seed", "1", "--bc-draws", "2",
-        "--output-dir", str(tmp_path / "draws"), "--episodes", "1",
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    keys = printed_keys(proc.stdout)
-    assert keys["draws"] == "2" and "success_eval" not in keys
+    assert keys["train_seed"] == "1" and "success_explore_draw0" not in keys  # the run's own; no exploring
+    assert keys["draws"] == "2" and "success_eval" not in keys and "success_eval_draw2" not in keys
     for i in (0, 1):
         assert 0.0 <= float(keys[f"success_eval_draw{i}"]) <= 1.0
         assert 0.0 <= float(keys[f"success_heldout_draw{i}"]) <= 1.0
-    assert "success_eval_draw2" not in keys
 
 
 def test_bc_data_check_refuses_a_used_folder_and_an_unknown_scale(tmp_path):
