@@ -40,30 +40,35 @@ def draw_seed(seed: int, index: int) -> int:
     return seed + BC_DRAW_SEED_STRIDE * index
 
 
-def bc_state(model: WorldModel) -> dict[str, Tensor]:
-    """A copy of the BC policy's parameters (BC encoder, actor member 0)."""
-    out = {}
+def _bc_views(model: WorldModel) -> dict[str, Tensor]:
+    """The BC policy's parameters as views into the model's own tensors (BC encoder, actor
+    member 0): what `bc_state` copies out and `load_bc_state` copies into."""
+    views = {}
     for name, value in model.state_dict().items():
         if name.startswith(_BC_ENCODER):
-            out[name] = value.detach().clone()
+            views[name] = value
         elif name.startswith(_ACTOR_LAYERS):
-            out[name] = value[:1].detach().clone()
-    return out
+            views[name] = value[:1]
+    return views
+
+
+def bc_state(model: WorldModel) -> dict[str, Tensor]:
+    """A copy of the BC policy's parameters (BC encoder, actor member 0)."""
+    return {name: view.detach().clone() for name, view in _bc_views(model).items()}
 
 
 @torch.no_grad()
 def load_bc_state(model: WorldModel, state: dict[str, Tensor]) -> None:
     """Make `state` (from `bc_state`) the model's BC policy, in place (the learned actors keep
     their weights; the planner's cached copy sees the change through the weights' versions)."""
-    current = model.state_dict()
-    expected = set(bc_state(model))
-    if set(state) != expected:
+    views = _bc_views(model)
+    if set(state) != set(views):
         raise ValueError(
-            f"BC draw: parameters {sorted(set(state) ^ expected)} differ from the model's BC policy; "
+            f"BC draw: parameters {sorted(set(state) ^ set(views))} differ from the model's BC policy; "
             "the draws were saved for another configuration"
         )
     for name, value in state.items():
-        target = current[name] if name.startswith(_BC_ENCODER) else current[name][:1]
+        target = views[name]
         if target.shape != value.shape:
             raise ValueError(
                 f"BC draw: {name} has shape {tuple(value.shape)}, the model's {tuple(target.shape)}"

@@ -511,16 +511,7 @@ def run_training(run: Run) -> dict:
             next_eval += cfg.eval.freq
         if state.env_step >= next_save or finished or fitted:
             checkpoint = save_checkpoint(
-                cfg,
-                policy,
-                run.pre,
-                run.post,
-                run.learner,
-                state,
-                run.demos,
-                run.online,
-                run.rng,
-                run.draws,
+                cfg, policy, run.pre, run.post, run.learner, state, run.demos, run.online, run.rng, run.draws
             )
             log_checkpoint(run.wandb, cfg, checkpoint)
             state.checkpoints += 1
