@@ -374,6 +374,19 @@ SCALES: dict[str, Scale] = {
             method_overrides={},
             default_methods=("modem_v2", "modem_v1"),
         ),
+        Scale(
+            name="cpu_state_bin_pick",
+            description="bin pick from proprioception + object state, CPU_REALTIME planner, 6k steps: "
+            "a grasp task where the BC policy of ten demos fails more often than on the planar push",
+            task="modem_bin_pick", obs_type="state", image_size=64,
+            total_steps=6000, bc_steps=4000, initial_fit_updates=250, batch_size=128,
+            eval_freq=1500, eval_episodes=30, demo_fraction_steps=6000, num_demos=10,
+            policy_overrides=dict(
+                seed_steps=1000, agency_ramp_steps=4500, horizon_ramp_steps=6000, mlp_dim=256,
+                encoder_dim=128, agency_gate_step=1500 / 4500, **SMALL_DATA, **_CPU_PLANNER,
+            ),
+            ensemble_size=int(CPU_REALTIME["ensemble_size"]),
+        ),
     )
 }  # fmt: skip
 

@@ -232,3 +232,45 @@ def test_bc_data_check_refuses_a_used_folder_and_an_unknown_scale(tmp_path):
             timeout=120,
         )  # fmt: skip
         assert proc.returncode == 2 and message in proc.stderr, proc.stderr
+
+
+def bc_draw_rows(path: Path, *, explore_of_draw_1: bool = True) -> Path:
+    """A bc_data_check.py CSV of one run seed (7) and two draws: draw 1 is far better."""
+    header = "scale,seed,data,demos,extra_episodes,train_seed,acting,eval_seeds,episodes,success,success_official,violations"
+    rows = [
+        "cpu_state_bc_draws,7,d,10,0,7,deterministic,71000,100,0.2,0.2,0",
+        "cpu_state_bc_draws,7,d,10,0,7,deterministic,10000,30,0.3,0.3,0",
+        "cpu_state_bc_draws,7,d,10,0,7,exploring (the seeding policy),71000,40,0.1,0.1,0",
+        "cpu_state_bc_draws,7,d,10,0,104736,deterministic,71000,100,0.9,0.9,0",
+        "cpu_state,7,d,10,0,7,deterministic,71000,100,0.5,0.5,0",  # another scale: ignored
+    ]
+    if explore_of_draw_1:
+        rows.append("cpu_state_bc_draws,7,d,10,0,104736,exploring (the seeding policy),71000,40,0.9,0.9,0")
+    path.write_text("\n".join([header, *rows]) + "\n")
+    return path
+
+
+def test_simulate_bc_choice_finds_the_better_draw_with_more_episodes(tmp_path):
+    table = bc_draw_rows(tmp_path / "draws.csv")
+    proc = run_script(
+        "simulate_bc_choice.py", "--csv", str(table), "--episodes", "2,40", "--repetitions", "200"
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    keys = {k: float(v) for k, v in printed_keys(proc.stdout).items()}
+    assert keys["heldout_own_s7"] == 0.2 and keys["heldout_best_s7"] == 0.9
+    assert keys["p_best_s7_n40"] > 0.95 and keys["heldout_chosen_s7_n40"] > 0.85
+    assert keys["p_best_s7_n2"] < keys["p_best_s7_n40"]
+    # the committed measurements parse (every run seed with all its draws)
+    proc = run_script("simulate_bc_choice.py", "--episodes", "1", "--repetitions", "1", "--rule", "uniform")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert {"heldout_own_s2", "heldout_own_s3", "heldout_own_s4"} <= set(printed_keys(proc.stdout))
+
+
+def test_simulate_bc_choice_refuses_a_draw_without_its_exploring_row_and_bad_counts(tmp_path):
+    table = bc_draw_rows(tmp_path / "draws.csv", explore_of_draw_1=False)
+    proc = run_script("simulate_bc_choice.py", "--csv", str(table))
+    assert proc.returncode != 0 and "train_seed [104736]" in proc.stderr and "exploring" in proc.stderr
+    proc = run_script("simulate_bc_choice.py", "--csv", str(table), "--episodes", "20,x")
+    assert proc.returncode == 2 and "--episodes" in proc.stderr
+    proc = run_script("simulate_bc_choice.py", "--csv", str(table), "--scale", "cpu_pixels64_bc_draws")
+    assert proc.returncode != 0 and "no rows of scale 'cpu_pixels64_bc_draws'" in proc.stderr
