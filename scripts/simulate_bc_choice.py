@@ -27,8 +27,10 @@ DEFAULT_CSV = Path(__file__).resolve().parents[1] / "docs" / "results" / "bc_dat
 
 
 def measured_draws(rows: list[dict], scale: str, heldout_seeds: str) -> dict[int, dict[str, list[float]]]:
-    """{run seed: {"explore": [...], "heldout": [...]}} per draw, in draw order (draw 0 = the
-    run's own training seed, then the others by seed, as `draw_seed` numbers them)."""
+    """{run seed: {"explore": [...], "heldout": [...]}} per draw, in draw order (the engine's
+    `draw_seed` numbering: draw i trained with seed `draw_seed(run seed, i)`)."""
+    from lerobot_modem.online.bc_draws import draw_seed
+
     per_seed: dict[int, dict[int, dict[str, float]]] = {}
     for row in rows:
         if row["scale"] != scale:
@@ -40,13 +42,17 @@ def measured_draws(rows: list[dict], scale: str, heldout_seeds: str) -> dict[int
             draw["heldout"] = float(row["success"])
     out = {}
     for seed, draws in sorted(per_seed.items()):
-        order = sorted(draws, key=lambda s: (s != seed, s))
+        order = [draw_seed(seed, i) for i in range(len(draws))]
+        if set(order) != set(draws):
+            raise ValueError(
+                f"run seed {seed}: the train_seed of {len(draws)} draws should be {order} "
+                f"(draw_seed), got {sorted(draws)}"
+            )
         missing = [s for s in order if set(draws[s]) != {"explore", "heldout"}]
-        if seed not in draws or missing:
+        if missing:
             raise ValueError(
                 f"run seed {seed}: every draw needs an exploring row and a deterministic row on eval "
-                f"seeds {heldout_seeds}, and draw 0 (train_seed {seed}) must be there; incomplete: "
-                f"train_seed {missing or [seed]}"
+                f"seeds {heldout_seeds}; incomplete: train_seed {missing}"
             )
         out[seed] = {k: [draws[s][k] for s in order] for k in ("explore", "heldout")}
     return out
@@ -91,7 +97,7 @@ def main(argv: list[str] | None = None) -> None:
         counts = [int(n) for n in args.episodes.split(",")]
     except ValueError:
         parser.error(f"--episodes: expected comma-separated integers, got {args.episodes!r}")
-    if not counts or min(counts) < 1 or args.repetitions < 1:
+    if min(counts) < 1 or args.repetitions < 1:
         parser.error("--episodes and --repetitions: expected integers >= 1")
     if not args.csv.is_file():
         parser.error(f"--csv: {args.csv} is not a file")
