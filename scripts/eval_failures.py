@@ -8,7 +8,11 @@ Deterministic, seeded episodes (the engine's acting) in one mode of `eval_branch
 * `never`: never solved.
 
 Per outcome: the closest and the final object-goal distance and how far the object moved from
-its start. Then success per bin of the object's start along one axis (`--axis`, `--bins`), beside
+its start. For the `lost` episodes, how they were lost: the steps they were solved, and where
+the object ended relative to the goal along the push line (start -> goal: + = pushed past the
+goal) and across it, and how far the end effector was from the object one step after the
+last solved step (a few cm: the gripper was still at the block, pushing it off; far: it had
+left and the object drifted or was knocked later). Then success per bin of the object's start along one axis (`--axis`, `--bins`), beside
 how many demonstrations started in each bin (`--demos`, the LeRobot dataset the BC policy was
 trained on, read offline; the demos must carry `observation.environment_state`, which the
 state-mode runs record). A BC policy from ten demos fails mostly where none started, and an
@@ -18,7 +22,8 @@ are a missed object, not a small error of the action.
     python scripts/eval_failures.py <run>/checkpoints/last/pretrained_model \\
         --env.type modem_planar_push --obs state --episodes 100 --seed 71000 --demos <run>/demos
 
-Keys: episodes_<outcome>, success, distance_min_<outcome>, moved_<outcome>, bin_<i>_low,
+Keys: episodes_<outcome>, success, distance_min_<outcome>, moved_<outcome>, and for lost
+episodes steps_solved_lost, past_goal_lost, across_goal_lost, ee_to_object_at_exit_lost; bin_<i>_low,
 bin_<i>_high, success_bin_<i>, episodes_bin_<i> and, with --demos, demos_bin_<i>.
 """
 
@@ -37,6 +42,23 @@ def outcome(solved_per_step: list[bool]) -> str:
     if solved_per_step[-1]:
         return "solved"
     return "lost" if any(solved_per_step) else "never"
+
+
+def goal_frame(start, goal, position) -> tuple[float, float]:
+    """`position` relative to the goal in the table-plane frame of the push line (start -> goal):
+    (along, across) in metres, along > 0 past the goal, across the unsigned lateral offset."""
+    import numpy as np
+
+    line = np.asarray(goal[:2], float) - np.asarray(start[:2], float)
+    direction = line / max(float(np.linalg.norm(line)), 1e-9)
+    rel = np.asarray(position[:2], float) - np.asarray(goal[:2], float)
+    return float(rel @ direction), float(abs(rel[0] * direction[1] - rel[1] * direction[0]))
+
+
+def exit_step(solved_per_step: list[bool]) -> int | None:
+    """The first unsolved step after the last solved one (None: never solved, or solved at the end)."""
+    last = max((t for t, s in enumerate(solved_per_step) if s), default=None)
+    return None if last is None or last == len(solved_per_step) - 1 else last + 1
 
 
 def bin_edges(values, bins: int):
@@ -106,19 +128,24 @@ def main() -> None:
     policy.eval()
 
     axis = AXES[args.axis]
-    rows = []
+    rows, lost = [], []
     for i in range(args.episodes):
         obs, info = env.reset(seed=args.seed + i)
         policy.reset()
         start = task.object_position
-        done, solved, distance, moved = False, [], [], []
+        done, solved, distance, moved, ee_gap = False, [], [], [], []
         while not done:
             obs, _, terminated, truncated, info = env.step(act(policy, obs, pre, post, explore=False))
             solved.append(bool(info["is_success"]))
             distance.append(float(np.linalg.norm(task.object_position - task.goal_position)))
             moved.append(float(np.linalg.norm(task.object_position - start)))
+            ee_gap.append(float(np.linalg.norm(task.ee_position[:2] - task.object_position[:2])))
             done = terminated or truncated
         rows.append((outcome(solved), min(distance), distance[-1], max(moved), float(start[axis])))
+        exit = exit_step(solved)
+        if exit is not None:
+            where = goal_frame(start, task.goal_position, task.object_position)
+            lost.append((sum(solved), *where, ee_gap[exit]))
 
     keys: dict[str, float | int] = {}
     print(f"{args.mode} on {args.episodes} episodes from seed {args.seed} ({args.env_type}, {args.obs})")
@@ -131,6 +158,16 @@ def main() -> None:
             keys[f"distance_min_{name}"], keys[f"moved_{name}"] = closest, moved
             print(f"{name:<8}{len(sel):>10}{closest:>14.3f}{final:>12.3f}{moved:>12.3f}")
     keys["success"] = keys["episodes_solved"] / len(rows)
+    if lost:
+        names = ("steps_solved_lost", "past_goal_lost", "across_goal_lost", "ee_to_object_at_exit_lost")
+        for k, name in enumerate(names):
+            keys[name] = float(np.mean([r[k] for r in lost]))
+        print(
+            f"lost: solved {keys['steps_solved_lost']:.1f} steps on average, ended "
+            f"{keys['past_goal_lost']:+.3f} m along the push line (+ = past the goal) and "
+            f"{keys['across_goal_lost']:.3f} m across it; the end effector "
+            f"{keys['ee_to_object_at_exit_lost']:.3f} m from the object when it left the goal"
+        )
 
     starts = np.array([r[4] for r in rows])
     demos = None if args.demos is None else np.array(demo_starts(args.demos, axis))

@@ -168,9 +168,15 @@ def test_eval_failures_sorts_the_episodes_and_counts_the_demos_per_start_bin(tmp
 
 def test_eval_failures_outcome_and_bins():
     sys.path.insert(0, str(SCRIPTS))
-    from eval_failures import bin_counts, bin_edges, outcome
+    from eval_failures import bin_counts, bin_edges, exit_step, goal_frame, outcome
 
     assert [outcome(s) for s in ([False, True], [True, False], [False, False])] == ["solved", "lost", "never"]
+    exits = [exit_step(s) for s in ([False, True], [True, True, False, True, False], [False])]
+    assert exits == [None, 4, None]
+    # pushed along -y from y 0.3 to the goal at y -0.1: 2 cm further is + 0.02 along, 1 cm in x across
+    along, across = goal_frame([0.5, 0.3, 0.85], [0.5, -0.1, 0.85], [0.51, -0.12, 0.85])
+    assert abs(along - 0.02) < 1e-9 and abs(across - 0.01) < 1e-9
+    assert goal_frame([0.5, 0.3], [0.5, -0.1], [0.5, 0.0])[0] < 0  # short of the goal
     edges = bin_edges([0.0, 1.0, 0.5], 2)
     counts, index = bin_counts([0.0, 0.49, 0.5, 1.0], edges)
     assert list(edges) == [0.0, 0.5, 1.0] and list(counts) == [2, 2] and list(index) == [0, 0, 1, 1]
