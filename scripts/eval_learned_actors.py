@@ -1,6 +1,6 @@
 """Each actor of a MoDem-V2 checkpoint acting alone, and what the critics think of it.
 
-For a checkpoint (state mode): the deterministic success of the BC actor pi_0 and of every learned
+For a checkpoint (state or camera mode): the deterministic success of the BC actor pi_0 and of every learned
 actor pi_i on the same seeded episodes, and, along the BC actor's own rollouts, the BC critic's
 value of pi_0's action, the learned critics' value of pi_0's action and of their own actors'.
 This is the check behind README "The learning path" (learned actors that improve on the BC actor
@@ -11,14 +11,19 @@ early and collapse as alpha -> 1 while their critics' values of their own action
 
 Also along those states: how far the learned actors act from the BC actor (mean |pi_i - pi_0|)
 and how far pi_0's own weights act on the learned encoder's latent (the encoder's drift alone).
+`--latent bc` runs the learned actors on the frozen BC encoder's latent instead (the latent they
+were copied from the BC actor on): an actor that acts well there and badly on the learned latent
+lost its success to the encoder's drift, one that acts badly on both to its own weights.
+
+    python scripts/eval_learned_actors.py <run>/checkpoints/000004000/pretrained_model \
+        --obs pixels --episodes 30 --seed 70000 --latent bc
 
 Ends with key=value lines: success_actor_<i>, q_bc_of_pi0, q_learned_of_pi0, q_learned_of_own_actor,
-action_gap_learned, action_gap_encoder_drift.
+action_gap_learned, action_gap_learned_dim<j> (per action dimension), action_gap_encoder_drift.
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -26,46 +31,43 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("checkpoint", help="a pretrained_model folder of a state-mode run")
-    parser.add_argument("--env.type", dest="env_type", default="modem_planar_push")
-    parser.add_argument("--episodes", type=int, default=10)
-    parser.add_argument("--seed", type=int, default=90_000)
-    args = parser.parse_args()
+    from checkpoint_cli import checkpoint_parser, open_checkpoint  # scripts/, beside this file
 
-    import gymnasium as gym
+    parser = checkpoint_parser(__doc__, env_type="modem_planar_push", obs="state", episodes=10, seed=90_000)
+    parser.add_argument(
+        "--latent", default="learned", choices=("learned", "bc"),
+        help="the latent the learned actors act on: the learned encoder's (as in planning) or the BC encoder's",
+    )  # fmt: skip
+    args = parser.parse_args()
+    if args.episodes < 1:
+        parser.error(f"--episodes: expected an int >= 1, got {args.episodes}")
+
     import numpy as np
     import torch
-    from lerobot.envs.configs import EnvConfig
     from lerobot.envs.utils import preprocess_observation
-    from lerobot.policies.factory import make_pre_post_processors
 
-    import lerobot_modem  # noqa: F401  (registers the env types and the policy)
-    from lerobot_modem.policy import ModemV2Policy
     from lerobot_modem.utils.bench import print_keys
 
-    env_cfg = EnvConfig.get_choice_class(args.env_type)(obs_type="state")
-    env = gym.make(env_cfg.gym_id, **env_cfg.gym_kwargs)
-    policy = ModemV2Policy.from_pretrained(args.checkpoint).eval()
-    if policy.config.uses_images:
-        parser.error("the checkpoint reads cameras; this check is for state-mode runs")
-    pre, _ = make_pre_post_processors(policy.config, pretrained_path=args.checkpoint)
+    env, policy, pre, post = open_checkpoint(args)
+    policy.eval()
     model, k = policy.model, policy.config.ensemble_size
 
     def actions(obs) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         batch = pre(preprocess_observation(obs))
-        state = torch.cat([batch[key] for key in policy.config.state_keys], dim=-1)
-        z_bc, z = model.encode({}, state, "bc"), model.encode({}, state, "learned")
-        return z_bc, z, model.pi_bc(z_bc), model.pi_learned(z[None].expand(k - 1, -1, -1))
+        # the policy's own frame stacks and state layout (its queues, reset every episode)
+        images = policy._stack_online(batch) if policy.config.uses_images else {}
+        state = policy._state(batch, None)
+        z_bc, z = model.encode(images, state, "bc"), model.encode(images, state, "learned")
+        z_actors = z_bc if args.latent == "bc" else z
+        return z_bc, z, model.pi_bc(z_bc), model.pi_learned(z_actors[None].expand(k - 1, -1, -1))
 
-    success, values = {}, []
+    success, values, gaps = {}, [], []
     with torch.no_grad():
         for actor in range(k):
             solved = []
             for episode in range(args.episodes):
                 obs, _ = env.reset(seed=args.seed + episode)
+                policy.reset()
                 done = False
                 while not done:
                     z_bc, z, a0, a_learned = actions(obs)
@@ -84,8 +86,10 @@ def main() -> None:
                                 (model.pi_bc(z) - a0).abs().mean(),
                             ]
                         )
+                        gaps.append((a_learned - a0[None]).abs().mean((0, 1)))  # per action dim
                     act = a0 if actor == 0 else a_learned[actor - 1]
-                    obs, _, terminated, truncated, info = env.step(act.squeeze(0).numpy())
+                    action = post(act)[0].cpu().numpy().astype(np.float32)
+                    obs, _, terminated, truncated, info = env.step(action)
                     done = terminated or truncated
                 solved.append(bool(info["is_success"]))
             success[actor] = float(np.mean(solved))
@@ -94,11 +98,15 @@ def main() -> None:
                 flush=True,
             )
     q = np.asarray([[float(v) for v in row] for row in values]).mean(0)
+    print(f"learned actors on the {args.latent} latent")
     print(f"along the BC actor's states: Q_0(pi_0) {q[0]:.2f}, Q_i(pi_0) {q[1]:.2f}, Q_i(pi_i) {q[2]:.2f}")
     print(f"mean |pi_i - pi_0| {q[3]:.3f} (normalised action units), of which encoder drift alone {q[4]:.3f}")
+    gap = torch.stack(gaps).mean(0).tolist()
+    print("per action dimension: " + " ".join(f"{g:.3f}" for g in gap))
     print_keys(
         {
             **{f"success_actor_{i}": s for i, s in success.items()},
+            **{f"action_gap_learned_dim{j}": g for j, g in enumerate(gap)},
             "q_bc_of_pi0": q[0],
             "q_learned_of_pi0": q[1],
             "q_learned_of_own_actor": q[2],

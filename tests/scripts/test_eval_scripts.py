@@ -54,6 +54,8 @@ def test_eval_learned_actors_reports_every_actor_and_the_critics(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     keys = printed_keys(proc.stdout)
     assert set(keys) == {f"success_actor_{i}" for i in range(3)} | {
+        f"action_gap_learned_dim{j}" for j in range(3)
+    } | {
         "q_bc_of_pi0",
         "q_learned_of_pi0",
         "q_learned_of_own_actor",
@@ -63,6 +65,16 @@ def test_eval_learned_actors_reports_every_actor_and_the_critics(tmp_path):
     # right after the copy the learned actors are the BC actor: the same episode, the same outcome
     assert keys["success_actor_1"] == keys["success_actor_2"] == keys["success_actor_0"]
     assert float(keys["action_gap_learned"]) == float(keys["action_gap_encoder_drift"]) == 0.0
+    # on the BC latent too; a bad --latent or --episodes is refused with the field named
+    proc = run_script(
+        "eval_learned_actors.py", str(tmp_path / "ckpt"),
+        "--env.type", "modem_incline_push", "--episodes", "1", "--latent", "bc",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "learned actors on the bc latent" in proc.stdout
+    assert printed_keys(proc.stdout)["success_actor_1"] == keys["success_actor_0"]
+    proc = run_script("eval_learned_actors.py", str(tmp_path / "ckpt"), "--episodes", "0", timeout=120)
+    assert proc.returncode == 2 and "--episodes: expected an int >= 1, got 0" in proc.stderr
 
 
 def test_eval_violations_splits_the_violations_by_mode_and_branch(tmp_path):
