@@ -23,7 +23,10 @@ are a missed object, not a small error of the action.
         --env.type modem_planar_push --obs state --episodes 100 --seed 71000 --demos <run>/demos
 
 Keys: episodes_<outcome>, success, distance_min_<outcome>, moved_<outcome>, and for lost
-episodes steps_solved_lost, past_goal_lost, across_goal_lost, ee_to_object_at_exit_lost; bin_<i>_low,
+episodes steps_solved_lost, past_goal_lost, across_goal_lost, ee_to_object_at_exit_lost; with
+--reward-model the learned reward's mean prediction for the executed actions on rewarded and
+unrewarded steps and on the steps that took a lost episode's object off the goal
+(reward_pred_rewarded, reward_pred_unrewarded, reward_pred_exit_lost); bin_<i>_low,
 bin_<i>_high, success_bin_<i>, episodes_bin_<i> and, with --demos, demos_bin_<i>.
 """
 
@@ -59,6 +62,16 @@ def exit_step(solved_per_step: list[bool]) -> int | None:
     """The first unsolved step after the last solved one (None: never solved, or solved at the end)."""
     last = max((t for t, s in enumerate(solved_per_step) if s), default=None)
     return None if last is None or last == len(solved_per_step) - 1 else last + 1
+
+
+def predicted_reward(policy, batch, action) -> float:
+    """The learned reward model's r(z, a) for the action just selected, z the learned encoder's
+    latent of the observation it was selected from (the policy's current frame stack)."""
+    import torch
+
+    images = {cam: torch.cat(list(policy._frames[cam]), dim=1) for cam in policy.config.camera_names}
+    z = policy.model.encode(images, policy._state(batch, None), "learned")
+    return float(policy.model.next(z, action.to(z.dtype))[1][0])
 
 
 def bin_edges(values, bins: int):
@@ -106,6 +119,10 @@ def main() -> None:
     parser.add_argument("--axis", default="x", choices=tuple(AXES))
     parser.add_argument("--bins", type=int, default=4)
     parser.add_argument("--demos", default=None, help="the demos' LeRobot dataset folder (its root)")
+    parser.add_argument(
+        "--reward-model", action="store_true",
+        help="also the learned reward model's prediction for every executed action, against the reward it got",
+    )  # fmt: skip
     args = parser.parse_args()
     if args.bins < 1:
         parser.error(f"--bins: expected an int >= 1, got {args.bins}")
@@ -113,8 +130,9 @@ def main() -> None:
         parser.error(f"--episodes: expected an int >= 1, got {args.episodes}")
 
     import numpy as np
+    import torch
 
-    from lerobot_modem.online.engine import act
+    from lerobot_modem.online.engine import policy_observation
     from lerobot_modem.utils.bench import print_keys
 
     env, policy, pre, post = open_checkpoint(args)
@@ -128,20 +146,28 @@ def main() -> None:
     policy.eval()
 
     axis = AXES[args.axis]
-    rows, lost = [], []
+    rows, lost, reward_rows = [], [], []
     for i in range(args.episodes):
         obs, info = env.reset(seed=args.seed + i)
         policy.reset()
         start = task.object_position
-        done, solved, distance, moved, ee_gap = False, [], [], [], []
+        done, solved, distance, moved, ee_gap, predicted = False, [], [], [], [], []
         while not done:
-            obs, _, terminated, truncated, info = env.step(act(policy, obs, pre, post, explore=False))
+            with torch.no_grad():
+                batch = policy_observation(obs, pre)
+                a = policy.select_action(batch, explore=False)
+                if args.reward_model:
+                    predicted.append(predicted_reward(policy, batch, a))
+                action = post(a)[0].cpu().numpy().astype(np.float32)
+            obs, _, terminated, truncated, info = env.step(action)
             solved.append(bool(info["is_success"]))
             distance.append(float(np.linalg.norm(task.object_position - task.goal_position)))
             moved.append(float(np.linalg.norm(task.object_position - start)))
             ee_gap.append(float(np.linalg.norm(task.ee_position[:2] - task.object_position[:2])))
             done = terminated or truncated
         rows.append((outcome(solved), min(distance), distance[-1], max(moved), float(start[axis])))
+        for t, r_hat in enumerate(predicted):  # the reward of step t is the task solved after it
+            reward_rows.append((r_hat, solved[t], t == exit_step(solved) and not solved[-1]))
         exit = exit_step(solved)
         if exit is not None:
             where = goal_frame(start, task.goal_position, task.object_position)
@@ -167,6 +193,20 @@ def main() -> None:
             f"{keys['past_goal_lost']:+.3f} m along the push line (+ = past the goal) and "
             f"{keys['across_goal_lost']:.3f} m across it; the end effector "
             f"{keys['ee_to_object_at_exit_lost']:.3f} m from the object when it left the goal"
+        )
+
+    if reward_rows:
+        r_hat = np.array([r[0] for r in reward_rows])
+        rewarded = np.array([r[1] for r in reward_rows])
+        exits = np.array([r[2] for r in reward_rows])
+        for name, mask in (("rewarded", rewarded), ("unrewarded", ~rewarded), ("exit_lost", exits)):
+            if mask.any():
+                keys[f"reward_pred_{name}"] = float(r_hat[mask].mean())
+        print(
+            "learned reward of the executed actions: "
+            + ", ".join(f"{k[12:]} {v:.2f}" for k, v in keys.items() if k.startswith("reward_pred_"))
+            + " (the task's reward: 1 on rewarded steps, 0 elsewhere; exit_lost: the step that took a"
+            " lost episode's object off the goal)"
         )
 
     starts = np.array([r[4] for r in rows])

@@ -1,5 +1,6 @@
 """The checkpoint diagnostics in scripts/ run on a small state-mode checkpoint and end with their keys."""
 
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -167,10 +168,13 @@ def test_eval_failures_sorts_the_episodes_and_counts_the_demos_per_start_bin(tmp
     proc = run_script(
         "eval_failures.py", str(tmp_path / "ckpt"),
         "--env.type", "modem_incline_push", "--obs", "state", "--episodes", "2", "--bins", "2",
-        "--axis", "y", "--demos", str(tmp_path / "demos"),
+        "--axis", "y", "--demos", str(tmp_path / "demos"), "--reward-model",
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     keys = printed_keys(proc.stdout)
+    # the learned reward of every executed action, split by the reward the step got
+    predicted = [float(keys[k]) for k in ("reward_pred_rewarded", "reward_pred_unrewarded") if k in keys]
+    assert predicted and all(math.isfinite(v) for v in predicted), keys
     outcomes = [int(keys[f"episodes_{o}"]) for o in ("solved", "lost", "never")]
     assert sum(outcomes) == 2 and float(keys["success"]) == outcomes[0] / 2
     assert sum(int(keys[f"episodes_bin_{b}"]) for b in range(2)) == 2
