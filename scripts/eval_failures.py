@@ -10,12 +10,14 @@ Deterministic, seeded episodes (the engine's acting) in one mode of `eval_branch
 Per outcome: the closest and the final object-goal distance and how far the object moved from
 its start. For the `lost` episodes, how they were lost: the steps they were solved, and where
 the object ended relative to the goal along the push line (start -> goal: + = pushed past the
-goal) and across it, and how far the end effector was from the object one step after the
-last solved step (a few cm: the gripper was still at the block, pushing it off; far: it had
-left and the object drifted or was knocked later). Then success per bin of the object's start along one axis (`--axis`, `--bins`), beside
-how many demonstrations started in each bin (`--demos`, the LeRobot dataset the BC policy was
-trained on, read offline; the demos must carry `observation.environment_state`, which the
-state-mode runs record). A BC policy from ten demos fails mostly where none started, and an
+goal) and across it, and how far the end effector was from the object after the step that took
+it off the goal (a few cm: the gripper was still at the block, pushing it off; far: it had left
+and the object drifted or was knocked later). With `--reward-model`, the learned reward model's
+prediction for every executed action against the reward the step got: a planner cannot stop
+for a loss of reward its model does not predict. Then success per bin of the object's start
+along one axis (`--axis`, `--bins`), beside how many demonstrations started in each bin
+(`--demos`, the LeRobot dataset the BC policy was trained on, read offline; the demos must carry
+`observation.environment_state`, which the state-mode runs record). A BC policy from ten demos fails mostly where none started, and an
 agent whose planner stays close to it (MoDem-V2's trust regions) inherits those failures: they
 are a missed object, not a small error of the action.
 
@@ -166,9 +168,9 @@ def main() -> None:
             ee_gap.append(float(np.linalg.norm(task.ee_position[:2] - task.object_position[:2])))
             done = terminated or truncated
         rows.append((outcome(solved), min(distance), distance[-1], max(moved), float(start[axis])))
-        for t, r_hat in enumerate(predicted):  # the reward of step t is the task solved after it
-            reward_rows.append((r_hat, solved[t], t == exit_step(solved) and not solved[-1]))
         exit = exit_step(solved)
+        for t, r_hat in enumerate(predicted):  # the reward of step t is the task solved after it
+            reward_rows.append((r_hat, solved[t], t == exit))
         if exit is not None:
             where = goal_frame(start, task.goal_position, task.object_position)
             lost.append((sum(solved), *where, ee_gap[exit]))
