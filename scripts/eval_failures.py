@@ -27,8 +27,9 @@ are a missed object, not a small error of the action.
 Keys: episodes_<outcome>, success, distance_min_<outcome>, moved_<outcome>, and for lost
 episodes steps_solved_lost, past_goal_lost, across_goal_lost, ee_to_object_at_exit_lost; with
 --reward-model the learned reward's mean prediction for the executed actions on rewarded and
-unrewarded steps and on the steps that took a lost episode's object off the goal
-(reward_pred_rewarded, reward_pred_unrewarded, reward_pred_exit_lost); bin_<i>_low,
+unrewarded steps, on the steps that took a lost episode's object off the goal and on those that
+brought an object onto it (reward_pred_rewarded, reward_pred_unrewarded, reward_pred_exit_lost,
+reward_pred_entry); bin_<i>_low,
 bin_<i>_high, success_bin_<i>, episodes_bin_<i> and, with --demos, demos_bin_<i>.
 """
 
@@ -170,7 +171,8 @@ def main() -> None:
         rows.append((outcome(solved), min(distance), distance[-1], max(moved), float(start[axis])))
         exit = exit_step(solved)
         for t, r_hat in enumerate(predicted):  # the reward of step t is the task solved after it
-            reward_rows.append((r_hat, solved[t], t == exit))
+            entry = solved[t] and (t == 0 or not solved[t - 1])
+            reward_rows.append((r_hat, solved[t], t == exit, entry))
         if exit is not None:
             where = goal_frame(start, task.goal_position, task.object_position)
             lost.append((sum(solved), *where, ee_gap[exit]))
@@ -200,15 +202,16 @@ def main() -> None:
     if reward_rows:
         r_hat = np.array([r[0] for r in reward_rows])
         rewarded = np.array([r[1] for r in reward_rows])
-        exits = np.array([r[2] for r in reward_rows])
-        for name, mask in (("rewarded", rewarded), ("unrewarded", ~rewarded), ("exit_lost", exits)):
+        exits, entries = np.array([r[2] for r in reward_rows]), np.array([r[3] for r in reward_rows])
+        masks = (("rewarded", rewarded), ("unrewarded", ~rewarded), ("exit_lost", exits), ("entry", entries))
+        for name, mask in masks:
             if mask.any():
                 keys[f"reward_pred_{name}"] = float(r_hat[mask].mean())
         print(
             "learned reward of the executed actions: "
             + ", ".join(f"{k[12:]} {v:.2f}" for k, v in keys.items() if k.startswith("reward_pred_"))
             + " (the task's reward: 1 on rewarded steps, 0 elsewhere; exit_lost: the step that took a"
-            " lost episode's object off the goal)"
+            " lost episode's object off the goal, reward 0; entry: a step that brought it onto the goal, reward 1)"
         )
 
     starts = np.array([r[4] for r in rows])
