@@ -17,9 +17,9 @@ prediction for every executed action against the reward the step got: a planner 
 for a loss of reward its model does not predict. Then success per bin of the object's start
 along one axis (`--axis`, `--bins`), beside how many demonstrations started in each bin
 (`--demos`, the LeRobot dataset the BC policy was trained on, read offline; the demos must carry
-`observation.environment_state`, which the state-mode runs record). A BC policy from ten demos fails mostly where none started, and an
-agent whose planner stays close to it (MoDem-V2's trust regions) inherits those failures: they
-are a missed object, not a small error of the action.
+`observation.environment_state`, which the state-mode runs record). A BC policy from ten demos
+fails mostly where none started, and an agent whose planner stays close to it (MoDem-V2's trust
+regions) inherits those failures: they are a missed object, not a small error of the action.
 
     python scripts/eval_failures.py <run>/checkpoints/last/pretrained_model \\
         --env.type modem_planar_push --obs state --episodes 100 --seed 71000 --demos <run>/demos
@@ -29,8 +29,8 @@ episodes steps_solved_lost, past_goal_lost, across_goal_lost, ee_to_object_at_ex
 --reward-model the learned reward's mean prediction for the executed actions on rewarded and
 unrewarded steps, on the steps that took a lost episode's object off the goal and on those that
 brought an object onto it (reward_pred_rewarded, reward_pred_unrewarded, reward_pred_exit_lost,
-reward_pred_entry); bin_<i>_low,
-bin_<i>_high, success_bin_<i>, episodes_bin_<i> and, with --demos, demos_bin_<i>.
+reward_pred_entry); bin_<i>_low, bin_<i>_high, success_bin_<i>, episodes_bin_<i> and, with
+--demos, demos_bin_<i>.
 """
 
 from __future__ import annotations

@@ -1,8 +1,9 @@
 """Each actor of a MoDem-V2 checkpoint acting alone, and what the critics think of it.
 
-For a checkpoint (state or camera mode): the deterministic success of the BC actor pi_0 and of every learned
-actor pi_i on the same seeded episodes, and, along the BC actor's own rollouts, the BC critic's
-value of pi_0's action, the learned critics' value of pi_0's action and of their own actors'.
+For a checkpoint (state or camera mode): the deterministic success of the BC actor pi_0 and of
+every learned actor pi_i on the same seeded episodes, and, along the BC actor's own rollouts, the
+BC critic's value of pi_0's action, the learned critics' value of pi_0's action and of their own
+actors'.
 This is the check behind README "The learning path" (learned actors that improve on the BC actor
 early and collapse as alpha -> 1 while their critics' values of their own actions inflate):
 

@@ -66,7 +66,7 @@ def test_eval_learned_actors_reports_every_actor_and_the_critics(tmp_path):
     # right after the copy the learned actors are the BC actor: the same episode, the same outcome
     assert keys["success_actor_1"] == keys["success_actor_2"] == keys["success_actor_0"]
     assert float(keys["action_gap_learned"]) == float(keys["action_gap_encoder_drift"]) == 0.0
-    # on the BC latent too; a bad --latent or --episodes is refused with the field named
+    # on the BC latent too; --episodes < 1 is refused with the field named
     proc = run_script(
         "eval_learned_actors.py", str(tmp_path / "ckpt"),
         "--env.type", "modem_incline_push", "--episodes", "1", "--latent", "bc",
