@@ -344,6 +344,12 @@ SCALES: dict[str, Scale] = {
         _CPU_PIXELS64,
         dataclasses.replace(
             _CPU_PIXELS64,
+            name="cpu_pixels64_next_reward",
+            description="cpu_pixels64 with the learned reward on the predicted next latent, R(d(z, a)) (every method)",
+            policy_overrides={**_CPU_PIXELS64.policy_overrides, "reward_input": "next_latent"},
+        ),
+        dataclasses.replace(
+            _CPU_PIXELS64,
             name="cpu_pixels64_bc_draws",
             description="cpu_pixels64 with four BC draws per run, pi_0 chosen by the seeding episodes (every method)",
             bc_draws=4,

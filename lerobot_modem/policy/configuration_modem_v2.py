@@ -72,6 +72,7 @@ SAMPLING_MODES = ("policy", "gaussian")
 EXPLORATION_MODES = ("sampled_elite", "planned_mean")
 AGENCY_DRAWS = ("step", "episode")
 ACTOR_PULL_TARGETS = ("replay", "bc_actor", "successes")
+REWARD_INPUTS = ("latent_action", "next_latent")
 MODEL_FIRST_ACTIONS = ("learned_actors", "bc_actor")
 TRAINING_OBJECTIVES = ("bc", "world_model")
 PLANNER_DTYPES = ("auto", "float32", "bfloat16")
@@ -217,6 +218,16 @@ class ModemV2Config(PreTrainedConfig):
     success within 1000 online updates, while their critics valued their actions 11% above
     pi_0's (docs/results/actor_collapse_checks.csv); where the critics disagree the ranking
     value is low, so an actor gains only where they agree that it gains."""
+    reward_input: str = "latent_action"
+    """What the learned reward R reads: 'latent_action' (R(z_t, a_t), the paper and TD-MPC) or
+    'next_latent' (R(d(z_t, a_t)), the latent the dynamics predict after the action). The sparse
+    reward r_t is a function of the state after a_t (the task solved then); R(z, a) must learn
+    from few transitions where that differs from the state before it, and where the data hold
+    none it predicts what the current state earns. Measured at 64 px (planar push, report seed
+    3's final checkpoint): 1.08 on the pushes that took the block off the goal (true 0), 0.50
+    on those that brought it on (true 1), and the model branch pushed the block through the
+    goal in 18 of 30 episodes; the replay held no step off the goal at all. R(d(z, a)) scores
+    where the dynamics take the block, which every push in the data trains (README, Results)."""
     loss_clamp: float = 1e4
     """Each per-sample loss term is clamped here before weighting (official)."""
     optimizer_lr: float = 3e-4
@@ -474,6 +485,7 @@ class ModemV2Config(PreTrainedConfig):
             self.actor_pull_target in ACTOR_PULL_TARGETS, "actor_pull_target", f"one of {ACTOR_PULL_TARGETS}"
         )
         need(self.critic_target in ("own", "ensemble_min"), "critic_target", "'own' or 'ensemble_min'")
+        need(self.reward_input in REWARD_INPUTS, "reward_input", f"one of {REWARD_INPUTS}")
         need(
             self.actor_objective in ("own_critic", "ensemble_rank"),
             "actor_objective",

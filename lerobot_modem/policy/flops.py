@@ -38,7 +38,7 @@ def planner_flops(cfg: ModemV2Config, horizon: int | None = None, branch: str = 
     n, kl = cfg.num_samples, cfg.num_learned
     actor = [latent, hidden, hidden, a]
     dyn = [latent + a, hidden, hidden, latent]
-    rew = [latent + a, hidden, hidden, 1]
+    rew = [latent if cfg.reward_input == "next_latent" else latent + a, hidden, hidden, 1]
     critic = [latent + a, hidden, hidden, 1]
     total = encoder_flops(cfg)
     if branch == "bc":

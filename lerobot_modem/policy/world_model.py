@@ -2,7 +2,7 @@
 
 h   encoder: one conv stack per camera + an MLP over proprioception, fused additively (official)
 d   latent dynamics d(z, a) -> z'
-R   reward R(z, a) -> r
+R   reward R(z, a) -> r, or R(d(z, a)) (cfg.reward_input)
 pi  K actors; pi_0 is the BC actor (frozen after BC), pi_1..pi_{K-1} are learned
 Q   K critics with two heads each (members 2i, 2i+1 belong to critic i)
 
@@ -96,6 +96,14 @@ class WorldModel(nn.Module):
         self.encoder = copy.deepcopy(self.encoder_bc)
         self.dynamics = mlp(latent + a, hidden, latent)
         self.reward = mlp(latent + a, hidden, 1, zero_last=True)
+        # R(z') on the predicted next latent (cfg.reward_input): the first layer keeps the latent
+        # columns of the same draw, so the random stream -- and with it a seed's BC policy and
+        # everything drawn after -- is the one of R(z, a)
+        self.reward_reads_next = cfg.reward_input == "next_latent"
+        if self.reward_reads_next:
+            first = self.reward[0]
+            first.weight = nn.Parameter(first.weight.detach()[:, :latent].clone())
+            first.in_features = latent
         # The ensembles draw their initialisation from per-member generators under one seed taken
         # from the global RNG: member i's weights, and everything drawn after (BC batches,
         # augmentation), are then the same whatever K is, so methods with different ensemble
@@ -149,8 +157,10 @@ class WorldModel(nn.Module):
 
     # --- d, R ----------------------------------------------------------------------------------
     def next(self, z: Tensor, a: Tensor) -> tuple[Tensor, Tensor]:
+        """(d(z, a), R(z, a)), or (z', R(z')) with z' = d(z, a) when the reward reads the next latent."""
         x = torch.cat([z, a], dim=-1)
-        return mlp_forward(self.dynamics, x), mlp_forward(self.reward, x).squeeze(-1)
+        z_next = mlp_forward(self.dynamics, x)
+        return z_next, mlp_forward(self.reward, z_next if self.reward_reads_next else x).squeeze(-1)
 
     # --- pi ------------------------------------------------------------------------------------
     def pi(

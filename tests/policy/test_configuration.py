@@ -84,6 +84,7 @@ def test_paper_defaults():
         (dict(ensemble_size=1), "ensemble_size"),
         (dict(eval_agency_alpha=1.5), "eval_agency_alpha"),
         (dict(horizon_start=9), "horizon_start"),
+        (dict(reward_input="next_obs"), "reward_input"),
     ],
 )
 def test_bad_values_name_the_field(kwargs, field):

@@ -9,10 +9,16 @@ from tests.policy.conftest import observation, tiny_config
 
 
 @pytest.mark.parametrize(
-    "method, alpha, branch", [("modem_v2", 1.0, "model"), ("modem_v1", 1.0, "model"), ("modem_v2", 0.0, "bc")]
+    "method, alpha, branch, reward_input",
+    [
+        ("modem_v2", 1.0, "model", "latent_action"),
+        ("modem_v2", 1.0, "model", "next_latent"),
+        ("modem_v1", 1.0, "model", "latent_action"),
+        ("modem_v2", 0.0, "bc", "latent_action"),
+    ],
 )
-def test_analytical_flops_match_the_planner(method, alpha, branch):
-    cfg = tiny_config(method, features=dict(depth=True), iterations=2)
+def test_analytical_flops_match_the_planner(method, alpha, branch, reward_input):
+    cfg = tiny_config(method, features=dict(depth=True), iterations=2, reward_input=reward_input)
     policy = ModemV2Policy(cfg)
     obs = observation(cfg)
     images, state = policy._stack_online(obs), policy._state(obs, None)

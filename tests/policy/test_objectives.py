@@ -132,6 +132,36 @@ def test_world_model_loss_trains_only_the_unfrozen_parts():
     assert out.priorities.shape == (4,) and (out.priorities >= 0).all()
 
 
+def test_a_next_latent_reward_reads_only_the_latent_the_dynamics_predict():
+    """reward_input='next_latent': R(d(z, a)); the action reaches the reward only through d, and
+    the reward loss trains the dynamics (with R(z, a) it reaches d only through later steps)."""
+    from lerobot_modem.policy.layers import mlp_forward
+
+    policy = make(reward_input="next_latent")
+    m = policy.model
+    with torch.no_grad():
+        m.reward[-1].weight.normal_()
+    g = torch.Generator().manual_seed(0)
+    z, a = torch.randn(5, policy.config.latent_dim, generator=g), torch.rand(5, 4, generator=g) * 2 - 1
+    z_next, r = m.next(z, a)
+    assert torch.allclose(r, mlp_forward(m.reward, z_next).squeeze(-1))
+    assert m.reward[0].in_features == policy.config.latent_dim
+    with torch.no_grad():  # an action the dynamics ignore changes no predicted reward
+        m.dynamics[0].weight[:, policy.config.latent_dim :] = 0
+    assert torch.equal(m.next(z, a)[1], m.next(z, -a)[1])
+    m.zero_grad()
+    m.next(z, a)[1].sum().backward()
+    assert m.dynamics[-1].weight.grad.abs().sum() > 0
+
+
+def test_the_reward_input_does_not_change_a_seeds_other_networks():
+    """The same seed gives the same BC encoder, actors and critics with either reward input, so a
+    comparison of the two starts from the same BC policy."""
+    a, b = make(reward_input="latent_action").model, make(reward_input="next_latent").model
+    other = {k: v for k, v in b.state_dict().items() if not k.startswith("reward.")}
+    assert other and all(torch.equal(v, a.state_dict()[k]) for k, v in other.items())
+
+
 def test_initial_fit_keeps_learned_encoder_and_actors_frozen():
     policy = make()
     policy.set_phase("initial_fit")
@@ -273,12 +303,17 @@ def _reference_world_model_loss(model, target, seq, weights, bc_latents):
     return model_loss + pi, info
 
 
-@pytest.mark.parametrize("method", ["modem_v2", "modem_v1"])
-def test_world_model_loss_equals_the_step_by_step_objective(method):
+@pytest.mark.parametrize(
+    "method, reward_input",
+    [("modem_v2", "latent_action"), ("modem_v1", "latent_action"), ("modem_v2", "next_latent")],
+)
+def test_world_model_loss_equals_the_step_by_step_objective(method, reward_input):
     from lerobot_modem.policy.objectives import Sequence, world_model_loss
 
     torch.manual_seed(0)
-    policy = ModemV2Policy(tiny_config(method, training_objective="world_model", actor_std=0.0))
+    policy = ModemV2Policy(
+        tiny_config(method, training_objective="world_model", actor_std=0.0, reward_input=reward_input)
+    )
     policy.initialize_learned_from_bc()
     with torch.no_grad():
         for m in (policy.model, policy.model_target):
