@@ -290,6 +290,11 @@ def test_named_scales_and_their_run_configs(tmp_path):
     for name, value in scale.policy_overrides.items():
         assert getattr(cfg.policy, name) == value
     assert cfg.replay.on_disk and cfg.output_dir == tmp_path / "run" and not cfg.resume
+    # the next-latent reward variant differs from the committed scale in that field alone
+    variant = SCALES["cpu_pixels64_next_reward"]
+    assert variant.policy_overrides == {**scale.policy_overrides, "reward_input": "next_latent"}
+    cfg = compare.online_config(variant, "modem_v2", 2, tmp_path / "variant", resume=False)
+    assert cfg.policy.reward_input == "next_latent"
 
 
 def test_scale_ensemble_size_applies_to_the_ensemble_methods_only():
@@ -510,7 +515,7 @@ def test_report_only_without_a_finished_run_is_one_error_line(tmp_path, monkeypa
         (
             ["--scale", "huge"],
             "--scale: unknown scale 'huge'",
-            "tiny, cpu_state, cpu_state_bc_draws, cpu_pixels64, cpu_pixels64_bc_draws, safety_incline",
+            ", ".join(SCALES),  # every named scale, in order
         ),
         ([], "--scale: not given", "tiny"),
         (

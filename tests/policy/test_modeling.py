@@ -23,6 +23,23 @@ def test_save_and_load_reproduce_actions_exactly(tmp_path, policy):
         assert torch.equal(policy.select_action(obs), loaded.select_action(obs))
 
 
+def test_a_next_latent_reward_saves_loads_and_plans_the_same(tmp_path):
+    torch.manual_seed(0)
+    policy = ModemV2Policy(tiny_config(reward_input="next_latent"))
+    policy.initialize_learned_from_bc()
+    with torch.no_grad():
+        policy.model.reward[-1].weight.normal_()  # zero-initialised: give the plans a reward
+    policy.set_env_step(10**6)  # alpha 1: every action is the model branch's plan
+    policy.eval()
+    policy.save_pretrained(tmp_path)
+    loaded = ModemV2Policy.from_pretrained(tmp_path)
+    assert loaded.config.reward_input == "next_latent"
+    assert loaded.model.reward[0].weight.shape == (loaded.config.mlp_dim, loaded.config.latent_dim)
+    for s in range(3):
+        obs = observation(policy.config, batch=2, seed=s)
+        assert torch.equal(policy.select_action(obs), loaded.select_action(obs))
+
+
 def test_a_policy_that_planned_in_bfloat16_saves_and_loads(tmp_path):
     """The bf16 planning copy (planner_dtype bfloat16, or auto on an AMX / AVX512-BF16 CPU or a
     GPU) is a cache: never in the state dict, so `from_pretrained` of what the engine saved
