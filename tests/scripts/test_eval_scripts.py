@@ -296,3 +296,48 @@ def test_simulate_bc_choice_refuses_a_draw_without_its_exploring_row_and_bad_cou
     assert proc.returncode == 2 and "--episodes" in proc.stderr
     proc = run_script("simulate_bc_choice.py", "--csv", str(table), "--scale", "cpu_pixels64_bc_draws")
     assert proc.returncode != 0 and "no rows of scale 'cpu_pixels64_bc_draws'" in proc.stderr
+
+
+def test_replay_rewards_counts_entries_and_exits():
+    sys.path.insert(0, str(SCRIPTS))
+    from replay_rewards import reward_edges
+
+    # episode 1: on at its first step, off, on again, ends on; episode 2: on, then off at the end
+    reward = [1, 0, 1, 1, 0, 1, 0]
+    start = [0, 0, 0, 0, 4, 4, 4]
+    assert reward_edges(reward, start) == {
+        "episodes": 2,
+        "rewarded_steps": 4,
+        "rewarded_episodes": 2,
+        "entries": 3,
+        "exits": 2,
+        "end_rewarded": 1,
+    }
+    # a reward run does not continue across an episode boundary: the next episode's step is an entry
+    assert reward_edges([1, 1], [0, 1])["entries"] == 2
+    with pytest.raises(ValueError, match="episode_start"):
+        reward_edges([1, 0], [0, 2])
+
+
+def test_replay_rewards_reads_a_runs_demos_and_replay(tmp_path):
+    import csv
+
+    out = tmp_path / "cmp"
+    cmd = [sys.executable, "-m", "lerobot_modem.online.compare", "--scale", "tiny", "--methods", "modem_v2"]
+    subprocess.run(
+        [*cmd, "--seeds", "1", "--output-dir", str(out)], check=True, capture_output=True, timeout=600
+    )
+    run = out / "runs" / "modem_v2" / "seed1"
+    result = run_script("replay_rewards.py", str(run))
+    assert result.returncode == 0, result.stderr
+    keys = {k: int(v) for k, v in printed_keys(result.stdout).items()}
+    with (run / "train_log.csv").open(newline="") as f:
+        episodes = list(csv.DictReader(f))
+    # the replay holds every training episode, and planar push's return counts its rewarded steps
+    assert keys["online_episodes"] == len(episodes)
+    assert keys["online_rewarded_steps"] == round(sum(float(e["return"]) for e in episodes))
+    # the scripted expert's demos reach the goal and stay: one entry each, no exit
+    assert keys["demos_episodes"] == keys["demos_entries"] == keys["demos_end_rewarded"] == 2
+    assert keys["demos_exits"] == 0 and keys["demos_rewarded_steps"] > 0
+    missing = run_script("replay_rewards.py", str(run), "--checkpoint", "000009999")
+    assert missing.returncode == 2 and "000009999" in missing.stderr and "Traceback" not in missing.stderr
