@@ -223,11 +223,13 @@ class ModemV2Config(PreTrainedConfig):
     'next_latent' (R(d(z_t, a_t)), the latent the dynamics predict after the action). The sparse
     reward r_t is a function of the state after a_t (the task solved then); R(z, a) must learn
     from few transitions where that differs from the state before it, and where the data hold
-    none it predicts what the current state earns. Measured at 64 px (planar push, report seed
-    3's final checkpoint): 1.08 on the pushes that took the block off the goal (true 0), 0.50
-    on those that brought it on (true 1), and the model branch pushed the block through the
-    goal in 18 of 30 episodes; the replay held no step off the goal at all. R(d(z, a)) scores
-    where the dynamics take the block, which every push in the data trains (README, Results)."""
+    none it predicts what the current state earns. Measured at 64 px (planar push, seed 3's final
+    checkpoint): 1.08 on the pushes that took the block off the goal (true 0), 0.50 on those that
+    brought it on (true 1), and the model branch pushed the block through the goal in 18 of 30
+    episodes; the replay held no step off the goal at all. R(d(z, a)) scores where the dynamics
+    take the block, which every push in the data trains. Tried (scale cpu_pixels64_next_reward):
+    seed 3 ended at 0.60 against 0.20 with R(z, a) (BC 0.30), seed 5 at 0.20 against 0.37 (BC
+    0.33); not the default (README, Results)."""
     loss_clamp: float = 1e4
     """Each per-sample loss term is clamped here before weighting (official)."""
     optimizer_lr: float = 3e-4
