@@ -160,6 +160,8 @@ def test_the_reward_input_does_not_change_a_seeds_other_networks():
     a, b = make(reward_input="latent_action").model, make(reward_input="next_latent").model
     other = {k: v for k, v in b.state_dict().items() if not k.startswith("reward.")}
     assert other and all(torch.equal(v, a.state_dict()[k]) for k, v in other.items())
+    # R(z')'s first layer: the latent columns of R(z, a)'s draw
+    assert torch.equal(b.reward[0].weight, a.reward[0].weight[:, : a.cfg.latent_dim])
 
 
 def test_initial_fit_keeps_learned_encoder_and_actors_frozen():
