@@ -74,7 +74,11 @@ def demo_rows(run: Path) -> tuple[np.ndarray, np.ndarray]:
     files = sorted((run / "demos" / "data").rglob("*.parquet"))
     if not files:
         raise FileNotFoundError(f"{run / 'demos' / 'data'}: no parquet files (the run's demos)")
-    table = pq.ParquetDataset(files).read(columns=["episode_index", "frame_index", "next.reward"])
+    columns = ["episode_index", "frame_index", "next.reward"]
+    missing = [c for c in columns if c not in pq.read_schema(files[0]).names]
+    if missing:
+        raise ValueError(f"{files[0]}: no {', '.join(missing)} (a LeRobot dataset with sparse rewards)")
+    table = pq.ParquetDataset(files).read(columns=columns)
     order = np.lexsort((table["frame_index"].to_numpy(), table["episode_index"].to_numpy()))
     episode = table["episode_index"].to_numpy()[order]
     reward = np.asarray(table["next.reward"].to_pylist(), dtype=np.float32).reshape(len(order), -1)[order, 0]
@@ -93,11 +97,11 @@ def main(argv: list[str] | None = None) -> int:
     except (FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    for name, (reward, episode_start) in sources.items():
-        counts = reward_edges(reward, episode_start)
-        print(f"{name}: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
-    for name, (reward, episode_start) in sources.items():
-        for key, value in reward_edges(reward, episode_start).items():
+    counts = {name: reward_edges(*rows) for name, rows in sources.items()}
+    for name, c in counts.items():
+        print(f"{name}: " + ", ".join(f"{k} {v}" for k, v in c.items()))
+    for name, c in counts.items():
+        for key, value in c.items():
             print(f"{name}_{key}={value}")
     return 0
 
