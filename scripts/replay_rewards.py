@@ -12,7 +12,7 @@ rewarded.
 <run> is a run folder of `lerobot-modem-train` / `lerobot-modem-compare` (its `replay/`,
 `checkpoints/<step>/training_state/` and `demos/`). The online rows are read from the replay's
 on-disk reward file up to the checkpoint's length; the demos from their LeRobot dataset's
-`next.reward`. Keys (per source `demos` / `online`): <source>_episodes, <source>_rewarded_steps,
+`next.reward`, through the engine's demo reader (`online.demos`). Keys (per source `demos` / `online`): <source>_episodes, <source>_rewarded_steps,
 <source>_rewarded_episodes, <source>_entries, <source>_exits, <source>_end_rewarded.
 """
 
@@ -23,6 +23,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
+from lerobot_modem.utils.bench import print_keys
 
 
 def reward_edges(reward: np.ndarray, episode_start: np.ndarray) -> dict[str, int]:
@@ -69,22 +71,14 @@ def online_rows(run: Path, checkpoint: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def demo_rows(run: Path) -> tuple[np.ndarray, np.ndarray]:
-    import pyarrow.parquet as pq
+    """The rewards of the run's demos and each row's episode start, read as the engine reads them."""
+    from lerobot_modem.online.demos import open_episode_dataset, read_episodes
 
-    files = sorted((run / "demos" / "data").rglob("*.parquet"))
-    if not files:
-        raise FileNotFoundError(f"{run / 'demos' / 'data'}: no parquet files (the run's demos)")
-    columns = ["episode_index", "frame_index", "next.reward"]
-    missing = [c for c in columns if c not in pq.read_schema(files[0]).names]
-    if missing:
-        raise ValueError(f"{files[0]}: no {', '.join(missing)} (a LeRobot dataset with sparse rewards)")
-    table = pq.ParquetDataset(files).read(columns=columns)
-    order = np.lexsort((table["frame_index"].to_numpy(), table["episode_index"].to_numpy()))
-    episode = table["episode_index"].to_numpy()[order]
-    reward = np.asarray(table["next.reward"].to_pylist(), dtype=np.float32).reshape(len(order), -1)[order, 0]
-    rows = np.arange(len(episode))
-    new = np.concatenate([[True], episode[1:] != episode[:-1]])
-    return reward, np.maximum.accumulate(np.where(new, rows, 0))
+    ds = open_episode_dataset("local/demos", run / "demos", [])
+    episodes = read_episodes(ds, [], ds.meta.total_episodes)
+    lengths = [len(e) for e in episodes]
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+    return np.concatenate([e.reward for e in episodes]), np.repeat(starts, lengths)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -100,9 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     counts = {name: reward_edges(*rows) for name, rows in sources.items()}
     for name, c in counts.items():
         print(f"{name}: " + ", ".join(f"{k} {v}" for k, v in c.items()))
-    for name, c in counts.items():
-        for key, value in c.items():
-            print(f"{name}_{key}={value}")
+    print_keys({f"{name}_{key}": value for name, c in counts.items() for key, value in c.items()})
     return 0
 
 

@@ -320,15 +320,12 @@ def test_replay_rewards_counts_entries_and_exits():
 
 
 def test_replay_rewards_refuses_demos_without_rewards(tmp_path):
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+    from tests.online.test_bad_inputs import tiny_dataset
 
     sys.path.insert(0, str(SCRIPTS))
     from replay_rewards import demo_rows
 
-    data = tmp_path / "demos" / "data" / "chunk-000"
-    data.mkdir(parents=True)
-    pq.write_table(pa.table({"episode_index": [0, 0], "frame_index": [0, 1]}), data / "file-000.parquet")
+    tiny_dataset(tmp_path / "demos", reward=False)
     with pytest.raises(ValueError, match="next.reward"):
         demo_rows(tmp_path)
 
