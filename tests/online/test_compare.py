@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 from lerobot_modem.online import compare
 from lerobot_modem.online.compare import (
@@ -552,21 +551,9 @@ def test_list_scales(capsys):
 # ---------------------------------------------------------------------------------------------
 
 
-@pytest.fixture
-def one_torch_thread():
-    """Two CPU cores shared with other processes: one intra-op thread avoids oversubscription
-    (measured: ~7 s per tiny run instead of 20-37 s with two threads on a busy box)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 @pytest.mark.slow
-def test_tiny_comparison_end_to_end(tmp_path, monkeypatch, capsys, one_torch_thread):
-    out = tmp_path / "cmp"
-    argv = ["--scale", "tiny", "--methods", "modem_v2,bc", "--seeds", "1", "--output-dir", str(out)]
-    compare.main(argv)
+def test_tiny_comparison_end_to_end(tiny_comparison, monkeypatch, capsys):
+    out, argv = tiny_comparison  # compare.main(argv), once per session (tests/conftest.py)
 
     rows = read_csv(out / "results.csv")
     assert tuple(rows[0]) == RESULT_COLUMNS

@@ -330,14 +330,11 @@ def test_replay_rewards_refuses_demos_without_rewards(tmp_path):
         demo_rows(tmp_path)
 
 
-def test_replay_rewards_reads_a_runs_demos_and_replay(tmp_path):
+@pytest.mark.slow
+def test_replay_rewards_reads_a_runs_demos_and_replay(tiny_comparison):
     import csv
 
-    out = tmp_path / "cmp"
-    cmd = [sys.executable, "-m", "lerobot_modem.online.compare", "--scale", "tiny", "--methods", "modem_v2"]
-    subprocess.run(
-        [*cmd, "--seeds", "1", "--output-dir", str(out)], check=True, capture_output=True, timeout=600
-    )
+    out, _ = tiny_comparison
     run = out / "runs" / "modem_v2" / "seed1"
     result = run_script("replay_rewards.py", str(run))
     assert result.returncode == 0, result.stderr
