@@ -135,7 +135,7 @@ def main() -> None:
     import numpy as np
     import torch
 
-    from lerobot_modem.online.engine import policy_observation
+    from lerobot_modem.online.engine import env_action, policy_observation
     from lerobot_modem.utils.bench import print_keys
 
     env, policy, pre, post = open_checkpoint(args)
@@ -161,7 +161,7 @@ def main() -> None:
                 a = policy.select_action(batch, explore=False)
                 if args.reward_model:
                     predicted.append(predicted_reward(policy, batch, a))
-                action = post(a)[0].cpu().numpy().astype(np.float32)
+                action = env_action(a, post)
             obs, _, terminated, truncated, info = env.step(action)
             solved.append(bool(info["is_success"]))
             distance.append(float(np.linalg.norm(task.object_position - task.goal_position)))

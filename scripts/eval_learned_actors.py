@@ -45,8 +45,8 @@ def main() -> None:
 
     import numpy as np
     import torch
-    from lerobot.envs.utils import preprocess_observation
 
+    from lerobot_modem.online.engine import env_action, policy_observation
     from lerobot_modem.utils.bench import print_keys
 
     env, policy, pre, post = open_checkpoint(args)
@@ -54,7 +54,7 @@ def main() -> None:
     model, k = policy.model, policy.config.ensemble_size
 
     def actions(obs) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        batch = pre(preprocess_observation(obs))
+        batch = policy_observation(obs, pre)
         # the policy's own frame stacks and state layout (its queues, reset every episode)
         images = policy._stack_online(batch) if policy.config.uses_images else {}
         state = policy._state(batch, None)
@@ -89,7 +89,7 @@ def main() -> None:
                         )
                         gaps.append((a_learned - a0[None]).abs().mean((0, 1)))  # per action dim
                     act = a0 if actor == 0 else a_learned[actor - 1]
-                    action = post(act)[0].cpu().numpy().astype(np.float32)
+                    action = env_action(act, post)
                     obs, _, terminated, truncated, info = env.step(action)
                     done = terminated or truncated
                 solved.append(bool(info["is_success"]))

@@ -132,11 +132,15 @@ def policy_observation(obs: dict, preprocessor) -> dict[str, torch.Tensor]:
     return preprocessor(batch)
 
 
+def env_action(action: torch.Tensor, postprocessor) -> np.ndarray:
+    """The policy's normalised (1, action_dim) action as the env's float32 action."""
+    return postprocessor(action)[0].cpu().numpy().astype(np.float32)
+
+
 def act(policy: ModemV2Policy, obs: dict, preprocessor, postprocessor, explore: bool) -> np.ndarray:
     with torch.no_grad():
         action = policy.select_action(policy_observation(obs, preprocessor), explore=explore)
-        action = postprocessor(action)
-    return action[0].cpu().numpy().astype(np.float32)
+        return env_action(action, postprocessor)
 
 
 def official_success(solved: list[bool], min_steps: int = OFFICIAL_SUCCESS_STEPS) -> bool:
