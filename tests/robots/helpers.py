@@ -67,14 +67,18 @@ def stream_until_still(robot: ModemFranka, actions: list) -> None:
 def run_without_jitter_faults(robot: ModemFranka, actions: list) -> tuple[np.ndarray, list[dict]]:
     """Stream `actions` at 12.5 Hz from where the arm is and return its start TCP position and the
     observations. A jitter fault (above) aborts the motion mid-stream, and a trajectory the arm did
-    not follow tests nothing: let it come to rest and stream again, at most JITTER_FAULTS times."""
+    not follow tests nothing: bring the arm back to where the stream started and stream again, at
+    most JITTER_FAULTS times. Back to the start, not just to rest: the arm brakes wherever the
+    fault caught it, and a stream of targets around the start run from there is offset by that
+    (seen: a sine of +-4 cm read as +5.2 / -0.9 cm from a stop 2 cm off)."""
+    start, quat = tcp(robot.get_observation())
+    back = [normalised(start, yaw_of(quat), gripper=actions[0]["gripper"])] * 40  # EMA 0.25: > 99.99 %
     for _ in range(JITTER_FAULTS + 1):
         before = robot.safety_violations
-        start, _ = tcp(robot.get_observation())
         observations = run_at_12hz(robot, actions)
         if robot.safety_violations == before:
             return start, observations
-        robot.wait_until_still()
+        stream_until_still(robot, back)
     raise AssertionError(f"every stream of {JITTER_FAULTS + 1} faulted: {robot.safety.faults}")
 
 
