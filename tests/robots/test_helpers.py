@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lerobot_modem.control import unnormalise_action
 from tests.robots import helpers
 from tests.robots.helpers import SPEC, normalised, run_without_jitter_faults, tcp
 
@@ -32,8 +33,7 @@ class BrakingArm:
         if self.recovering:
             self.recovering -= 1
             return
-        low, high = np.asarray(SPEC.position_low), np.asarray(SPEC.position_high)
-        target = low + (np.array([action["x"], action["y"], action["z"]]) + 1.0) / 2.0 * (high - low)
+        target = unnormalise_action(np.array([action[name] for name in SPEC.names]), SPEC).position
         self.position = self.position + 0.25 * (target - self.position)
 
     def wait_until_still(self) -> bool:
