@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from lerobot_modem.control import action_space_for, wrap_angle
+from lerobot_modem.control import action_space_for, normalise_target, wrap_angle
 from lerobot_modem.robots import ModemFranka
 
 SPEC = action_space_for("bin_pick")
@@ -22,10 +22,10 @@ JITTER_FAULTS = 2
 
 
 def normalised(position, yaw: float, gripper: float = -1.0) -> dict[str, float]:
-    low, high = np.asarray(SPEC.position_low), np.asarray(SPEC.position_high)
-    xyz = 2.0 * (np.asarray(position) - low) / (high - low) - 1.0
-    values = [*xyz, math.cos(yaw), math.sin(yaw), gripper]
-    return dict(zip(SPEC.names, values, strict=True))
+    """The named action of an EE target through the package's own mapping (`gripper` normalised,
+    -1 open / +1 closed). A target outside the workspace is clipped here, as the robot would."""
+    action = normalise_target(SPEC, np.asarray(position), yaw, gripper=(gripper + 1.0) / 2.0)
+    return dict(zip(SPEC.names, action.tolist(), strict=True))
 
 
 def tcp(obs: dict) -> tuple[np.ndarray, np.ndarray]:
