@@ -15,7 +15,8 @@ from lerobot.envs.utils import env_to_policy_features, preprocess_observation
 
 import lerobot_modem.envs  # noqa: F401
 from lerobot_modem.envs.experts import make_expert
-from lerobot_modem.policy import ModemV2Config, ModemV2Policy, make_modem_v2_pre_post_processors
+from lerobot_modem.policy import ModemV2Policy, make_modem_v2_pre_post_processors
+from tests.policy.conftest import tiny_config
 
 REPO = Path(__file__).resolve().parents[2]
 IMAGE = 32
@@ -31,18 +32,9 @@ def small_checkpoint(
     rename = rename or {}
     env_cfg = EnvConfig.get_choice_class(env_type)(image_size=IMAGE)
     features = {rename.get(k, k): f for k, f in env_to_policy_features(env_cfg).items()}
-    cfg = ModemV2Config(
+    cfg = tiny_config(
         input_features={k: f for k, f in features.items() if k != "action"},
         output_features={"action": features["action"]},
-        device="cpu",
-        push_to_hub=False,
-        latent_dim=8,
-        mlp_dim=32,
-        encoder_dim=16,
-        num_channels=4,
-        num_samples=30,
-        num_elites=6,
-        horizon=3,
     )
     env = gym.make(env_cfg.gym_id, **env_cfg.gym_kwargs)
     expert = make_expert(env_type.removeprefix("modem_"))
