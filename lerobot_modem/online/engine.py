@@ -96,9 +96,17 @@ class RunState:
 
 
 def replay_batch(arrays: dict[str, np.ndarray], image_keys: list[str]) -> dict[str, torch.Tensor]:
-    """Replay window arrays -> a LeRobot-style training batch (images (B, T, C, H, W) in [0, 1])."""
+    """Replay window arrays -> a LeRobot-style training batch (images (B, T, C, H, W) in [0, 1]).
+
+    The frames are made contiguous in (B, T, C, H, W) order as they are converted (one pass):
+    a frame stack is then a window of channels (`ModemV2Policy._stack_all_windows` takes every
+    step's stack as a view), where channels-last frames made it copy 2x the window per update."""
     batch = {
-        k: torch.from_numpy(arrays[f"image:{k}"]).permute(0, 1, 4, 2, 3).float().div_(255) for k in image_keys
+        k: torch.from_numpy(arrays[f"image:{k}"])
+        .permute(0, 1, 4, 2, 3)
+        .to(torch.float32, memory_format=torch.contiguous_format)
+        .div_(255)
+        for k in image_keys
     }
     batch[OBS_STATE] = torch.from_numpy(arrays["state"])
     if "env_state" in arrays:

@@ -463,14 +463,18 @@ class ModemV2Policy(PreTrainedPolicy):
         return out
 
     def _stack_all_windows(self, batch: dict[str, Tensor], steps: int) -> dict[str, Tensor]:
-        """Frame stacks at steps 0 .. steps-1 of a window, time-major: (steps, B, F*C, H, W)."""
+        """Frame stacks at steps 0 .. steps-1 of a window, time-major: (steps, B, F*C, H, W), as a
+        view of the frames. Stack t is frames t .. t+F-1, i.e. channels t*C .. (t+F)*C of the
+        window flattened to (B, L*C, H, W): a window of F*C channels at stride C, which `unfold`
+        takes without a copy (the crop reads it in place; materialising the stacks first copied
+        2x the window, 75 MB at 64 px, batch 64, every update)."""
         f = self.config.frame_stack
         out = {}
         for cam in self.config.camera_names:
-            x = self._camera_frames(batch, cam)  # (B, F-1+steps, C, H, W)
-            b, _, c, h, w = x.shape
-            stacks = x.unfold(1, f, 1)[:, :steps]  # (B, steps, C, H, W, F): views, no copy yet
-            out[cam] = stacks.permute(1, 0, 5, 2, 3, 4).reshape(steps, b, f * c, h, w)
+            x = self._camera_frames(batch, cam).contiguous()  # (B, L = F-1+steps, C, H, W)
+            b, length, c, h, w = x.shape
+            stacks = x.view(b, length * c, h, w).unfold(1, f * c, c)[:, :steps]  # (B, steps, H, W, F*C)
+            out[cam] = stacks.permute(1, 0, 4, 2, 3)
         return out
 
     def _stack_online(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:

@@ -150,17 +150,14 @@ def world_model_loss(
         return {c: v[t] for c, v in seq.images.items()}
 
     # One encoder pass per step: latents are per row, so this equals one pass over the window,
-    # and each step's frames are one buffer of `augment_steps` (no window-sized copy).
+    # and each step's crops stay the buffer `augment_steps` made. One (H * B)-row batch of them
+    # would be a buffer above glibc's mmap threshold (31 MB at 64 px, batch 64), mapped and
+    # faulted in afresh at every update; the convolutions cost the same per image either way.
     with torch.no_grad():
         if bc_latents is None:
             bc_latents = torch.stack([model.encode(step(t), seq.state[t], "bc") for t in range(horizon + 1)])
         z_bc = bc_latents
-        # The EMA encoder's H passes as one (H * B)-row batch: larger convolutions run nearer
-        # the machine's peak (1.6x per image at 64 px on a 2-core CPU); the crops are copied once.
-        steps = range(1, horizon + 1)
-        next_images = {c: torch.cat([v[t] for t in steps]) for c, v in seq.images.items()}
-        next_z = target.encode(next_images, seq.state[1:].reshape(horizon * b, -1), "learned")
-        next_z = next_z.reshape(horizon, b, -1)
+        next_z = torch.stack([target.encode(step(t), seq.state[t], "learned") for t in range(1, horizon + 1)])
     z = model.encode(step(0), seq.state[0], which="learned")
     if not train_encoder:
         z = z.detach()

@@ -149,3 +149,34 @@ def test_a_resumed_run_extended_to_more_steps_keeps_its_stored_rows(tmp_path):
     )
     bigger.add_episode(episode(10, 250))
     assert len(bigger) == 40
+
+
+def test_a_replay_batch_gives_the_policy_its_frame_stacks_without_a_copy():
+    """`engine.replay_batch` turns (B, T, H, W, C) uint8 windows into contiguous (B, T, C, H, W)
+    frames in [0, 1], so every step's frame stack is a view of them (channels-last frames made
+    `_stack_all_windows` copy twice the window at each update)."""
+    import torch
+
+    from lerobot_modem.online.engine import replay_batch
+    from lerobot_modem.policy import ModemV2Policy
+    from tests.policy.conftest import tiny_config
+
+    cfg = tiny_config(training_objective="world_model")
+    policy = ModemV2Policy(cfg)
+    steps, rng = cfg.horizon + 1, np.random.default_rng(0)
+    arrays = {"state": np.zeros((5, 1, 1)), "action": np.zeros((5, 1, 1)), "reward": np.zeros((5, 1))}
+    for key in cfg.used_image_keys:
+        c, h, w = cfg.input_features[key].shape
+        arrays[f"image:{key}"] = rng.integers(0, 256, (5, cfg.frame_stack - 1 + steps, h, w, c), np.uint8)
+    batch = replay_batch(arrays, cfg.used_image_keys)
+    stacks = policy._stack_all_windows(batch, steps)
+    for cam in cfg.camera_names:
+        (key,) = cfg.camera_keys(cam)
+        images = batch[key]
+        assert images.is_contiguous() and images.dtype == torch.float32
+        assert torch.equal(
+            images, torch.from_numpy(arrays[f"image:{key}"]).permute(0, 1, 4, 2, 3).float() / 255
+        )
+        assert stacks[cam].data_ptr() == images.data_ptr()
+        for t in range(steps):
+            assert torch.equal(stacks[cam][t], images[:, t : t + cfg.frame_stack].flatten(1, 2))
