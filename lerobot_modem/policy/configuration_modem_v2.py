@@ -229,9 +229,9 @@ class ModemV2Config(PreTrainedConfig):
     episodes; the replay held no step off the goal at all. R(d(z, a)) scores where the dynamics
     take the block, which every push in the data trains. Tried (scale cpu_pixels64_next_reward,
     the same code otherwise): report seeds 2 / 3 / 4 ended at 0.37 / 0.60 / 0.10 against 0.07 /
-    0.20 / 0.10 with R(z, a) (BC 0.07 / 0.30 / 0.03), tuning seed 5 at 0.20 against 0.37 (BC
-    0.33); not the default: the choice rests on the tuning seeds, and seed 5 points the other way
-    (README, Results)."""
+    0.20 / 0.10 with R(z, a) (BC 0.07 / 0.30 / 0.03); tuning seeds 1 / 5 at 0.20 / 0.20 against
+    0.13 / 0.37 (BC 0.17 / 0.33). Not the default: the choice rests on the tuning seeds, and they
+    do not favour it (README, Results)."""
     loss_clamp: float = 1e4
     """Each per-sample loss term is clamped here before weighting (official)."""
     optimizer_lr: float = 3e-4
