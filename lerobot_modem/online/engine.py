@@ -100,7 +100,7 @@ def replay_batch(arrays: dict[str, np.ndarray], image_keys: list[str]) -> dict[s
 
     The frames are made contiguous in (B, T, C, H, W) order as they are converted (one pass):
     a frame stack is then a window of channels (`ModemV2Policy._stack_all_windows` takes every
-    step's stack as a view), where channels-last frames made it copy 2x the window per update."""
+    step's stack as a view), where channels-last frames would cost it a second copy of the window."""
     batch = {
         k: torch.from_numpy(arrays[f"image:{k}"])
         .permute(0, 1, 4, 2, 3)

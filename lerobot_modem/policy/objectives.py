@@ -152,7 +152,8 @@ def world_model_loss(
     # One encoder pass per step: latents are per row, so this equals one pass over the window,
     # and each step's crops stay the buffer `augment_steps` made. One (H * B)-row batch of them
     # would be a buffer above glibc's mmap threshold (31 MB at 64 px, batch 64), mapped and
-    # faulted in afresh at every update; the convolutions cost the same per image either way.
+    # faulted in afresh at every update; the convolutions cost the same per image at 64 and 320
+    # rows in a one-thread profile of the online loop (2-core AVX2 CPU).
     with torch.no_grad():
         if bc_latents is None:
             bc_latents = torch.stack([model.encode(step(t), seq.state[t], "bc") for t in range(horizon + 1)])
