@@ -244,11 +244,56 @@ def all_shifts(pad: int) -> tuple[Tensor, Tensor]:
     return grid.repeat_interleave(2 * pad + 1), grid.repeat(2 * pad + 1)
 
 
-def shift_all(images: Tensor, pad: int, dy: int, dx: int) -> Tensor:
-    """(N, C, H, W) under one integer shift (dy, dx) of `random_shift` (the same crop it makes)."""
-    n = len(images)
-    full = torch.full((n,), 0, dtype=torch.long, device=images.device)
-    return _shift_rows(images, pad, full + dy, full + dx)
+@torch.no_grad()
+def conv_all_shifts(net: nn.Sequential, images: Tensor, pad: int) -> Tensor:
+    """A `conv_stack`'s output on every crop `random_shift` can draw, in `all_shifts` order:
+    (N, C, H, W) -> (N, S, flat), S = (2 pad + 1)^2; shift (dy, dx) gives the stack's output on
+    padded[:, :, dy : dy + H, dx : dx + W] of the replicate-padded images (up to float rounding).
+
+    Why not S passes: a crop at offset o of the replicate-padded image meets a stride-s
+    convolution on the same sampling grid as every crop whose offset agrees with o mod s, and
+    their outputs are crops of one convolution over the union of their windows, at offset o // s
+    (relative to the group's first). So each layer runs once per group of crops that still share
+    a grid: 4 passes over slightly larger maps at the first conv (stride 2) instead of 49 at 64 px,
+    pad 3, where that conv is ~70 % of the stack's FLOPs; groups split by the next stride's
+    residue as they go deeper, and the last, small layers run once per shift as before."""
+    if pad <= 0:
+        return conv_forward(net, images)[:, None]
+    n, _, h, w = images.shape
+    dy, dx = all_shifts(pad)
+    padded = F.pad(images, (pad,) * 4, mode="replicate").contiguous(memory_format=torch.channels_last)
+    # each group: a feature map and, per crop, (shift index, row offset, column offset) in it
+    groups = [(padded, [(j, int(a), int(b)) for j, (a, b) in enumerate(zip(dy, dx, strict=True))])]
+    size = (h, w)
+    out = None
+    for layer in net:
+        if isinstance(layer, nn.Conv2d):
+            (kh, kw), (sh, sw) = layer.kernel_size, layer.stride
+            split = []
+            for fmap, crops in groups:
+                classes: dict[tuple[int, int], list[tuple[int, int, int]]] = {}
+                for crop in crops:
+                    classes.setdefault((crop[1] % sh, crop[2] % sw), []).append(crop)
+                for members in classes.values():
+                    y0, x0 = min(c[1] for c in members), min(c[2] for c in members)
+                    y1, x1 = max(c[1] for c in members) + size[0], max(c[2] for c in members) + size[1]
+                    part = layer(fmap[:, :, y0:y1, x0:x1])
+                    split.append((part, [(j, (oy - y0) // sh, (ox - x0) // sw) for j, oy, ox in members]))
+            groups, size = split, ((size[0] - kh) // sh + 1, (size[1] - kw) // sw + 1)
+        elif isinstance(layer, nn.ReLU):
+            for fmap, _ in groups:
+                F.relu_(fmap)
+        elif isinstance(layer, nn.Flatten):
+            channels = groups[0][0].shape[1]
+            out = images.new_empty(n, len(dy), channels * size[0] * size[1])
+            for fmap, crops in groups:
+                for j, oy, ox in crops:
+                    out[:, j] = fmap[:, :, oy : oy + size[0], ox : ox + size[1]].flatten(1)
+        else:
+            raise TypeError(f"conv_all_shifts: unexpected layer {type(layer).__name__} in a conv_stack")
+    if out is None:
+        raise TypeError("conv_all_shifts: a conv_stack ends with nn.Flatten")
+    return out
 
 
 def _shift_offsets(images: Tensor, pad: int, generator: torch.Generator | None) -> tuple[Tensor, Tensor]:

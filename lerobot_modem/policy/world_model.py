@@ -22,14 +22,13 @@ from lerobot_modem.policy.configuration_modem_v2 import ModemV2Config
 from lerobot_modem.policy.layers import (
     EnsembleLayerNorm,
     EnsembleLinear,
-    all_shifts,
+    conv_all_shifts,
     conv_forward,
     conv_stack,
     elu,
     mlp,
     mlp_forward,
     orthogonal_init,
-    shift_all,
     truncated_noise_action,
 )
 
@@ -135,14 +134,11 @@ class WorldModel(nn.Module):
         the random-shift augmentation can draw: images[cam] (N, F*C, H, W) -> (N, cams, S, latent),
         S = (2 pad + 1)^2 in `layers.shift_index` order. With the state part, one `fuse_features`
         gives exactly the latent `encode(random_shift(images), state, "bc")` computes."""
-        dy, dx = all_shifts(max(pad, 0))
         per_cam = []
         for cam in self.encoder_bc.cameras:
-            x = images[cam]
-            shifted = (
-                [x] if pad <= 0 else [shift_all(x, pad, int(a), int(b)) for a, b in zip(dy, dx, strict=True)]
-            )
-            per_cam.append(torch.stack([self.encoder_bc.camera_feature(cam, v) for v in shifted], 1))
+            # the conv stack under every shift in one pass that shares the crops' common work
+            flat = conv_all_shifts(self.encoder_bc.convs[cam], images[cam], max(pad, 0))
+            per_cam.append(self.encoder_bc.heads[cam](flat))
         return torch.stack(per_cam, 1)
 
     @torch.no_grad()

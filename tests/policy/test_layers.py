@@ -6,6 +6,8 @@ import torch.nn.functional as F  # noqa: N812
 
 from lerobot_modem.policy import ModemV2Policy, kernels, layers
 from lerobot_modem.policy.layers import (
+    all_shifts,
+    conv_all_shifts,
     conv_forward,
     conv_stack,
     elu,
@@ -151,6 +153,33 @@ def test_conv_forward_equals_the_sequential_stack_in_chunks_and_with_autograd(mo
     expected_grads = torch.autograd.grad(expected.square().sum(), list(net.parameters()))
     for g, e in zip(grads, expected_grads, strict=True):
         assert torch.allclose(g, e, atol=1e-5)
+
+
+@pytest.mark.parametrize(
+    ("size", "pad", "layers_"),
+    [(64, 3, 6), (32, 1, 6), (50, 2, 6), (37, 4, 3), (20, 3, 2)],  # 64 px: the quickstart's geometry
+)
+def test_conv_all_shifts_equals_the_stack_on_every_padded_crop(size, pad, layers_):
+    """The shared pass gives, for each shift in `all_shifts` order, the conv stack's output on
+    that crop of the replicate-padded frames (the crop `random_shift` draws)."""
+    torch.manual_seed(0)
+    net, flat = conv_stack(6, 8, size, layers_)
+    x = torch.rand(5, 6, size, size)
+    padded = F.pad(x, (pad,) * 4, mode="replicate")
+    dy, dx = all_shifts(pad)
+    with torch.no_grad():
+        expected = torch.stack(
+            [
+                net(padded[:, :, a : a + size, b : b + size])
+                for a, b in zip(dy.tolist(), dx.tolist(), strict=True)
+            ],
+            1,
+        )
+    out = conv_all_shifts(net, x, pad)
+    assert out.shape == (5, (2 * pad + 1) ** 2, flat)
+    torch.testing.assert_close(out, expected, rtol=1e-5, atol=1e-6)
+    assert not torch.allclose(out[:, 0], out[:, -1])  # the shifts' outputs differ
+    torch.testing.assert_close(conv_all_shifts(net, x, 0), net(x)[:, None], rtol=1e-5, atol=1e-6)
 
 
 FUSED = pytest.param(True, marks=pytest.mark.skipif(not kernels.available(), reason="no fused kernels here"))
