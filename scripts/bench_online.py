@@ -1,8 +1,9 @@
 """Online-engine throughput: env steps per second of the whole training loop, in one run.
 
 One online env step costs its share of everything the engine does per episode: planning the
-action, the env step (physics + rendering), writing the episode to the online dataset, and one
-model update (UTD 1). Measured on the simulated planar push with the quickstart's settings
+action, the env step (physics + rendering), writing the episode to the online dataset, caching
+the frozen BC encoder's features of the episode's frames (`bc_cache`), and one model update
+(UTD 1); `other` is what the loop spends outside those parts. Measured on the simulated planar push with the quickstart's settings
 (64 px, one camera, 2 stacked frames, CPU preset K=4 N=255, batch 64, UTD 1) and in the state
 mode (privileged object state, no camera). Each measurement runs in its own process: a short
 real run (1 seeding episode, a few initial-fit updates, then `--episodes` online episodes), timed
@@ -44,7 +45,9 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 REPO = Path(__file__).resolve().parents[1]
 EPISODE_LENGTH = 50
-PARTS = ("plan", "env", "update", "dataset")
+PARTS = ("plan", "env", "update", "dataset", "bc_cache")
+# the split as printed: the timed parts and what the loop spends outside them
+COLUMNS = (*PARTS, "other")
 
 
 def worker(obs: str, episodes: int, smoke: bool, out_dir: Path, update_dtype: str = "float32") -> dict:
@@ -76,6 +79,9 @@ def worker(obs: str, episodes: int, smoke: bool, out_dir: Path, update_dtype: st
     timed(engine, "act", "plan")
     timed(ModemFrankaEnv, "step", "env")
     timed(EpisodeDatasetWriter, "write_episode", "dataset")
+    for name in ("fill_bc_features", "fill_bc_latents"):  # this engine's BC encoder cache, or an older one's
+        if hasattr(engine, name):
+            timed(engine, name, "bc_cache")
     last_update: list[tuple] = []  # (learner, args, kwargs) of the latest update, for its FLOP count
     try:  # the learner exists from this engine on; an older engine updates in a closure
         from lerobot_modem.online.learner import Learner
@@ -132,6 +138,7 @@ def worker(obs: str, episodes: int, smoke: bool, out_dir: Path, update_dtype: st
     split = {part: (s1.get(part, 0.0) - s0.get(part, 0.0)) / steps * 1e3 for part in PARTS}
     if "update" not in s1:  # older engine: the update is what the other parts leave
         split["update"] = (t1 - t0) / steps * 1e3 - sum(v for k, v in split.items() if k != "update")
+    split["other"] = (t1 - t0) / steps * 1e3 - sum(split[part] for part in PARTS)
     code = str(Path(lerobot_modem.__file__).resolve().parents[1])
     result = {"steps_per_s": steps / (t1 - t0), "ms_per_step": split, "steps": steps, "code": code}
     if last_update:
@@ -217,15 +224,15 @@ def main() -> None:
                 subprocess.run(
                     ["git", "-C", str(REPO), "worktree", "remove", "--force", str(root)], check=False
                 )
-    print(f"{'':<22}{'steps/s':>9}" + "".join(f"{p + ' ms':>12}" for p in PARTS))
+    print(f"{'':<22}{'steps/s':>9}" + "".join(f"{p + ' ms':>12}" for p in COLUMNS))
     for name, r in results.items():
         split = r["ms_per_step"]
-        print(f"{name:<22}{r['steps_per_s']:>9.2f}" + "".join(f"{split[p]:>12.1f}" for p in PARTS))
+        print(f"{name:<22}{r['steps_per_s']:>9.2f}" + "".join(f"{split[p]:>12.1f}" for p in COLUMNS))
     suffix = {"pixels": "64", "state": "state", "pixels_baseline": "64"}
     for name, r in results.items():
         prefix = "baseline_" if name.endswith("_baseline") else ""
         keys[f"{prefix}online_steps_per_s_{suffix[name]}"] = round(r["steps_per_s"], 3)
-        for part in PARTS:
+        for part in COLUMNS:
             keys[f"{prefix}online_{part}_ms_per_step_{suffix[name]}"] = r["ms_per_step"][part]
     for name, r in results.items():
         if "update_gflop" not in r:

@@ -686,9 +686,10 @@ def bc_feature_cache_shape(
     """(cams, shifts, latent) of the replay's BC feature cache, or None to run the BC encoder
     at every update instead. The cache stores, per row, the frozen BC encoder's camera parts
     under each of the (2 pad + 1)^2 shifts the augmentation can draw: the BC critic's latents
-    at an update are then exactly those of its random-shifted frames, for S conv passes per
-    stored row instead of H + 1 per sampled window at every update (at 64 px, UTD 1, batch
-    64: 49 vs 384 frame stacks per env step). `auto` keeps it within 4 GiB."""
+    at an update are then exactly those of its random-shifted frames, for the conv stack under
+    S shifts per stored row (`layers.conv_all_shifts`: at 64 px about 9 frame stacks' FLOPs for
+    the 49 shifts) instead of H + 1 stacks per sampled window at every update (384 per env
+    step at UTD 1, batch 64). `auto` keeps it within 4 GiB."""
     mode = cfg.replay.bc_feature_cache
     if mode == "off" or not policy.config.uses_images:
         return None

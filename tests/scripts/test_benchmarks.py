@@ -95,6 +95,11 @@ def test_bench_online_prints_its_keys_and_the_update_against_the_flop_floor():
     keys = keys_of("bench_online.py", "--smoke", "--obs", "pixels")
     for key in ("online_steps_per_s_64", "online_update_ms_per_step_64", "online_plan_ms_per_step_64"):
         assert keys[key] > 0, key
+    # the BC encoder's feature cache is timed apart, and the parts with `other` make up the step
+    assert keys["online_bc_cache_ms_per_step_64"] > 0
+    parts = ("plan", "env", "update", "dataset", "bc_cache", "other")
+    total = sum(keys[f"online_{part}_ms_per_step_64"] for part in parts)
+    assert total == pytest.approx(1e3 / keys["online_steps_per_s_64"], rel=0.01)
     # The update's counted FLOPs over its measured time, against the matmul peak of the same run.
     assert keys["online_update_gflop_64"] > 0 and keys["matmul_gflops_fp32_64"] > 0
     achieved = keys["online_update_gflop_64"] / (keys["online_update_ms_per_step_64"] * 1e-3)
