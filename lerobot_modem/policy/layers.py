@@ -256,43 +256,47 @@ def conv_all_shifts(net: nn.Sequential, images: Tensor, pad: int) -> Tensor:
     (relative to the group's first). So each layer runs once per group of crops that still share
     a grid: 4 passes over slightly larger maps at the first conv (stride 2) instead of 49 at 64 px,
     pad 3, where that conv is ~70 % of the stack's FLOPs; groups split by the next stride's
-    residue as they go deeper, and the last, small layers run once per shift as before."""
+    residue as they go deeper, and the last, small layers run once per shift as before (at 64 px
+    the 49 shifts cost the FLOPs of ~9 plain passes). Groups are followed depth first, so only one
+    map per layer is alive at a time."""
     if pad <= 0:
         return conv_forward(net, images)[:, None]
+    layers = list(net)
+    kinds = [type(m) for m in layers]
+    if kinds[-1] is not nn.Flatten or any(k not in (nn.Conv2d, nn.ReLU) for k in kinds[:-1]):
+        raise TypeError(
+            f"conv_all_shifts: expected a conv_stack (Conv2d / ReLU layers, then Flatten), got {kinds}"
+        )
     n, _, h, w = images.shape
     dy, dx = all_shifts(pad)
+    out: Tensor | None = None
     padded = F.pad(images, (pad,) * 4, mode="replicate").contiguous(memory_format=torch.channels_last)
-    # each group: a feature map and, per crop, (shift index, row offset, column offset) in it
-    groups = [(padded, [(j, int(a), int(b)) for j, (a, b) in enumerate(zip(dy, dx, strict=True))])]
-    size = (h, w)
-    out = None
-    for layer in net:
-        if isinstance(layer, nn.Conv2d):
-            (kh, kw), (sh, sw) = layer.kernel_size, layer.stride
-            split = []
-            for fmap, crops in groups:
-                classes: dict[tuple[int, int], list[tuple[int, int, int]]] = {}
-                for crop in crops:
-                    classes.setdefault((crop[1] % sh, crop[2] % sw), []).append(crop)
-                for members in classes.values():
-                    y0, x0 = min(c[1] for c in members), min(c[2] for c in members)
-                    y1, x1 = max(c[1] for c in members) + size[0], max(c[2] for c in members) + size[1]
-                    part = layer(fmap[:, :, y0:y1, x0:x1])
-                    split.append((part, [(j, (oy - y0) // sh, (ox - x0) // sw) for j, oy, ox in members]))
-            groups, size = split, ((size[0] - kh) // sh + 1, (size[1] - kw) // sw + 1)
-        elif isinstance(layer, nn.ReLU):
-            for fmap, _ in groups:
-                F.relu_(fmap)
+
+    def descend(fmap: Tensor, crops: list[tuple[int, int, int]], depth: int, size: tuple[int, int]) -> None:
+        # crops: (shift index, row offset, column offset) of each crop's window of size `size` in fmap
+        nonlocal out
+        layer = layers[depth]
+        if isinstance(layer, nn.ReLU):
+            descend(F.relu_(fmap), crops, depth + 1, size)
         elif isinstance(layer, nn.Flatten):
-            channels = groups[0][0].shape[1]
-            out = images.new_empty(n, len(dy), channels * size[0] * size[1])
-            for fmap, crops in groups:
-                for j, oy, ox in crops:
-                    out[:, j] = fmap[:, :, oy : oy + size[0], ox : ox + size[1]].flatten(1)
+            if out is None:
+                out = images.new_empty(n, len(dy), fmap.shape[1] * size[0] * size[1])
+            for j, oy, ox in crops:
+                out[:, j] = fmap[:, :, oy : oy + size[0], ox : ox + size[1]].flatten(1)
         else:
-            raise TypeError(f"conv_all_shifts: unexpected layer {type(layer).__name__} in a conv_stack")
-    if out is None:
-        raise TypeError("conv_all_shifts: a conv_stack ends with nn.Flatten")
+            (kh, kw), (sh, sw) = layer.kernel_size, layer.stride
+            classes: dict[tuple[int, int], list[tuple[int, int, int]]] = {}
+            for crop in crops:
+                classes.setdefault((crop[1] % sh, crop[2] % sw), []).append(crop)
+            for members in classes.values():
+                y0, x0 = min(c[1] for c in members), min(c[2] for c in members)
+                y1, x1 = max(c[1] for c in members) + size[0], max(c[2] for c in members) + size[1]
+                part = layer(fmap[:, :, y0:y1, x0:x1])
+                shifted = [(j, (oy - y0) // sh, (ox - x0) // sw) for j, oy, ox in members]
+                descend(part, shifted, depth + 1, ((size[0] - kh) // sh + 1, (size[1] - kw) // sw + 1))
+
+    descend(padded, [(j, int(a), int(b)) for j, (a, b) in enumerate(zip(dy, dx, strict=True))], 0, (h, w))
+    assert out is not None
     return out
 
 

@@ -182,6 +182,13 @@ def test_conv_all_shifts_equals_the_stack_on_every_padded_crop(size, pad, layers
     torch.testing.assert_close(conv_all_shifts(net, x, 0), net(x)[:, None], rtol=1e-5, atol=1e-6)
 
 
+def test_conv_all_shifts_refuses_a_stack_it_cannot_share():
+    """Only convolutions and ReLUs keep a crop's output a crop of the larger map's output."""
+    net = torch.nn.Sequential(torch.nn.Conv2d(3, 4, 3, 2), torch.nn.BatchNorm2d(4), torch.nn.Flatten())
+    with pytest.raises(TypeError, match="conv_stack"):
+        conv_all_shifts(net, torch.rand(2, 3, 16, 16), 2)
+
+
 FUSED = pytest.param(True, marks=pytest.mark.skipif(not kernels.available(), reason="no fused kernels here"))
 
 
