@@ -350,15 +350,6 @@ SCALES: dict[str, Scale] = {
         ),
         dataclasses.replace(
             _CPU_PIXELS64,
-            name="cpu_pixels64_agency_max",
-            description="cpu_pixels64 with alpha held at 0.5 once the ramp gets there, no success gate (every method)",
-            # the final agents of cpu_pixels64's tuning seeds scored best at a fixed alpha of
-            # 0.43-0.57 (100 held-out episodes per point), where the gate had left them at 0.14
-            # or 0.71; its 30-episode evaluations there succeed 1-3 times, too few to rank alphas
-            policy_overrides={**_CPU_PIXELS64.policy_overrides, "agency_max": 0.5, "agency_gate_step": 0.0},
-        ),
-        dataclasses.replace(
-            _CPU_PIXELS64,
             name="cpu_pixels64_bc_draws",
             description="cpu_pixels64 with four BC draws per run, pi_0 chosen by the seeding episodes (every method)",
             bc_draws=4,

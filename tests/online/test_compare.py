@@ -294,11 +294,6 @@ def test_named_scales_and_their_run_configs(tmp_path):
     assert variant.policy_overrides == {**scale.policy_overrides, "reward_input": "next_latent"}
     cfg = compare.online_config(variant, "modem_v2", 2, tmp_path / "variant", resume=False)
     assert cfg.policy.reward_input == "next_latent"
-    # the alpha-ceiling variant: alpha held at 0.5, no gate
-    variant = SCALES["cpu_pixels64_agency_max"]
-    assert variant.policy_overrides == {**scale.policy_overrides, "agency_max": 0.5, "agency_gate_step": 0.0}
-    cfg = compare.online_config(variant, "modem_v2", 2, tmp_path / "ceiling", resume=False)
-    assert cfg.policy.agency_max == 0.5 and not cfg.policy.agency_gated
 
 
 def test_scale_ensemble_size_applies_to_the_ensemble_methods_only():
