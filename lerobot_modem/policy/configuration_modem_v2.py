@@ -354,13 +354,6 @@ class ModemV2Config(PreTrainedConfig):
     """Seeding steps with the noisy BC policy (7500 for in-hand reorientation)."""
     agency_ramp_steps: int = 100_000
     """alpha ramps 0 -> 1 linearly over this many steps after seeding (25k for sim incline push)."""
-    agency_max: float = 1.0
-    """Ceiling of alpha under agency transfer: the ramp stops at it (1: the paper, the planner
-    alone at the end). For short runs whose model branch alone is no better than BC: on the
-    planar push at 64 px after 8000 steps (tuning seeds 1 and 5, 100 held-out episodes per
-    point, R(z, a)) the agent at a fixed alpha of 0.43-0.57 scored 0.34-0.42 against 0.18-0.20
-    for its BC actor and 0.18-0.19 for its model branch alone (alpha 1): the planner's reach
-    with the BC branch's steps between its own (README, Results). No effect without transfer."""
     agency_gate_step: float = 0.0
     """Success-gated agency transfer (the official code's `limit_mix_sched`, its setting for the
     real robot; 0 = off, the paper's simulated runs). With agency transfer, alpha is also capped:
@@ -513,7 +506,6 @@ class ModemV2Config(PreTrainedConfig):
         need(0.0 < self.target_tau <= 1.0, "target_tau", "a float in (0, 1]")
         need(self.seed_steps >= 0, "seed_steps", "an int >= 0")
         need(self.agency_ramp_steps >= 1, "agency_ramp_steps", "an int >= 1")
-        need(0.0 < self.agency_max <= 1.0, "agency_max", "a float in (0, 1] (1 = the paper's ramp to 1)")
         need(0.0 <= self.agency_gate_step <= 1.0, "agency_gate_step", "a float in [0, 1] (0 = no gate)")
         need(self.agency_gate_tolerance >= 0.0, "agency_gate_tolerance", "a float >= 0 (standard errors)")
         need(

@@ -175,9 +175,7 @@ class ModemV2Policy(PreTrainedPolicy):
     def alpha(self) -> float:
         """Algorithm 1's alpha at the stored env step: the agency schedule, under the gate's cap."""
         cfg = self.config
-        alpha = agency_alpha(
-            int(self.env_step), cfg.seed_steps, cfg.agency_ramp_steps, cfg.agency_transfer, cfg.agency_max
-        )
+        alpha = agency_alpha(int(self.env_step), cfg.seed_steps, cfg.agency_ramp_steps, cfg.agency_transfer)
         return min(alpha, self._gate().cap) if self.agency_gated else alpha
 
     def _probing(self) -> bool:
@@ -225,9 +223,7 @@ class ModemV2Policy(PreTrainedPolicy):
         mode = "actor" if (not cfg.use_planner or step < cfg.seed_steps) else "plan"
         if not explore and cfg.eval_agency_alpha is not None and cfg.use_planner:
             alpha, mode = cfg.eval_agency_alpha, "plan"
-        scheduled = agency_alpha(
-            step, cfg.seed_steps, cfg.agency_ramp_steps, cfg.agency_transfer, cfg.agency_max
-        )
+        scheduled = agency_alpha(step, cfg.seed_steps, cfg.agency_ramp_steps, cfg.agency_transfer)
         return PlanSettings(
             mode=mode,
             alpha=alpha,

@@ -18,20 +18,17 @@ def linear(start: float, end: float, step: int, begin: int, duration: int) -> fl
     return start + frac * (end - start)
 
 
-def agency_alpha(
-    step: int, seed_steps: int, ramp_steps: int, agency_transfer: bool, ceiling: float = 1.0
-) -> float:
+def agency_alpha(step: int, seed_steps: int, ramp_steps: int, agency_transfer: bool) -> float:
     """Probability of acting with the planner (Algorithm 1's alpha).
 
     0 during seeding (the noisy BC policy collects data). With agency transfer it then ramps
-    linearly to 1 over `ramp_steps`, held at `ceiling` once it gets there (1: the paper);
-    without transfer the planner takes over at the first online step.
+    linearly to 1 over `ramp_steps`; without it the planner takes over at the first online step.
     """
     if step < seed_steps:
         return 0.0
     if not agency_transfer:
         return 1.0
-    return min(ceiling, linear(0.0, 1.0, step, seed_steps, ramp_steps))
+    return linear(0.0, 1.0, step, seed_steps, ramp_steps)
 
 
 def bc_branch_ess_floor(alpha: float, min_ess: float, ramp: bool) -> float:

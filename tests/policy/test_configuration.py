@@ -85,8 +85,6 @@ def test_paper_defaults():
         (dict(eval_agency_alpha=1.5), "eval_agency_alpha"),
         (dict(horizon_start=9), "horizon_start"),
         (dict(reward_input="next_obs"), "reward_input"),
-        (dict(agency_max=0.0), "agency_max"),
-        (dict(agency_max=1.5), "agency_max"),
     ],
 )
 def test_bad_values_name_the_field(kwargs, field):

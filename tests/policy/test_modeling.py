@@ -210,24 +210,6 @@ def test_a_gated_alpha_stays_under_its_cap_and_the_cap_survives_a_checkpoint(tmp
     assert policy.alpha() == pytest.approx(0.1)  # the schedule, where it is below the cap
 
 
-def test_alpha_stops_at_agency_max_under_the_gate_too_and_the_bc_trust_region_follows_it():
-    policy = ModemV2Policy(
-        tiny_config(seed_steps=0, agency_ramp_steps=100, agency_max=0.4, bc_branch_trust_ramp=True)
-    )
-    policy.set_env_step(1000)
-    assert policy.alpha() == pytest.approx(0.4)
-    settings = policy.plan_settings(explore=False)
-    assert settings.alpha == pytest.approx(0.4)
-    ess = policy.config.bc_branch_min_ess
-    assert settings.bc_min_ess == pytest.approx(1.0 - (1.0 - ess) * 0.4)  # the schedule's alpha, capped
-    gated = ModemV2Policy(
-        tiny_config(seed_steps=0, agency_ramp_steps=100, agency_max=0.4, agency_gate_step=1.0)
-    )
-    gated.set_env_step(1000)
-    gated.record_gate_evaluation(0.5, episodes=30)  # the cap moves to 1: alpha stays at the ceiling
-    assert gated.alpha() == pytest.approx(0.4)
-
-
 @pytest.mark.parametrize("method", ["modem_v1", "bc"])
 def test_methods_without_agency_transfer_are_never_gated(method):
     policy = ModemV2Policy(tiny_config(method, seed_steps=0, agency_gate_step=0.25))

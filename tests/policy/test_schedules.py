@@ -24,14 +24,6 @@ def test_agency_alpha_is_zero_during_seeding_then_ramps():
     assert agency_alpha(500_000, 5000, 100_000, True) == 1.0
 
 
-def test_agency_alpha_ramps_at_the_same_rate_and_stops_at_its_ceiling():
-    assert agency_alpha(4999, 5000, 100_000, True, ceiling=0.5) == 0.0
-    assert agency_alpha(30_000, 5000, 100_000, True, ceiling=0.5) == pytest.approx(0.25)
-    assert agency_alpha(55_000, 5000, 100_000, True, ceiling=0.5) == pytest.approx(0.5)
-    assert agency_alpha(500_000, 5000, 100_000, True, ceiling=0.5) == 0.5
-    assert agency_alpha(5000, 5000, 100_000, False, ceiling=0.5) == 1.0  # no transfer: no ramp to cap
-
-
 def test_without_agency_transfer_the_planner_acts_from_the_first_online_step():
     assert agency_alpha(4999, 5000, 100_000, False) == 0.0
     assert agency_alpha(5000, 5000, 100_000, False) == 1.0
