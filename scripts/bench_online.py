@@ -3,7 +3,8 @@
 One online env step costs its share of everything the engine does per episode: planning the
 action, the env step (physics + rendering), writing the episode to the online dataset, caching
 the frozen BC encoder's features of the episode's frames (`bc_cache`), and one model update
-(UTD 1); `other` is what the loop spends outside those parts. Measured on the simulated planar push with the quickstart's settings
+(UTD 1); `other` is what the loop spends outside those parts. Measured on the simulated planar
+push with the quickstart's settings
 (64 px, one camera, 2 stacked frames, CPU preset K=4 N=255, batch 64, UTD 1) and in the state
 mode (privileged object state, no camera). Each measurement runs in its own process: a short
 real run (1 seeding episode, a few initial-fit updates, then `--episodes` online episodes), timed
