@@ -77,6 +77,11 @@ class Encoder(nn.Module):
     def camera_feature(self, cam: str, images: Tensor) -> Tensor:
         return self.heads[cam](conv_forward(self.convs[cam], images))
 
+    def camera_feature_all_shifts(self, cam: str, images: Tensor, pad: int) -> Tensor:
+        """`camera_feature` of every random-shift crop of `images`: (N, F*C, H, W) -> (N, S, latent),
+        the conv stack under all shifts in one pass that shares the crops' common work."""
+        return self.heads[cam](conv_all_shifts(self.convs[cam], images, pad))
+
     def state_feature(self, state: Tensor) -> Tensor:
         return mlp_forward(self.state, state)
 
@@ -134,12 +139,13 @@ class WorldModel(nn.Module):
         the random-shift augmentation can draw: images[cam] (N, F*C, H, W) -> (N, cams, S, latent),
         S = (2 pad + 1)^2 in `layers.shift_index` order. With the state part, one `fuse_features`
         gives exactly the latent `encode(random_shift(images), state, "bc")` computes."""
-        per_cam = []
-        for cam in self.encoder_bc.cameras:
-            # the conv stack under every shift in one pass that shares the crops' common work
-            flat = conv_all_shifts(self.encoder_bc.convs[cam], images[cam], max(pad, 0))
-            per_cam.append(self.encoder_bc.heads[cam](flat))
-        return torch.stack(per_cam, 1)
+        return torch.stack(
+            [
+                self.encoder_bc.camera_feature_all_shifts(cam, images[cam], pad)
+                for cam in self.encoder_bc.cameras
+            ],
+            1,
+        )
 
     @torch.no_grad()
     def bc_latents_from_features(self, features: Tensor, shifts: Tensor, state: Tensor) -> Tensor:
