@@ -350,6 +350,12 @@ SCALES: dict[str, Scale] = {
         ),
         dataclasses.replace(
             _CPU_PIXELS64,
+            name="cpu_pixels64_bf16",
+            description="cpu_pixels64 with the updates in bfloat16 (autocast; native-bf16 CPUs and GPUs only)",
+            policy_overrides={**_CPU_PIXELS64.policy_overrides, "update_dtype": "bfloat16"},
+        ),
+        dataclasses.replace(
+            _CPU_PIXELS64,
             name="cpu_pixels64_bc_draws",
             description="cpu_pixels64 with four BC draws per run, pi_0 chosen by the seeding episodes (every method)",
             bc_draws=4,
