@@ -297,7 +297,10 @@ def test_named_scales_and_their_run_configs(tmp_path):
     # and the bf16-update variant in the update's dtype alone
     variant = SCALES["cpu_pixels64_bf16"]
     assert variant.policy_overrides == {**scale.policy_overrides, "update_dtype": "bfloat16"}
-    assert compare.online_config(variant, "modem_v2", 2, tmp_path / "bf16", resume=False).policy.update_dtype == "bfloat16"
+    assert (
+        compare.online_config(variant, "modem_v2", 2, tmp_path / "bf16", resume=False).policy.update_dtype
+        == "bfloat16"
+    )
 
 
 def test_scale_ensemble_size_applies_to_the_ensemble_methods_only():
