@@ -53,6 +53,35 @@ def elu(x: Tensor) -> Tensor:
     return torch.maximum(x, neg, out=x)
 
 
+class _SigmoidTanh(torch.autograd.Function):
+    """tanh(x) = 2 sigmoid(2x) - 1 with tanh's own backward, g (1 - y^2), from the output."""
+
+    @staticmethod
+    def forward(ctx, x: Tensor) -> Tensor:
+        y = torch.sigmoid(x * 2.0).mul_(2.0).sub_(1.0)
+        ctx.save_for_backward(y)
+        return y
+
+    @staticmethod
+    def backward(ctx, grad: Tensor) -> Tensor:
+        (y,) = ctx.saved_tensors
+        return torch.ops.aten.tanh_backward(grad, y)
+
+
+def tanh(x: Tensor) -> Tensor:
+    """tanh; for float32 on CPU as 2 sigmoid(2x) - 1 (with autograd when x needs a gradient).
+
+    PyTorch's CPU tanh is several times slower than its vectorised sigmoid (1.9 against 0.3 ms
+    on an (8, 320, 512) float32 tensor, 2-core AVX-512 CPU), and the critics' heads apply it to
+    every hidden unit of every head at every update and planning step. The two agree to ~1e-7
+    in absolute value (float32 rounding of the sigmoid near 0.5); the backward is tanh's own."""
+    if x.dtype != torch.float32 or x.device.type != "cpu":
+        return torch.tanh(x)
+    if x.requires_grad and torch.is_grad_enabled():
+        return _SigmoidTanh.apply(x)
+    return torch.sigmoid(x * 2.0).mul_(2.0).sub_(1.0)
+
+
 def _fused(x: Tensor) -> bool:
     """The fused CPU kernels apply to x, or to a matmul's (contiguous) output of x: no graph
     recorded, CPU, float32 or bf16."""

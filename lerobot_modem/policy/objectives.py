@@ -172,12 +172,16 @@ def world_model_loss(
     z_roll, r_hat = torch.stack(zs), torch.stack(r_hat)  # (H+1, B, L), (H, B)
     rows = horizon * b
     a = seq.action.reshape(1, rows, -1)
-    n_heads = 2 * (k - 1)
-    q_bc = model.q_bc(z_bc[:horizon].reshape(rows, -1), a[0])
-    q_learned = model.q_learned(
-        z_roll[:horizon].reshape(1, rows, -1).expand(n_heads, -1, -1), a.expand(n_heads, -1, -1)
+    # Every critic head in one call: the BC critic's two heads on the BC latents, the learned
+    # critics' on the rollout (`q_bc` and `q_learned` in one pass, so each critic parameter's
+    # gradient is one tensor, not a slice's scattered into a zero-filled copy per call).
+    z_heads = torch.cat(
+        [
+            z_bc[:horizon].reshape(1, rows, -1).expand(2, -1, -1),
+            z_roll[:horizon].reshape(1, rows, -1).expand(2 * (k - 1), -1, -1),
+        ]
     )
-    q = torch.cat([q_bc, q_learned], 0).reshape(k, 2, horizon, b)
+    q = model.q(z_heads, a.expand(2 * k, -1, -1)).reshape(k, 2, horizon, b)
     y = td_targets(
         model, target, z_bc[1:].reshape(rows, -1), next_z.reshape(rows, -1), seq.reward.reshape(rows)
     )

@@ -29,6 +29,7 @@ from lerobot_modem.policy.layers import (
     mlp,
     mlp_forward,
     orthogonal_init,
+    tanh,
     truncated_noise_action,
 )
 
@@ -87,6 +88,15 @@ class Encoder(nn.Module):
 
     def fuse_features(self, x: Tensor) -> Tensor:
         return mlp_forward(self.fuse, x)
+
+
+def _members(param: Tensor, members: slice) -> Tensor:
+    """An ensemble parameter's members `members`: the parameter itself when they are all of
+    them, so its gradient is the backward's own tensor (the backward of a slice, even a full
+    one, first zero-fills a parameter-sized buffer and copies the slice's gradient into it)."""
+    if members.indices(len(param)) == (0, len(param), 1):
+        return param
+    return param[members]
 
 
 class WorldModel(nn.Module):
@@ -176,7 +186,7 @@ class WorldModel(nn.Module):
         """Actors `members` on z: (E, N, latent) -> (E, N, A) in [-1, 1] (truncated noise if std>0,
         drawn from `generator` or given as `noise` (E, N, A))."""
         x = self.pi2.forward_elu(self.pi1.forward_elu(z, members), members)
-        mu = torch.tanh(self.pi3(x, members))
+        mu = tanh(self.pi3(x, members))
         return truncated_noise_action(mu, std, self.cfg.noise_clip, generator, noise)
 
     def pi_bc(self, z_bc: Tensor, std: float = 0.0, generator: torch.Generator | None = None) -> Tensor:
@@ -221,7 +231,7 @@ class WorldModel(nn.Module):
         return self.q_tail(self._q1_input(z, a, heads, detach_params), heads, detach_params)
 
     def _q1_input(self, z: Tensor, a: Tensor, heads: slice, detach: bool) -> Tensor:
-        w, b = self.q1.weight[heads], self.q1.bias[heads]
+        w, b = _members(self.q1.weight, heads), _members(self.q1.bias, heads)
         if detach:
             w, b = w.detach(), b.detach()
         return torch.baddbmm(b, torch.cat([z, a], dim=-1).to(w.dtype), w)
@@ -232,15 +242,16 @@ class WorldModel(nn.Module):
         first layer its own way, see planning_model.terminal_q.)"""
 
         def p(t: Tensor) -> Tensor:
+            t = _members(t, heads)
             return t.detach() if detach_params else t
 
-        x = F.layer_norm(x, (x.shape[-1],)) * p(self.q1_norm.weight[heads]) + p(self.q1_norm.bias[heads])
+        x = F.layer_norm(x, (x.shape[-1],)) * p(self.q1_norm.weight) + p(self.q1_norm.bias)
         # (.to: a planning copy runs these layers in different dtypes, the ELU after the float32
         # cast as in planning_model.terminal_q; no-ops otherwise)
-        x = torch.tanh(x).to(self.q2.weight.dtype)
-        x = torch.baddbmm(p(self.q2.bias[heads]), x, p(self.q2.weight[heads])).to(self.q3.weight.dtype)
+        x = tanh(x).to(self.q2.weight.dtype)
+        x = torch.baddbmm(p(self.q2.bias), x, p(self.q2.weight)).to(self.q3.weight.dtype)
         x = elu(x)
-        return torch.baddbmm(p(self.q3.bias[heads]), x, p(self.q3.weight[heads])).squeeze(-1)
+        return torch.baddbmm(p(self.q3.bias), x, p(self.q3.weight)).squeeze(-1)
 
     @property
     def dtype(self) -> torch.dtype:

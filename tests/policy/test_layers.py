@@ -13,6 +13,7 @@ from lerobot_modem.policy.layers import (
     elu,
     random_shift,
     random_shift_steps,
+    tanh,
 )
 from lerobot_modem.policy.objectives import augment, augment_steps
 from lerobot_modem.policy.planning_model import float32_parts, planning_copy, terminal_q
@@ -212,6 +213,24 @@ def test_fast_elu_matches_elu_in_every_dtype_and_mode(fused):
     small = torch.randn(8, requires_grad=True)
     elu(small).sum().backward()  # with autograd: the plain, differentiable ELU
     assert torch.allclose(small.grad, torch.where(small > 0, 1.0, small.exp()).detach())
+
+
+def test_fast_tanh_matches_tanh_in_value_and_gradient():
+    x = torch.cat(
+        [torch.linspace(-30, 30, 200_001), torch.logspace(-12, 0, 1001), -torch.logspace(-12, 0, 1001)]
+    )
+    with torch.no_grad():
+        got = tanh(x)
+    # float32 rounding of the sigmoid near 0.5: absolute, not relative, accuracy near 0
+    assert got.dtype == torch.float32 and (got - torch.tanh(x)).abs().max() <= 2.4e-7
+    assert got.abs().max() <= 1.0 and got[0] == -1.0 and got[200_000] == 1.0
+    leaf = x.clone().requires_grad_(True)
+    weights = torch.randn_like(x)
+    (tanh(leaf) * weights).sum().backward()  # through the autograd Function
+    expected = weights * (1 - torch.tanh(x) ** 2)
+    assert (leaf.grad - expected).abs().max() <= 5e-7 * weights.abs().max()
+    half = x.to(torch.bfloat16)  # other dtypes: torch.tanh itself
+    assert torch.equal(tanh(half), torch.tanh(half))
 
 
 @pytest.mark.parametrize(
