@@ -26,7 +26,8 @@ counted by PyTorch's FlopCounterMode on the run's last batch), online_update_gfl
 over the measured update time), matmul_gflops_fp32_<obs> (this machine's float32 matmul peak,
 measured in the same process) and online_update_flop_efficiency_<obs> (their ratio: 1 = the
 update runs at the matmul peak, so only fewer FLOPs or another precision can make it faster);
-update_bf16 (1 when this checkout's runs used `--update-dtype bfloat16`).
+update_bf16 (1 when this checkout's runs updated in bfloat16: `--update-dtype bfloat16`, or
+`auto` / the default resolving to it on a native-bf16 CPU).
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ PARTS = ("plan", "env", "update", "dataset", "bc_cache")
 COLUMNS = (*PARTS, "other")
 
 
-def worker(obs: str, episodes: int, smoke: bool, out_dir: Path, update_dtype: str = "float32") -> dict:
+def worker(obs: str, episodes: int, smoke: bool, out_dir: Path, update_dtype: str = "default") -> dict:
     """One timed run of the engine importable from sys.path (this checkout or a baseline's)."""
 
     import lerobot_modem  # noqa: F401
@@ -121,8 +122,8 @@ def worker(obs: str, episodes: int, smoke: bool, out_dir: Path, update_dtype: st
             agency_ramp_steps=episodes * EPISODE_LENGTH,
             horizon_ramp_steps=1,  # plan at the full horizon H = 5 from the first online step
             **sizes,
-            # only named when not the default, so an older engine's config (no such field) runs
-            **({} if update_dtype == "float32" else {"update_dtype": update_dtype}),
+            # only named when given, so an older engine's config (no such field) runs
+            **({} if update_dtype == "default" else {"update_dtype": update_dtype}),
         ),
         demos=DemoConfig(num_episodes=2),
         eval=EvalConfig(freq=10**9, episodes=1),
@@ -142,9 +143,22 @@ def worker(obs: str, episodes: int, smoke: bool, out_dir: Path, update_dtype: st
     split["other"] = (t1 - t0) / steps * 1e3 - sum(split[part] for part in PARTS)
     code = str(Path(lerobot_modem.__file__).resolve().parents[1])
     result = {"steps_per_s": steps / (t1 - t0), "ms_per_step": split, "steps": steps, "code": code}
+    result["update_bf16"] = update_ran_in_bf16(cfg.policy)
     if last_update:
         result.update(update_flops(*last_update[0]))
     return result
+
+
+def update_ran_in_bf16(policy_config) -> int:
+    """1 when this engine's updates ran in bfloat16 (`update_dtype`, 'auto' resolved here),
+    0 otherwise (and for an engine older than the field)."""
+    import torch
+
+    try:
+        from lerobot_modem.policy.modeling_modem_v2 import resolve_dtype
+    except ImportError:  # an engine before 'auto': the field itself, if it has one
+        return int(getattr(policy_config, "update_dtype", "float32") == "bfloat16")
+    return int(resolve_dtype("update_dtype", policy_config.update_dtype, "cpu") == torch.bfloat16)
 
 
 def update_flops(learner, args: tuple, kwargs: dict) -> dict:
@@ -161,7 +175,7 @@ def update_flops(learner, args: tuple, kwargs: dict) -> dict:
     return {"update_gflop": counter.get_total_flops() / 1e9, "matmul_gflops": matmul_gflops(torch.float32)}
 
 
-def measure(obs: str, episodes: int, smoke: bool, code_root: Path, update_dtype: str = "float32") -> dict:
+def measure(obs: str, episodes: int, smoke: bool, code_root: Path, update_dtype: str = "default") -> dict:
     """`worker` in a fresh process on the engine under `code_root`."""
     with tempfile.TemporaryDirectory(prefix="bench_online_") as tmp:
         env = {**os.environ, "PYTHONPATH": str(code_root), "TQDM_DISABLE": "1"}
@@ -193,9 +207,10 @@ def main() -> None:
     parser.add_argument("--smoke", action="store_true")
     parser.add_argument(
         "--update-dtype",
-        choices=("float32", "bfloat16"),
-        default="float32",
-        help="--policy.update_dtype of this checkout's runs (the baseline keeps its float32)",
+        choices=("default", "auto", "float32", "bfloat16"),
+        default="default",
+        help="--policy.update_dtype of this checkout's runs ('default': the config's; the baseline "
+        "keeps its own default)",
     )
     parser.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--out", default=None, help=argparse.SUPPRESS)
@@ -251,7 +266,7 @@ def main() -> None:
             results["pixels"]["steps_per_s"] / results["pixels_baseline"]["steps_per_s"], 3
         )
         keys["baseline_commit"] = args.baseline
-    keys["update_bf16"] = int(args.update_dtype == "bfloat16")  # 1: this checkout ran --update-dtype bfloat16
+    keys["update_bf16"] = max(results[obs]["update_bf16"] for obs in observations)  # 1: ours updated in bf16
     print_keys(keys)
 
 

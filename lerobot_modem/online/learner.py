@@ -24,6 +24,7 @@ import torch
 from torch import Tensor
 
 from lerobot_modem.policy import ModemV2Policy
+from lerobot_modem.policy.modeling_modem_v2 import resolve_dtype
 
 PHASES = ("bc", "initial_fit", "online")
 
@@ -81,9 +82,9 @@ class Learner:
         policy.train()
         weights = None if per_weights is None else torch.as_tensor(per_weights, dtype=torch.float32)
         features = None if bc_features is None else torch.from_numpy(np.asarray(bc_features))
-        device = next(policy.parameters()).device.type
-        bf16 = policy.config.update_dtype == "bfloat16"
-        with torch.autocast(device, dtype=torch.bfloat16, enabled=bf16):
+        device = next(policy.parameters()).device
+        bf16 = resolve_dtype("update_dtype", policy.config.update_dtype, device) == torch.bfloat16
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
             out = policy.losses(batch, per_weights=weights, bc_features=features)
         groups = self._groups()
         for optimizer, _ in groups:

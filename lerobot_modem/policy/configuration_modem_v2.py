@@ -76,7 +76,7 @@ REWARD_INPUTS = ("latent_action", "next_latent")
 MODEL_FIRST_ACTIONS = ("learned_actors", "bc_actor")
 TRAINING_OBJECTIVES = ("bc", "world_model")
 PLANNER_DTYPES = ("auto", "float32", "bfloat16")
-UPDATE_DTYPES = ("float32", "bfloat16")
+UPDATE_DTYPES = ("auto", "float32", "bfloat16")
 DEPTH_UNITS = ("normalized", "m", "mm")
 
 
@@ -344,10 +344,11 @@ class ModemV2Config(PreTrainedConfig):
     """Rows per block of the terminal critic scoring (keeps activations in the CPU cache)."""
     update_dtype: str = "float32"
     """Precision of the online engine's updates (BC, initial fit, online; `lerobot-train` keeps
-    float32): 'float32' (the official code) or 'bfloat16' (autocast: bf16 matmuls and
-    convolutions with float32 weights, gradients, optimiser state and losses). Only where the
-    device computes bf16 natively (a CUDA GPU, an AMX / AVX512-BF16 CPU; emulated it is ~100x
-    slower); it changes the training numerics."""
+    float32): 'float32' (the official code), 'bfloat16' (autocast: bf16 matmuls and
+    convolutions with float32 weights, gradients, optimiser state and losses; only where the
+    device computes bf16 natively, a CUDA GPU or an AMX / AVX512-BF16 CPU: emulated it is ~100x
+    slower) or 'auto' (bfloat16 where native, as `planner_dtype`, float32 elsewhere; logged
+    once). bf16 changes the training numerics."""
 
     # --- schedules (pure functions of the env step, see schedules.py) ------------------------
     seed_steps: int = 5000

@@ -58,15 +58,15 @@ read by the actors' pull when `actor_pull_target='successes'`."""
 _AUTO_LOGGED: set[str] = set()  # the "auto" choices already logged in this process
 
 
-def resolve_planner_dtype(planner_dtype: str, device: torch.device | str) -> torch.dtype:
-    """The dtype the planner runs in on `device`: `planner_dtype` itself, or for "auto" bfloat16
-    where the device computes it natively and float32 otherwise (logged once per process and
-    choice, with the reason)."""
-    if planner_dtype != "auto":
-        return _DTYPES[planner_dtype]
+def resolve_dtype(field: str, value: str, device: torch.device | str) -> torch.dtype:
+    """The dtype a dtype field (`planner_dtype`, `update_dtype`) gives on `device`: `value`
+    itself, or for "auto" bfloat16 where the device computes it natively and float32 otherwise
+    (logged once per process, field and choice, with the reason)."""
+    if value != "auto":
+        return _DTYPES[value]
     native, reason = cpu.bf16_support(device)
     dtype = torch.bfloat16 if native else torch.float32
-    message = f"planner_dtype=auto -> {str(dtype).removeprefix('torch.')}: {reason}"
+    message = f"{field}=auto -> {str(dtype).removeprefix('torch.')}: {reason}"
     if message not in _AUTO_LOGGED:
         _AUTO_LOGGED.add(message)
         logger.info(message)
@@ -500,7 +500,9 @@ class ModemV2Policy(PreTrainedPolicy):
 
     def _planning_model(self) -> WorldModel:
         """self.model, or its cached copy in the planner dtype (re-cast after any weight change)."""
-        dtype = resolve_planner_dtype(self.config.planner_dtype, next(self.model.parameters()).device)
+        dtype = resolve_dtype(
+            "planner_dtype", self.config.planner_dtype, next(self.model.parameters()).device
+        )
         if dtype == self.model.dtype:
             return self.model
         version = (dtype, self.model.dtype, weights_version(self.model), id(self.model))

@@ -1,9 +1,12 @@
 """The learner: separate optimisers and clips for the world model and the actors, moments kept
 from the initial fit into online training, the PER round trip."""
 
+import logging
+
 import numpy as np
 import pytest
 import torch
+from torch.utils._python_dispatch import TorchDispatchMode
 
 from lerobot_modem.online.learner import Learner
 from lerobot_modem.policy import ModemV2Policy
@@ -89,22 +92,23 @@ def test_checkpoint_round_trip():
         restored.load_state_dict({"state": {}, "param_groups": []})  # a bare torch optimiser's
 
 
+class MatmulDtypes(TorchDispatchMode):
+    """The input dtypes of every matmul and convolution run under it."""
+
+    def __init__(self):
+        super().__init__()
+        self.seen = set()
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        if func.__name__.split(".")[0] in ("bmm", "baddbmm", "mm", "addmm", "convolution"):
+            self.seen.add(args[0].dtype)
+        return func(*args, **(kwargs or {}))
+
+
 def test_a_bfloat16_update_runs_its_matmuls_in_bf16_and_keeps_float32_state():
     """update_dtype bfloat16: the convolutions and matmuls of the update run in bf16 (autocast),
     while weights, gradients, optimiser moments and the loss stay float32; the step is close to
     the float32 one (same batch, same start)."""
-    from torch.utils._python_dispatch import TorchDispatchMode
-
-    class MatmulDtypes(TorchDispatchMode):
-        def __init__(self):
-            super().__init__()
-            self.seen = set()
-
-        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
-            if func.__name__.split(".")[0] in ("bmm", "baddbmm", "mm", "addmm", "convolution"):
-                self.seen.add(args[0].dtype)
-            return func(*args, **(kwargs or {}))
-
     batch = training_batch(tiny_config(training_objective="world_model"))
     steps = {}
     for dtype in ("float32", "bfloat16"):
@@ -121,6 +125,24 @@ def test_a_bfloat16_update_runs_its_matmuls_in_bf16_and_keeps_float32_state():
         steps[dtype] = (result.info["loss"], policy.model.dynamics[0].weight.detach().clone())
     assert steps["bfloat16"][0] == pytest.approx(steps["float32"][0], rel=0.05)
     assert torch.allclose(steps["bfloat16"][1], steps["float32"][1], atol=1e-3)
+
+
+@pytest.mark.parametrize("native", [False, True])
+def test_auto_update_dtype_is_bfloat16_where_the_device_computes_it_natively(native, monkeypatch, caplog):
+    from lerobot_modem.policy import modeling_modem_v2
+    from lerobot_modem.utils import cpu
+
+    monkeypatch.setattr(modeling_modem_v2, "_AUTO_LOGGED", set())
+    reason = "fake CPU has native bf16" if native else "fake CPU has no native bf16"
+    monkeypatch.setattr(cpu, "bf16_support", lambda device: (native, reason))
+    learner = Learner(make_policy(update_dtype="auto"), phase="online")
+    batch = training_batch(tiny_config(training_objective="world_model"))
+    with caplog.at_level(logging.INFO, logger=modeling_modem_v2.__name__), MatmulDtypes() as mode:
+        learner.update(dict(batch))
+        learner.update(dict(batch))
+    assert mode.seen == {torch.bfloat16 if native else torch.float32}, mode.seen
+    expected = f"update_dtype=auto -> {'bfloat16' if native else 'float32'}: {reason}"
+    assert [m for m in caplog.messages if m.startswith("update_dtype=")] == [expected]  # once
 
 
 def test_update_dtype_is_checked():
