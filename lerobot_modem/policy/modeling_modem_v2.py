@@ -73,6 +73,13 @@ def resolve_dtype(field: str, value: str, device: torch.device | str) -> torch.d
     return dtype
 
 
+def _autocast_dtype(device: torch.device) -> torch.dtype | None:
+    """The dtype autocast computes in on `device`'s type now, or None where it is off."""
+    if not torch.is_autocast_enabled(device.type):
+        return None
+    return torch.get_autocast_dtype(device.type)
+
+
 @dataclass
 class LossOutput:
     """What one training objective evaluation gives (`ModemV2Policy.losses`)."""
@@ -300,8 +307,12 @@ class ModemV2Policy(PreTrainedPolicy):
                 f"got {type(reward).__name__}. Does the dataset have a '{REWARD}' feature?"
             )
         horizon = cfg.horizon
+        # Under bf16 autocast the convolutions read bf16 frames: converting the window's frames
+        # once, before the crops, gives them the very values autocast would cast each crop to
+        # (frames in [0, 1] go straight into the first convolution), with half the crops' traffic.
+        frames_dtype = torch.bfloat16 if _autocast_dtype(action.device) == torch.bfloat16 else None
         images, shifts = augment_steps_with_shifts(
-            self._stack_all_windows(batch, horizon + 1), pad, self.training
+            self._stack_all_windows(batch, horizon + 1, frames_dtype), pad, self.training
         )
         state = torch.stack([self._state(batch, t) for t in range(horizon + 1)], 0)
         bc_latents = None
@@ -462,16 +473,23 @@ class ModemV2Policy(PreTrainedPolicy):
             out[cam] = x.reshape(x.shape[0], -1, *x.shape[-2:])
         return out
 
-    def _stack_all_windows(self, batch: dict[str, Tensor], steps: int) -> dict[str, Tensor]:
+    def _stack_all_windows(
+        self, batch: dict[str, Tensor], steps: int, dtype: torch.dtype | None = None
+    ) -> dict[str, Tensor]:
         """Frame stacks at steps 0 .. steps-1 of a window, time-major: (steps, B, F*C, H, W), as a
         view of the frames. Stack t is frames t .. t+F-1, i.e. channels t*C .. (t+F)*C of the
         window flattened to (B, L*C, H, W): a window of F*C channels at stride C, which `unfold`
         takes without a copy (the crop reads it in place; materialising the stacks first copied
-        2x the window, 75 MB at 64 px, batch 64, every update)."""
+        2x the window, 75 MB at 64 px, batch 64, every update). `dtype`: the frames converted in
+        the same pass that makes them contiguous (None: kept)."""
         f = self.config.frame_stack
         out = {}
         for cam in self.config.camera_names:
-            x = self._camera_frames(batch, cam).contiguous()  # (B, L = F-1+steps, C, H, W)
+            x = self._camera_frames(batch, cam)  # (B, L = F-1+steps, C, H, W)
+            if dtype is None or dtype == x.dtype:
+                x = x.contiguous()
+            else:  # (`.to` would keep the frames' strides: one pass that converts and packs)
+                x = x.new_empty(x.shape, dtype=dtype).copy_(x)
             b, length, c, h, w = x.shape
             stacks = x.view(b, length * c, h, w).unfold(1, f * c, c)[:, :steps]  # (B, steps, H, W, F*C)
             out[cam] = stacks.permute(1, 0, 4, 2, 3)

@@ -127,6 +127,33 @@ def test_a_bfloat16_update_runs_its_matmuls_in_bf16_and_keeps_float32_state():
     assert torch.allclose(steps["bfloat16"][1], steps["float32"][1], atol=1e-3)
 
 
+def test_a_bfloat16_update_crops_bf16_frames_with_the_values_autocast_would_cast_to(monkeypatch):
+    """Under bf16 autocast the window's frames are converted once before the crops: the same
+    update as cropping float32 frames and letting autocast cast each crop."""
+    from lerobot_modem.policy import modeling_modem_v2
+
+    batch = training_batch(tiny_config(training_objective="world_model"))
+    cropped, crop = [], modeling_modem_v2.augment_steps_with_shifts
+
+    def spy(images, *args):
+        cropped.append({x.dtype for x in images.values()})
+        return crop(images, *args)
+
+    monkeypatch.setattr(modeling_modem_v2, "augment_steps_with_shifts", spy)
+    results = []
+    for convert in (True, False):
+        if not convert:
+            monkeypatch.setattr(modeling_modem_v2, "_autocast_dtype", lambda device: None)
+        policy = make_policy(update_dtype="bfloat16")
+        torch.manual_seed(1)
+        info = Learner(policy, phase="online").update(dict(batch)).info
+        results.append((info, [p.detach().clone() for p in policy.parameters()]))
+    (info, params), (ref_info, ref_params) = results
+    assert cropped == [{torch.bfloat16}, {torch.float32}]  # the crops of each update's frames
+    assert info == ref_info
+    assert all(torch.equal(p, q) for p, q in zip(params, ref_params, strict=True))
+
+
 @pytest.mark.parametrize("native", [False, True])
 def test_auto_update_dtype_is_bfloat16_where_the_device_computes_it_natively(native, monkeypatch, caplog):
     from lerobot_modem.policy import modeling_modem_v2

@@ -45,9 +45,11 @@ def test_all_window_stacks_equal_the_per_step_stacks():
     batch = training_batch(cfg)
     steps = cfg.horizon + 1
     stacked = policy._stack_all_windows(batch, steps)
+    converted = policy._stack_all_windows(batch, steps, torch.bfloat16)
     for cam in cfg.camera_names:
         expected = torch.stack([policy._stack_window(batch, t)[cam] for t in range(steps)], 0)
         assert torch.equal(stacked[cam], expected)
+        assert converted[cam].dtype == torch.bfloat16 and torch.equal(converted[cam], expected.bfloat16())
 
 
 def _reference_shift(images: torch.Tensor, pad: int, seed: int) -> torch.Tensor:
