@@ -341,6 +341,12 @@ SCALES: dict[str, Scale] = {
             description="cpu_state with four BC draws per run, pi_0 chosen by the seeding episodes (every method)",
             bc_draws=4,
         ),
+        dataclasses.replace(
+            _CPU_STATE,
+            name="cpu_state_bf16",
+            description="cpu_state with the updates in bfloat16 (autocast; native-bf16 CPUs and GPUs only)",
+            policy_overrides={**_CPU_STATE.policy_overrides, "update_dtype": "bfloat16"},
+        ),
         _CPU_PIXELS64,
         dataclasses.replace(
             _CPU_PIXELS64,

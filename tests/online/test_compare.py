@@ -297,6 +297,8 @@ def test_named_scales_and_their_run_configs(tmp_path):
     # and the bf16-update variant in the update's dtype alone
     variant = SCALES["cpu_pixels64_bf16"]
     assert variant.policy_overrides == {**scale.policy_overrides, "update_dtype": "bfloat16"}
+    state = SCALES["cpu_state"].policy_overrides
+    assert SCALES["cpu_state_bf16"].policy_overrides == {**state, "update_dtype": "bfloat16"}
     assert (
         compare.online_config(variant, "modem_v2", 2, tmp_path / "bf16", resume=False).policy.update_dtype
         == "bfloat16"
