@@ -37,13 +37,18 @@ _FAST_ELU_MIN_NUMEL = 1 << 15
 
 def elu(x: Tensor) -> Tensor:
     """ELU; without autograd, in place: by the fused CPU kernel (`kernels.bias_elu_`) when it
-    applies, else, for float32 on CPU, as max(x, exp(min(x, 0)) - 1).
+    applies, else, for float32 on CPU, as max(x, exp(min(x, 0)) - 1). With autograd, on a
+    CPU tensor that needs a gradient, also in place by the kernel (`_FusedELU`: x must be an
+    intermediate no other backward reads, e.g. a matmul's output), else F.elu.
 
     PyTorch's CPU ELU goes through expm1, which is several times slower than its vectorised
     exp, and the planner is bound by its activations, not its matmuls. exp - 1 differs from
     expm1 by at most 6e-8 in absolute value (float32). Not for bf16 tensors: there exp(x) is
     rounded to 8 bits before the - 1, which would lose the small negative values."""
     if torch.is_grad_enabled():
+        fusable = x.dtype in (torch.float32, torch.bfloat16) and x.device.type == "cpu"
+        if fusable and x.requires_grad and x.is_contiguous() and kernels.available():
+            return _FusedELU.apply(x)
         return F.elu(x)
     if x.is_contiguous() and _fused(x):
         return kernels.bias_elu_(x)  # one pass, float32 arithmetic (see lerobot_modem.policy.kernels)
@@ -51,6 +56,25 @@ def elu(x: Tensor) -> Tensor:
         return F.elu_(x)  # (small tensors: one kernel beats four launches)
     neg = torch.clamp(x, max=0.0).exp_().sub_(1.0)
     return torch.maximum(x, neg, out=x)
+
+
+class _FusedELU(torch.autograd.Function):
+    """ELU with autograd for the training path: the fused kernel in place on x (a matmul's fresh
+    output, which no other backward reads) and ELU's backward from the output, g where y > 0
+    and g (y + 1) elsewhere (PyTorch's own `elu_backward(is_result=True)`). PyTorch's CPU ELU
+    goes through expm1, several times slower than the kernel on the critics' activations."""
+
+    @staticmethod
+    def forward(ctx, x: Tensor) -> Tensor:
+        kernels.bias_elu_(x)
+        ctx.mark_dirty(x)
+        ctx.save_for_backward(x)
+        return x
+
+    @staticmethod
+    def backward(ctx, grad: Tensor) -> Tensor:
+        (y,) = ctx.saved_tensors
+        return torch.ops.aten.elu_backward(grad, 1.0, 1.0, 1.0, True, y)
 
 
 class _SigmoidTanh(torch.autograd.Function):

@@ -213,8 +213,29 @@ def test_fast_elu_matches_elu_in_every_dtype_and_mode(fused):
             if fused and dtype == torch.float32:  # relative accuracy near 0 too (a few ulp)
                 assert (err / expected.abs().clamp_min(1e-30)).max() < 5e-7
     small = torch.randn(8, requires_grad=True)
-    elu(small).sum().backward()  # with autograd: the plain, differentiable ELU
+    elu(small * 1.0).sum().backward()  # with autograd: the kernel in place, ELU's backward
     assert torch.allclose(small.grad, torch.where(small > 0, 1.0, small.exp()).detach())
+
+
+@pytest.mark.skipif(not FUSED, reason="the fused kernels are not built here")
+@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
+def test_elu_with_autograd_matches_f_elu_in_value_and_gradient(dtype):
+    torch.manual_seed(0)
+    w = torch.randn(16, 300, requires_grad=True)
+    x, weights = torch.randn(200, 16) * 3, torch.randn(300)
+
+    def run(activation):
+        w.grad = None
+        y = activation((x @ w).to(dtype))  # a matmul's output, as in the networks
+        (y.float() * weights).sum().backward()
+        return y.detach().float(), w.grad.clone()
+
+    (got, grad), (expected, ref_grad) = run(elu), run(F.elu)
+    assert (got - expected).abs().max() <= (
+        1e-7 if dtype == torch.float32 else 0.0
+    ) * expected.abs().max() + 1e-7
+    # bf16: the backward reads the rounded output (y + 1 for x < 0), as bf16 as the gradient itself
+    assert (grad - ref_grad).abs().max() <= (1e-6 if dtype == torch.float32 else 4e-3) * ref_grad.abs().max()
 
 
 def test_fast_tanh_matches_tanh_in_value_and_gradient():
