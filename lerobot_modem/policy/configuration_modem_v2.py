@@ -342,13 +342,14 @@ class ModemV2Config(PreTrainedConfig):
     set (policy-centred sampling; 0 = off)."""
     planner_chunk_rows: int = 1024
     """Rows per block of the terminal critic scoring (keeps activations in the CPU cache)."""
-    update_dtype: str = "float32"
+    update_dtype: str = "auto"
     """Precision of the online engine's updates (BC, initial fit, online; `lerobot-train` keeps
     float32): 'float32' (the official code), 'bfloat16' (autocast: bf16 matmuls and
     convolutions with float32 weights, gradients, optimiser state and losses; only where the
     device computes bf16 natively, a CUDA GPU or an AMX / AVX512-BF16 CPU: emulated it is ~100x
-    slower) or 'auto' (bfloat16 where native, as `planner_dtype`, float32 elsewhere; logged
-    once). bf16 changes the training numerics."""
+    slower) or 'auto', the default (bfloat16 where native, as `planner_dtype`, float32
+    elsewhere; logged once). bf16 changes the training numerics: on the 64 px planar push's
+    tuning seeds its agents scored as the float32 ones on 100 held-out episodes (README)."""
 
     # --- schedules (pure functions of the env step, see schedules.py) ------------------------
     seed_steps: int = 5000
