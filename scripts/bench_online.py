@@ -13,11 +13,14 @@ kernels' first build are not counted), with the time split by part.
 
 `--baseline <commit>` runs the same measurement on that commit's engine (a git worktree of it,
 with this checkout's venv) in the same run, so the speedup compares two codes on one machine.
+`--repeats N` measures each engine N times, ours and the baseline alternately (a VM's drift then
+hits both alike), and pools them: steps over the summed time, each part weighted by steps.
 
     python scripts/bench_online.py                            # pixels (64 px) and state
     python scripts/bench_online.py --baseline 05cdd1a         # ... and the old engine beside it
     python scripts/bench_online.py --smoke                    # tiny sizes: checks the script only
     python scripts/bench_online.py --update-dtype bfloat16 --baseline 05cdd1a   # bf16 updates (native bf16 only)
+    python scripts/bench_online.py --obs pixels --baseline 05cdd1a --repeats 3  # alternate, pool
 
 Ends with key=value lines: online_steps_per_s_64, online_steps_per_s_state (and with a
 baseline: baseline_online_steps_per_s_64, speedup_online_64), plus the split in ms per step, and
@@ -33,6 +36,7 @@ update_bf16 (1 when this checkout's runs updated in bfloat16: `--update-dtype bf
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import subprocess
@@ -192,6 +196,20 @@ def measure(obs: str, episodes: int, smoke: bool, code_root: Path, update_dtype:
         return result
 
 
+def pooled(measured: list[dict]) -> dict:
+    """Repeated measurements of one engine as one: steps over the summed time, each part's ms
+    per step weighted by steps; the FLOP count of the last, the matmul peak averaged."""
+    steps = sum(r["steps"] for r in measured)
+    seconds = sum(r["steps"] / r["steps_per_s"] for r in measured)
+    out = dict(measured[-1], steps=steps, steps_per_s=steps / seconds)
+    out["ms_per_step"] = {
+        part: sum(r["ms_per_step"][part] * r["steps"] for r in measured) / steps for part in COLUMNS
+    }
+    if "matmul_gflops" in out:
+        out["matmul_gflops"] = sum(r["matmul_gflops"] for r in measured) / len(measured)
+    return out
+
+
 def baseline_checkout(commit: str, target: Path) -> Path:
     subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(target), commit], check=True)
     return target
@@ -205,6 +223,12 @@ def main() -> None:
     parser.add_argument("--obs", default="pixels,state", help="comma-separated: pixels, state")
     parser.add_argument("--baseline", default=None, help="a commit whose engine is measured beside this one")
     parser.add_argument("--smoke", action="store_true")
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        help="measure ours and the baseline this many times each, alternately, and pool them",
+    )
     parser.add_argument(
         "--update-dtype",
         choices=("default", "auto", "float32", "bfloat16"),
@@ -226,20 +250,27 @@ def main() -> None:
     unknown = sorted(set(observations) - {"pixels", "state"})
     if unknown:
         parser.error(f"--obs: unknown {unknown}; expected pixels and/or state")
+    if args.repeats < 1:
+        parser.error(f"--repeats: expected >= 1, got {args.repeats}")
     episodes = 2 if args.smoke else args.episodes
     keys: dict[str, float] = {}
-    results = {}
-    for obs in observations:
-        results[obs] = measure(obs, episodes, args.smoke, REPO, args.update_dtype)
-    if args.baseline and "pixels" in observations:
-        with tempfile.TemporaryDirectory(prefix="bench_online_baseline_") as tmp:
+    runs: dict[str, list[dict]] = defaultdict(list)
+    with contextlib.ExitStack() as stack:
+        root = None
+        if args.baseline and "pixels" in observations:
+            tmp = stack.enter_context(tempfile.TemporaryDirectory(prefix="bench_online_baseline_"))
             root = baseline_checkout(args.baseline, Path(tmp) / "code")
-            try:
-                results["pixels_baseline"] = measure("pixels", episodes, args.smoke, root)
-            finally:
-                subprocess.run(
-                    ["git", "-C", str(REPO), "worktree", "remove", "--force", str(root)], check=False
-                )
+            remove = ["git", "-C", str(REPO), "worktree", "remove", "--force", str(root)]
+            stack.callback(subprocess.run, remove, check=False)
+        for _ in range(args.repeats):  # ours and the baseline alternately: drift hits both
+            for obs in observations:
+                runs[obs].append(measure(obs, episodes, args.smoke, REPO, args.update_dtype))
+            if root is not None:
+                runs["pixels_baseline"].append(measure("pixels", episodes, args.smoke, root))
+    results = {name: pooled(measured) for name, measured in runs.items()}
+    if args.repeats > 1:
+        for name, measured in runs.items():
+            print(f"{name}: steps/s per repeat " + ", ".join(f"{r['steps_per_s']:.2f}" for r in measured))
     print(f"{'':<22}{'steps/s':>9}" + "".join(f"{p + ' ms':>12}" for p in COLUMNS))
     for name, r in results.items():
         split = r["ms_per_step"]

@@ -114,3 +114,25 @@ def test_bench_online_prints_its_keys_and_the_update_against_the_flop_floor():
 
     default = resolve_dtype("update_dtype", ModemV2Config().update_dtype, "cpu")
     assert keys["update_bf16"] == int(default == torch.bfloat16)
+
+
+def test_bench_online_pools_repeated_measurements_by_their_steps_and_time():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bench_online", SCRIPTS / "bench_online.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+
+    def run(steps, per_s, update_ms, gflops):
+        split = dict.fromkeys(bench.COLUMNS, 1.0) | {"update": update_ms}
+        return {"steps": steps, "steps_per_s": per_s, "ms_per_step": split, "matmul_gflops": gflops}
+
+    pooled = bench.pooled([run(100, 5.0, 100.0, 150.0), run(300, 10.0, 50.0, 170.0)])
+    assert pooled["steps"] == 400
+    assert pooled["steps_per_s"] == pytest.approx(400 / (100 / 5.0 + 300 / 10.0))  # steps over time
+    assert pooled["ms_per_step"]["update"] == pytest.approx((100 * 100.0 + 300 * 50.0) / 400)
+    assert pooled["matmul_gflops"] == pytest.approx(160.0)
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPTS / "bench_online.py"), "--repeats", "0"], capture_output=True, text=True
+    )
+    assert proc.returncode == 2 and "--repeats: expected >= 1, got 0" in proc.stderr
