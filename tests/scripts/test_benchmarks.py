@@ -106,14 +106,14 @@ def test_bench_online_prints_its_keys_and_the_update_against_the_flop_floor():
     assert keys["online_update_gflops_64"] == pytest.approx(achieved, rel=0.02)
     efficiency = keys["online_update_gflops_64"] / keys["matmul_gflops_fp32_64"]
     assert keys["online_update_flop_efficiency_64"] == pytest.approx(efficiency, rel=0.02)
-    # update_bf16: the default update_dtype as it resolves on this machine
-    import torch
-
+    # update_bf16: the default update_dtype ('auto') as it resolves on this machine, by the CPU's
+    # own flags (the tests' conftest fakes bf16_support to float32 in this process, not in the
+    # script's)
     from lerobot_modem.policy import ModemV2Config
-    from lerobot_modem.policy.modeling_modem_v2 import resolve_dtype
+    from lerobot_modem.utils import cpu
 
-    default = resolve_dtype("update_dtype", ModemV2Config().update_dtype, "cpu")
-    assert keys["update_bf16"] == int(default == torch.bfloat16)
+    assert ModemV2Config().update_dtype == "auto"
+    assert keys["update_bf16"] == int(bool(cpu.cpu_features()["bf16_native"]))
 
 
 def test_bench_online_pools_repeated_measurements_by_their_steps_and_time():
