@@ -77,12 +77,17 @@ class _FusedELU(torch.autograd.Function):
         return torch.ops.aten.elu_backward(grad, 1.0, 1.0, 1.0, True, y)
 
 
+def _sigmoid_tanh(x: Tensor) -> Tensor:
+    """tanh(x) as 2 sigmoid(2x) - 1, without autograd (the sigmoid's output is reused in place)."""
+    return torch.sigmoid(x * 2.0).mul_(2.0).sub_(1.0)
+
+
 class _SigmoidTanh(torch.autograd.Function):
-    """tanh(x) = 2 sigmoid(2x) - 1 with tanh's own backward, g (1 - y^2), from the output."""
+    """`_sigmoid_tanh` with tanh's own backward, g (1 - y^2), from the output."""
 
     @staticmethod
     def forward(ctx, x: Tensor) -> Tensor:
-        y = torch.sigmoid(x * 2.0).mul_(2.0).sub_(1.0)
+        y = _sigmoid_tanh(x)
         ctx.save_for_backward(y)
         return y
 
@@ -103,7 +108,7 @@ def tanh(x: Tensor) -> Tensor:
         return torch.tanh(x)
     if x.requires_grad and torch.is_grad_enabled():
         return _SigmoidTanh.apply(x)
-    return torch.sigmoid(x * 2.0).mul_(2.0).sub_(1.0)
+    return _sigmoid_tanh(x)
 
 
 def _fused(x: Tensor) -> bool:
