@@ -32,6 +32,7 @@ import draccus
 import gymnasium as gym
 import numpy as np
 import torch
+from lerobot.configs.types import FeatureType, NormalizationMode
 from lerobot.envs.utils import preprocess_observation
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE, REWARD, SUCCESS
 from tqdm import tqdm
@@ -95,25 +96,36 @@ class RunState:
 # ---------------------------------------------------------------------------------------------
 
 
-def replay_batch(arrays: dict[str, np.ndarray], image_keys: list[str]) -> dict[str, torch.Tensor]:
-    """Replay window arrays -> a LeRobot-style training batch (images (B, T, C, H, W) in [0, 1]).
+def replay_batch(
+    arrays: dict[str, np.ndarray], image_keys: list[str], keep_uint8: bool = False
+) -> dict[str, torch.Tensor]:
+    """Replay window arrays -> a LeRobot-style training batch (images (B, T, C, H, W)).
 
-    The frames are made contiguous in (B, T, C, H, W) order as they are converted (one pass):
-    a frame stack is then a window of channels (`ModemV2Policy._stack_all_windows` takes every
-    step's stack as a view), where channels-last frames would cost it a second copy of the window."""
-    batch = {
-        k: torch.from_numpy(arrays[f"image:{k}"])
-        .permute(0, 1, 4, 2, 3)
-        .to(torch.float32, memory_format=torch.contiguous_format)
-        .div_(255)
-        for k in image_keys
-    }
+    Images as LeRobot's loaders give them, float32 in [0, 1], made contiguous in (B, T, C, H, W)
+    order as they are converted (one pass: a frame stack is then a window of channels, which
+    `layers.window_stacks` takes as a view). With `keep_uint8` (the policy reads the frames
+    unnormalised, `uses_raw_frames`) the stored uint8 frames are handed on as a (B, T, C, H, W)
+    view of the replay's channels-last arrays, no copy: the policy reads uint8 frames as x / 255,
+    and its training crops cut them straight from there (`layers.random_shift_stacks`)."""
+    batch = {}
+    for k in image_keys:
+        frames = torch.from_numpy(arrays[f"image:{k}"]).permute(0, 1, 4, 2, 3)
+        if not keep_uint8 or frames.dtype != torch.uint8:
+            frames = frames.to(torch.float32, memory_format=torch.contiguous_format).div_(255)
+        batch[k] = frames
     batch[OBS_STATE] = torch.from_numpy(arrays["state"])
     if "env_state" in arrays:
         batch[OBS_ENV_STATE] = torch.from_numpy(arrays["env_state"])
     batch[ACTION] = torch.from_numpy(arrays["action"])
     batch[REWARD] = torch.from_numpy(arrays["reward"])
     return batch
+
+
+def uses_raw_frames(policy: ModemV2Policy) -> bool:
+    """The preprocessor passes the images through unnormalised (IDENTITY, the default), so the
+    replay's uint8 frames can reach the policy as they are stored."""
+    mode = policy.config.normalization_mapping.get(FeatureType.VISUAL.value)
+    return mode is NormalizationMode.IDENTITY
 
 
 def sample_mixed(
@@ -1011,7 +1023,7 @@ def update(run: Run, fraction: float) -> dict:
     if learner.phase == "bc":
         return bc_update(run, learner, run.rng)
     arrays, parts, weights, n_demo = sample_mixed(run.demos, run.online, cfg.batch_size, fraction, run.rng)
-    batch = run.pre(replay_batch(arrays, run.image_keys))
+    batch = run.pre(replay_batch(arrays, run.image_keys, uses_raw_frames(run.policy)))
     if "success" in arrays:  # after the processor, which keeps only LeRobot's own keys
         batch[EPISODE_SUCCESS] = torch.from_numpy(arrays["success"])
     result = learner.update(batch, weights, arrays.get("bc_features"))
@@ -1024,7 +1036,7 @@ def update(run: Run, fraction: float) -> dict:
 def bc_update(run: Run, learner: Learner, rng: np.random.Generator) -> dict:
     """One BC step of `learner` on demo observations drawn with `rng`."""
     arrays = run.demos.sample_observations(run.cfg.batch_size, rng)
-    result = learner.update(run.pre(replay_batch(arrays, run.image_keys)))
+    result = learner.update(run.pre(replay_batch(arrays, run.image_keys, uses_raw_frames(run.policy))))
     run.state.updates += 1
     return {**result.info, "demo_batch_fraction": 1.0}
 

@@ -291,6 +291,71 @@ def random_shift_steps_with_offsets(
     return steps, shift_index(dy, dx, pad).view(lead)
 
 
+def frames_as_float(frames: Tensor) -> Tensor:
+    """Camera frames as float: uint8 frames (0..255, as cameras and the online replay store them)
+    -> float32 x / 255 in [0, 1], contiguous in their shape's order; float frames unchanged."""
+    if frames.dtype != torch.uint8:
+        return frames
+    return frames.to(torch.float32, memory_format=torch.contiguous_format).div_(255)
+
+
+def window_stacks(frames: Tensor, steps: int, stack: int, dtype: torch.dtype | None = None) -> Tensor:
+    """Frame stacks 0 .. steps-1 of a window: frames (B, L, C, H, W) -> (steps, B, stack*C, H, W),
+    stack t = frames t .. t+stack-1, as a view of the frames made contiguous in `dtype` (None:
+    float32 for uint8 frames, else kept). Stack t is channels t*C .. (t+stack)*C of the window
+    flattened to (B, L*C, H, W): a window of stack*C channels at stride C, which `unfold` takes
+    without a copy (materialising the stacks copied 2x the window, 75 MB at 64 px, batch 64)."""
+    x = frames_as_float(frames)
+    # (`.to` would keep the frames' strides: new_empty + copy_ converts and packs in one pass)
+    x = x.contiguous() if dtype in (None, x.dtype) else x.new_empty(x.shape, dtype=dtype).copy_(x)
+    b, length, c, h, w = x.shape
+    return x.view(b, length * c, h, w).unfold(1, stack * c, c)[:, :steps].permute(1, 0, 4, 2, 3)
+
+
+def random_shift_stacks(
+    frames: Tensor,
+    steps: int,
+    stack: int,
+    pad: int,
+    dtype: torch.dtype | None = None,
+    generator: torch.Generator | None = None,
+) -> tuple[list[Tensor], Tensor]:
+    """`random_shift_steps_with_offsets` of `window_stacks(frames, steps, stack, dtype)`: the same
+    draws and the same values, T crops (B, stack*C, H, W), channels-last, each in its own buffer,
+    and the (T, B) shift indices. frames (B, L, C, H, W): uint8 (read as x / 255), float32 or
+    bfloat16, any strides (e.g. the replay's channels-last uint8 frames as a permuted view).
+
+    On CPU the fused kernel (`kernels.shift_crop`) crops every stack straight from the stored
+    frames in one pass: no float32 copy of the window, no converted copy, no padded buffer
+    (at 64 px, batch 64, 2 stacked frames, 6 steps: those three passes cost ~12 ms per update
+    on a 2-core CPU, the kernel ~2 ms)."""
+    out_dtype = dtype or (torch.float32 if frames.dtype == torch.uint8 else frames.dtype)
+    b, _, c, h, w = frames.shape
+    if pad <= 0:
+        stacks = window_stacks(frames, steps, stack, out_dtype)
+        return list(stacks.unbind(0)), torch.zeros((steps, b), dtype=torch.long, device=frames.device)
+    dy, dx = _draw_offsets(steps * b, pad, generator, frames.device)
+    fused = (
+        frames.device.type == "cpu"
+        and frames.dtype in (torch.uint8, torch.float32, torch.bfloat16)
+        and out_dtype in (torch.float32, torch.bfloat16)
+        and kernels.available()
+    )
+    if fused:
+        crops = []
+        for t in range(steps):
+            out = torch.empty((b, h, w, stack * c), dtype=out_dtype)
+            kernels.shift_crop(frames, t, dy[t * b : (t + 1) * b], dx[t * b : (t + 1) * b], pad, stack, out)
+            crops.append(out.permute(0, 3, 1, 2))
+    else:
+        stacks = window_stacks(frames, steps, stack, out_dtype)
+        crops = [
+            _shift_rows(x, pad, dy[t * b : (t + 1) * b], dx[t * b : (t + 1) * b])
+            for t, x in enumerate(stacks.unbind(0))
+        ]
+    return crops, shift_index(dy, dx, pad).view(steps, b)
+
+
 def shift_index(dy: Tensor, dx: Tensor, pad: int) -> Tensor:
     """The index of the integer shift (dy, dx) in `all_shifts(pad)`: dy * (2 pad + 1) + dx."""
     return dy * (2 * pad + 1) + dx
@@ -359,10 +424,16 @@ def conv_all_shifts(net: nn.Sequential, images: Tensor, pad: int) -> Tensor:
 
 
 def _shift_offsets(images: Tensor, pad: int, generator: torch.Generator | None) -> tuple[Tensor, Tensor]:
-    n = math.prod(images.shape[:-3])
+    return _draw_offsets(math.prod(images.shape[:-3]), pad, generator, images.device)
+
+
+def _draw_offsets(
+    n: int, pad: int, generator: torch.Generator | None, device: torch.device
+) -> tuple[Tensor, Tensor]:
+    """n shifts: every dy, then every dx (the draw order of every random-shift function here)."""
     dy = torch.randint(0, 2 * pad + 1, (n,), generator=generator)
     dx = torch.randint(0, 2 * pad + 1, (n,), generator=generator)
-    return dy.to(images.device), dx.to(images.device)
+    return dy.to(device), dx.to(device)
 
 
 # Frames per block of `_shift_rows` on CPU: the padded block stays in the CPU cache between

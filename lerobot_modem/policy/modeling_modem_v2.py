@@ -27,11 +27,11 @@ from torch import Tensor
 
 from lerobot_modem.policy import kernels
 from lerobot_modem.policy.configuration_modem_v2 import ModemV2Config
-from lerobot_modem.policy.layers import default_shift_pad
+from lerobot_modem.policy.layers import default_shift_pad, frames_as_float, window_stacks
 from lerobot_modem.policy.objectives import (
     Sequence,
     augment,
-    augment_steps_with_shifts,
+    augment_window,
     bc_loss,
     world_model_loss,
 )
@@ -311,8 +311,9 @@ class ModemV2Policy(PreTrainedPolicy):
         # once, before the crops, gives them the very values autocast would cast each crop to
         # (frames in [0, 1] go straight into the first convolution), with half the crops' traffic.
         frames_dtype = torch.bfloat16 if _autocast_dtype(action.device) == torch.bfloat16 else None
-        images, shifts = augment_steps_with_shifts(
-            self._stack_all_windows(batch, horizon + 1, frames_dtype), pad, self.training
+        frames = {cam: self._camera_frames(batch, cam, keep_uint8=True) for cam in cfg.camera_names}
+        images, shifts = augment_window(
+            frames, horizon + 1, cfg.frame_stack, pad, self.training, frames_dtype
         )
         state = torch.stack([self._state(batch, t) for t in range(horizon + 1)], 0)
         bc_latents = None
@@ -442,12 +443,16 @@ class ModemV2Policy(PreTrainedPolicy):
                     f"(the config's image size), got {tuple(x.shape)}"
                 )
 
-    def _camera_frames(self, batch: dict[str, Tensor], cam: str) -> Tensor:
-        """Channels of one camera (RGB then depth): (B, [T,] C, H, W)."""
+    def _camera_frames(self, batch: dict[str, Tensor], cam: str, keep_uint8: bool = False) -> Tensor:
+        """Channels of one camera (RGB then depth): (B, [T,] C, H, W), float in [0, 1]; uint8
+        frames (the online replay's) are read as x / 255, or, with `keep_uint8`, handed on as
+        they are to a caller that reads them so (the training crops)."""
         keys = self.config.camera_keys(cam)
         if len(keys) == 1:
-            return batch[keys[0]]  # no copy: a training window of frames is large
-        return torch.cat([batch[keys[0]], self._normalized_depth(keys[1], batch[keys[1]])], dim=-3)
+            x = batch[keys[0]]  # no copy: a training window of frames is large
+            return x if keep_uint8 else frames_as_float(x)
+        rgb = frames_as_float(batch[keys[0]])
+        return torch.cat([rgb, self._normalized_depth(keys[1], batch[keys[1]])], dim=-3)
 
     def _normalized_depth(self, key: str, depth: Tensor) -> Tensor:
         """Depth in the encoding the conv stacks see: depth / depth_range_m in [0, 1]."""
@@ -477,23 +482,11 @@ class ModemV2Policy(PreTrainedPolicy):
         self, batch: dict[str, Tensor], steps: int, dtype: torch.dtype | None = None
     ) -> dict[str, Tensor]:
         """Frame stacks at steps 0 .. steps-1 of a window, time-major: (steps, B, F*C, H, W), as a
-        view of the frames. Stack t is frames t .. t+F-1, i.e. channels t*C .. (t+F)*C of the
-        window flattened to (B, L*C, H, W): a window of F*C channels at stride C, which `unfold`
-        takes without a copy (the crop reads it in place; materialising the stacks first copied
-        2x the window, 75 MB at 64 px, batch 64, every update). `dtype`: the frames converted in
-        the same pass that makes them contiguous (None: kept)."""
-        f = self.config.frame_stack
-        out = {}
-        for cam in self.config.camera_names:
-            x = self._camera_frames(batch, cam)  # (B, L = F-1+steps, C, H, W)
-            if dtype is None or dtype == x.dtype:
-                x = x.contiguous()
-            else:  # (`.to` would keep the frames' strides: one pass that converts and packs)
-                x = x.new_empty(x.shape, dtype=dtype).copy_(x)
-            b, length, c, h, w = x.shape
-            stacks = x.view(b, length * c, h, w).unfold(1, f * c, c)[:, :steps]  # (B, steps, H, W, F*C)
-            out[cam] = stacks.permute(1, 0, 4, 2, 3)
-        return out
+        view of the frames (`layers.window_stacks`), converted to `dtype` (None: kept)."""
+        return {
+            cam: window_stacks(self._camera_frames(batch, cam), steps, self.config.frame_stack, dtype)
+            for cam in self.config.camera_names
+        }
 
     def _stack_online(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         """Frame stack from the per-camera queues (the first frame is repeated after reset)."""

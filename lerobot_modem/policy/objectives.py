@@ -26,9 +26,11 @@ from torch import Tensor
 
 from lerobot_modem.policy.layers import (
     random_shift,
+    random_shift_stacks,
     random_shift_steps_with_offsets,
     shift_index,
     truncated_noise_action,
+    window_stacks,
 )
 from lerobot_modem.policy.planner import rank_estimates
 from lerobot_modem.policy.world_model import WorldModel
@@ -82,6 +84,27 @@ def augment_steps_with_shifts(
     out, shifts = {}, {}
     for cam, x in images.items():
         out[cam], shifts[cam] = random_shift_steps_with_offsets(x, pad)
+    return out, shifts
+
+
+def augment_window(
+    frames: dict[str, Tensor],
+    steps: int,
+    stack: int,
+    pad: int,
+    enabled: bool,
+    dtype: torch.dtype | None = None,
+) -> tuple[dict[str, list[Tensor]], dict[str, Tensor]]:
+    """`augment_steps_with_shifts` of a window's frame stacks 0 .. steps-1, from its frames:
+    frames[cam] (B, L, C, H, W), uint8 (x / 255) or float; stacks in `dtype` (None: float32 for
+    uint8 frames, else the frames'). The same draws and values as stacking, then cropping, with
+    the crops cut straight from the frames (`layers.random_shift_stacks`)."""
+    if not enabled or pad <= 0:
+        stacks = {cam: window_stacks(x, steps, stack, dtype) for cam, x in frames.items()}
+        return augment_steps_with_shifts(stacks, pad, enabled)
+    out, shifts = {}, {}
+    for cam, x in frames.items():
+        out[cam], shifts[cam] = random_shift_stacks(x, steps, stack, pad, dtype)
     return out, shifts
 
 

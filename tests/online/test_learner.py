@@ -133,13 +133,14 @@ def test_a_bfloat16_update_crops_bf16_frames_with_the_values_autocast_would_cast
     from lerobot_modem.policy import modeling_modem_v2
 
     batch = training_batch(tiny_config(training_objective="world_model"))
-    cropped, crop = [], modeling_modem_v2.augment_steps_with_shifts
+    cropped, crop = [], modeling_modem_v2.augment_window
 
-    def spy(images, *args):
-        cropped.append({x.dtype for x in images.values()})
-        return crop(images, *args)
+    def spy(*args):
+        images, shifts = crop(*args)
+        cropped.append({x.dtype for steps in images.values() for x in steps})
+        return images, shifts
 
-    monkeypatch.setattr(modeling_modem_v2, "augment_steps_with_shifts", spy)
+    monkeypatch.setattr(modeling_modem_v2, "augment_window", spy)
     results = []
     for convert in (True, False):
         if not convert:

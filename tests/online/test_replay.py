@@ -180,3 +180,45 @@ def test_a_replay_batch_gives_the_policy_its_frame_stacks_without_a_copy():
         assert stacks[cam].data_ptr() == images.data_ptr()
         for t in range(steps):
             assert torch.equal(stacks[cam][t], images[:, t : t + cfg.frame_stack].flatten(1, 2))
+
+
+@pytest.mark.parametrize("bf16", [False, True])
+def test_an_update_on_the_replays_uint8_frames_equals_one_on_float_frames(bf16):
+    """`replay_batch(..., keep_uint8=True)` hands the stored frames on as a view, no copy; the
+    policy reads them as x / 255 and crops them straight from there: the same update (loss
+    terms, priorities and every parameter after the step) as on the float32 frames."""
+    import torch
+
+    from lerobot_modem.online.engine import replay_batch
+    from lerobot_modem.online.learner import Learner
+    from lerobot_modem.policy import ModemV2Policy
+    from tests.policy.conftest import tiny_config
+
+    cfg = tiny_config(training_objective="world_model", update_dtype="bfloat16" if bf16 else "float32")
+    steps, rng = cfg.horizon + 1, np.random.default_rng(0)
+    b, t = 6, cfg.frame_stack - 1 + steps
+    arrays = {
+        "state": rng.normal(size=(b, t, cfg.input_features["observation.state"].shape[0])).astype(np.float32),
+        "action": rng.uniform(-1, 1, (b, cfg.horizon, cfg.output_features["action"].shape[0])).astype(
+            np.float32
+        ),
+        "reward": rng.uniform(0, 1, (b, cfg.horizon)).astype(np.float32),
+    }
+    for key in cfg.used_image_keys:
+        c, h, w = cfg.input_features[key].shape
+        arrays[f"image:{key}"] = rng.integers(0, 256, (b, t, h, w, c), np.uint8)
+    raw = replay_batch(arrays, cfg.used_image_keys, keep_uint8=True)
+    for key in cfg.used_image_keys:
+        assert raw[key].dtype == torch.uint8 and raw[key].data_ptr() == arrays[f"image:{key}"].ctypes.data
+    results = []
+    for keep in (True, False):
+        torch.manual_seed(0)
+        policy = ModemV2Policy(cfg)
+        policy.initialize_learned_from_bc()
+        learner = Learner(policy, phase="online")
+        torch.manual_seed(1)
+        out = learner.update(replay_batch(arrays, cfg.used_image_keys, keep_uint8=keep))
+        results.append((out, [p.detach().clone() for p in policy.parameters()]))
+    (out, params), (ref, ref_params) = results
+    assert out.info == ref.info and np.array_equal(out.priorities, ref.priorities)
+    assert all(torch.equal(p, q) for p, q in zip(params, ref_params, strict=True))

@@ -135,6 +135,23 @@ def test_bad_inputs_name_the_argument():
 
 
 @needs_kernels
+def test_shift_crop_bad_inputs_name_the_argument():
+    frames = torch.zeros(2, 3, 3, 8, 8, dtype=torch.uint8)
+    dy = dx = torch.zeros(2, dtype=torch.long)
+    out = torch.empty(2, 8, 8, 6)
+    with pytest.raises(RuntimeError, match="frames must be uint8, float32 or bfloat16"):
+        kernels.shift_crop(frames.double(), 0, dy, dx, 1, 2, out)
+    with pytest.raises(RuntimeError, match="must lie in the window"):
+        kernels.shift_crop(frames, 2, dy, dx, 1, 2, out)
+    with pytest.raises(RuntimeError, match=r"dy, dx must be \(B,\) int64"):
+        kernels.shift_crop(frames, 0, dy.int(), dx, 1, 2, out)
+    with pytest.raises(RuntimeError, match=r"out must be \(B, H, W, stack \* C\)"):
+        kernels.shift_crop(frames, 0, dy, dx, 1, 2, torch.empty(2, 8, 8, 3))
+    with pytest.raises(RuntimeError, match="out must be float32 or bfloat16"):
+        kernels.shift_crop(frames, 0, dy, dx, 1, 2, torch.empty(2, 8, 8, 6, dtype=torch.float16))
+
+
+@needs_kernels
 @pytest.mark.parametrize("method", ["modem_v2", "modem_v1"])
 def test_planning_with_the_kernels_equals_planning_without(method):
     """float32: the same values, elites and action up to float32 rounding; bf16: the same plan up
@@ -190,6 +207,12 @@ with torch.no_grad():
     out = kernels.critic_hidden(a, zw, bias, wa, w.abs(), bias, 1e-5, torch.empty(74, 70))
     ref = torch.tanh(F.layer_norm((a @ wa).view(2, 37, 70) + zw + bias, (70,), w.abs(), bias)).view(74, 70)
     assert (out - ref).abs().max() < 1e-6
+frames = torch.randint(0, 256, (2, 3, 5, 7, 3), dtype=torch.uint8).permute(0, 1, 4, 2, 3)
+dy, dx = torch.tensor([0, 4]), torch.tensor([3, 1])
+crop = kernels.shift_crop(frames, 1, dy, dx, 2, 2, torch.empty(2, 5, 7, 6, dtype=torch.bfloat16))
+padded = F.pad(frames[:, 1:3].flatten(1, 2).float() / 255, (2, 2, 2, 2), mode="replicate")
+for i in range(2):
+    assert torch.equal(crop[i].permute(2, 0, 1), padded[i, :, dy[i] : dy[i] + 5, dx[i] : dx[i] + 7].bfloat16())
 print("portable ok")
 """
 

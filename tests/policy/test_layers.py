@@ -94,6 +94,45 @@ def test_random_shift_equals_the_padded_crop_definition_on_strided_frame_stacks(
         assert torch.equal(x, out[t]) and x.is_contiguous(memory_format=torch.channels_last)
 
 
+@pytest.mark.parametrize("fused", [True, False])  # the CPU kernel, and the stacked-window path
+@pytest.mark.parametrize("stored", ["uint8_channels_last", "float32", "bfloat16"])
+@pytest.mark.parametrize("out_dtype", [None, torch.bfloat16])
+@pytest.mark.parametrize("stack,c,pad", [(2, 3, 3), (3, 4, 12), (1, 1, 1)])
+def test_random_shift_stacks_equal_the_crops_of_the_stacked_window(fused, stored, out_dtype, stack, c, pad):
+    """Crops cut straight from a window's frames: the draws and values of stacking the window
+    (uint8 frames read as x / 255, then `out_dtype`) and cropping each step's stacks."""
+    if fused and not kernels.available():
+        pytest.skip("fused kernels not built here")
+    torch.manual_seed(0)
+    b, h, w, steps = 3, 11, 9, 4
+    raw = torch.randint(0, 256, (b, stack - 1 + steps, h, w, c), dtype=torch.uint8)
+    frames = raw.permute(0, 1, 4, 2, 3)  # the replay's channels-last frames, as a view
+    if stored != "uint8_channels_last":
+        frames = (frames.float() / 255).to(getattr(torch, stored))
+    as_float = layers.frames_as_float(frames)
+    expected_stacks = layers.window_stacks(as_float, steps, stack, out_dtype)
+    with contextlib.nullcontext() if fused else kernels.disabled():
+        torch.manual_seed(3)
+        crops, shifts = layers.random_shift_stacks(frames, steps, stack, pad, out_dtype)
+    torch.manual_seed(3)
+    expected, expected_shifts = layers.random_shift_steps_with_offsets(expected_stacks, pad)
+    assert torch.equal(shifts, expected_shifts) and shifts.shape == (steps, b)
+    assert len(crops) == steps
+    for x, y in zip(crops, expected, strict=True):
+        assert x.dtype == y.dtype == (out_dtype or as_float.dtype)
+        assert x.shape == (b, stack * c, h, w) and x.is_contiguous(memory_format=torch.channels_last)
+        assert torch.equal(x, y)
+    assert len({x.data_ptr() for x in crops}) == steps  # each step in its own buffer
+
+
+def test_random_shift_stacks_without_a_pad_are_the_stacks():
+    frames = torch.randint(0, 256, (2, 4, 3, 5, 5), dtype=torch.uint8)
+    crops, shifts = layers.random_shift_stacks(frames, 3, 2, 0)
+    stacks = layers.window_stacks(frames, 3, 2)
+    assert all(torch.equal(x, stacks[t]) for t, x in enumerate(crops)) and not shifts.any()
+    assert torch.equal(stacks[1], (frames[:, 1:3].float() / 255).flatten(1, 2))
+
+
 def test_random_shift_offsets_stay_within_pad_and_are_independent_per_image():
     # Each image is a ramp (value = its row * 100 + its column), so the offset of a crop can be
     # read off its centre pixel: the shift is an integer in [-pad, pad] on each axis.

@@ -1,4 +1,5 @@
-"""Fused CPU kernels for the planner (planner_ops.cpp), compiled on first use for this CPU.
+"""Fused CPU kernels for the planner and the training crops (planner_ops.cpp), compiled on
+first use for this CPU.
 
 The planner's bf16 matmuls run on AMX/AVX512 at a few TFLOP/s, so on CPU the planner is bound by
 the elementwise passes around them (eager PyTorch reads and writes every intermediate once per
@@ -10,12 +11,17 @@ op). Three kernels each do one pass, in float32 arithmetic whatever the storage 
 * `bias_elu_`: bias and ELU in place after a matmul without bias (float32 or bfloat16 storage):
   PyTorch's addmm first copies the broadcast bias into its output, one more pass.
 
+A fourth, `shift_crop`, serves the training path: the random-shift crops of a window's frame
+stacks cut straight from the stored frames (uint8 read as x / 255) into channels-last float32
+or bf16, in one pass instead of a float32 copy of the window, a converted copy and a padded
+buffer; bitwise the values of those passes (uint8 through a table of its 256 values).
+
 On AVX-512 CPUs the rows run on intrinsics (and a bf16-output tanh on a Pade approximant, to 1e-4,
 below bf16's resolution); elsewhere on loops the compiler vectorises. Results match PyTorch's ops
 to float32 rounding otherwise (tests/policy/test_kernels.py checks both builds).
 
-They serve inference only (no autograd). `available()` is False, and every caller takes the
-PyTorch path, when the tensors are not on CPU, when `LEROBOT_MODEM_KERNELS=0`, or when the
+They record no autograd graph (the crops need none). `available()` is False, and every caller
+takes the PyTorch path, when the tensors are not on CPU, when `LEROBOT_MODEM_KERNELS=0`, or when the
 compiler is missing or the build fails (a warning says why, once). The build (g++ and ninja, as
 `torch.utils.cpp_extension` needs) takes ~15 s once per machine and is cached under the torch
 extensions directory, keyed by this CPU's instruction-set flags (the code is built with
@@ -136,6 +142,7 @@ def _build() -> bool:
             critic_hidden=ops.critic_hidden.default,
             elu_dot=ops.elu_dot.default,
             bias_elu_=ops.bias_elu_.default,
+            shift_crop=ops.shift_crop.default,
         )
         return True
     except Exception as err:  # noqa: BLE001 - any build failure means: use the PyTorch path
@@ -207,3 +214,14 @@ def bias_elu_(x: Tensor, bias: Tensor | None = None) -> Tensor:
     (H,) or, for x (E, N, H), one row per member (E, 1, H), float32 or bfloat16. Returns x."""
     _ops().bias_elu_(x, bias)
     return x
+
+
+def shift_crop(
+    frames: Tensor, first: int, dy: Tensor, dx: Tensor, pad: int, stack: int, out: Tensor
+) -> Tensor:
+    """out[b, y, x, j*C + c] = frames[b, first + j, c, clamp(y + dy[b] - pad), clamp(x + dx[b] - pad)]:
+    the random-shift crops (replicate padding) of the frame stacks first .. first+stack-1, in
+    one pass. frames (B, L, C, H, W) uint8 (read as x / 255), float32 or bfloat16, any strides;
+    dy, dx (B,) int64; out (B, H, W, stack * C) float32 or bfloat16, contiguous. Returns out."""
+    _ops().shift_crop(frames, first, dy, dx, pad, stack, out)
+    return out

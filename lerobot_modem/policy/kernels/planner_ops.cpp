@@ -1,4 +1,5 @@
-// Fused CPU kernels for the planner's inference passes (no autograd; see kernels/__init__.py).
+// Fused CPU kernels for the planner's inference passes and the training crops (no autograd; see
+// kernels/__init__.py).
 //
 // On CPU the bf16 planner's matmuls run on AMX at ~2 TFLOP/s, so what costs time is the
 // elementwise work around them: eager PyTorch makes one pass over memory per op (first-layer
@@ -404,16 +405,124 @@ void bias_elu_(at::Tensor x, const std::optional<at::Tensor>& bias) {
   dispatch(x, "x", [&]<typename T>() { bias_elu_impl<T>(x, bias_f.data(), members, h); });
 }
 
+// ---- random-shift crops of frame stacks (the training path's augmentation) ---------------------
+// Stack s of a window is frames s .. s+F-1 of it; its crop at integer shift (dy, dx) is pixel
+// (y, x) <- (clamp(y + dy - pad), clamp(x + dx - pad)) of every frame: the replicate-padded
+// random shift of layers.random_shift. One pass from the stored frames (uint8 read as x / 255,
+// exactly the float32 division PyTorch makes, or float32 / bf16 values) to the channels-last
+// crop in the output dtype: no float32 copy of the window, no stacked copy, no padded buffer.
+template <typename Out>
+Out store_value(float v) {
+  if constexpr (std::is_same_v<Out, float>) {
+    return v;
+  } else {  // round to nearest even, as c10::BFloat16's constructor; NaN stays a quiet NaN
+    const uint32_t bits = __builtin_bit_cast(uint32_t, v);
+    return static_cast<uint16_t>(v != v ? 0x7fc0u : (bits + 0x7fffu + ((bits >> 16) & 1u)) >> 16);
+  }
+}
+
+// One output row: pixel x reads column cols[x] of each frame's source row (frames sl apart).
+// kStack, kC > 0: compile-time sizes (the common RGB, 2-frame case, unrolled); 0: run-time.
+template <int kStack, int kC, typename In, typename Out>
+inline void crop_row(const In* rows, const int64_t* cols, int64_t w, int64_t stack_rt, int64_t c_rt, int64_t sl,
+                     int64_t sc, const Out* table, Out* o) {
+  const int64_t stack = kStack > 0 ? kStack : stack_rt, c_n = kC > 0 ? kC : c_rt;
+  for (int64_t x = 0; x < w; ++x) {  // (writes in output order: one pass over the row)
+    const In* p = rows + cols[x];
+    for (int64_t j = 0; j < stack; ++j, p += sl) {
+      for (int64_t c = 0; c < c_n; ++c) {
+        if constexpr (std::is_same_v<In, uint8_t>) {
+          *o++ = table[p[c * sc]];
+        } else {
+          *o++ = store_value<Out>(static_cast<float>(p[c * sc]));
+        }
+      }
+    }
+  }
+}
+
+template <typename In, typename Out>
+void shift_crop_impl(const at::Tensor& frames, int64_t first, const int64_t* dy, const int64_t* dx, int64_t pad,
+                     int64_t stack, Out* op) {
+  const int64_t b_n = frames.size(0), c_n = frames.size(2), h = frames.size(3), w = frames.size(4);
+  const int64_t sb = frames.stride(0), sl = frames.stride(1), sc = frames.stride(2), sh = frames.stride(3),
+                sw = frames.stride(4);
+  const In* src = frames.data_ptr<In>();
+  const int64_t k_n = stack * c_n;  // channels of a stack: frame-major, then the camera's channels
+  // uint8: a table of the 256 stored values (the same division and rounding as PyTorch's ops)
+  Out table[256];
+  if constexpr (std::is_same_v<In, uint8_t>) {
+    for (int i = 0; i < 256; ++i) table[i] = store_value<Out>(static_cast<float>(i) / 255.0f);
+  }
+  const bool rgb_pairs = stack == 2 && c_n == 3;
+  at::parallel_for(0, b_n * h, 16, [&](int64_t begin, int64_t end) {
+    std::vector<int64_t> cols(w);
+    int64_t cols_of = -1;
+    for (int64_t r = begin; r < end; ++r) {
+      const int64_t b = r / h, y = r % h;
+      if (cols_of != b) {
+        for (int64_t x = 0; x < w; ++x) cols[x] = std::clamp<int64_t>(x + dx[b] - pad, 0, w - 1) * sw;
+        cols_of = b;
+      }
+      const int64_t row = std::clamp<int64_t>(y + dy[b] - pad, 0, h - 1);
+      const In* rows = src + b * sb + first * sl + row * sh;  // frame `first`, this source row
+      Out* o = op + r * w * k_n;
+      if (rgb_pairs) {
+        crop_row<2, 3>(rows, cols.data(), w, stack, c_n, sl, sc, table, o);
+      } else {
+        crop_row<0, 0>(rows, cols.data(), w, stack, c_n, sl, sc, table, o);
+      }
+    }
+  });
+}
+
+// out (B, H, W, F*C): the crops of the stacks of frames first .. first+F-1 of `frames`
+// (B, L, C, H, W; uint8, float32 or bfloat16, any strides), image b at shift (dy[b], dx[b]);
+// out float32 or bfloat16, contiguous.
+void shift_crop(const at::Tensor& frames, int64_t first, const at::Tensor& dy, const at::Tensor& dx, int64_t pad,
+                int64_t stack, at::Tensor out) {
+  TORCH_CHECK(frames.device().is_cpu() && frames.dim() == 5, "modem_planner: frames must be a (B, L, C, H, W) CPU tensor");
+  const int64_t b_n = frames.size(0), c_n = frames.size(2), h = frames.size(3), w = frames.size(4);
+  TORCH_CHECK(stack >= 1 && first >= 0 && first + stack <= frames.size(1),
+              "modem_planner: frames first .. first+stack-1 must lie in the window");
+  TORCH_CHECK(pad >= 0, "modem_planner: pad must be >= 0");
+  for (const at::Tensor* t : {&dy, &dx}) {
+    check_cpu_contiguous(*t, "dy/dx");
+    TORCH_CHECK(t->scalar_type() == at::kLong && t->numel() == b_n, "modem_planner: dy, dx must be (B,) int64");
+  }
+  check_cpu_contiguous(out, "out");
+  TORCH_CHECK(out.dim() == 4 && out.size(0) == b_n && out.size(1) == h && out.size(2) == w &&
+                  out.size(3) == stack * c_n,
+              "modem_planner: out must be (B, H, W, stack * C)");
+  const int64_t* dyp = dy.data_ptr<int64_t>();
+  const int64_t* dxp = dx.data_ptr<int64_t>();
+  const at::ScalarType in = frames.scalar_type();
+  TORCH_CHECK(in == at::kByte || in == at::kFloat || in == at::kBFloat16,
+              "modem_planner: frames must be uint8, float32 or bfloat16, got ", in);
+  dispatch(out, "out", [&]<typename Out>() {
+    Out* op = data<Out>(out);
+    if (in == at::kByte) {
+      shift_crop_impl<uint8_t, Out>(frames, first, dyp, dxp, pad, stack, op);
+    } else if (in == at::kFloat) {
+      shift_crop_impl<float, Out>(frames, first, dyp, dxp, pad, stack, op);
+    } else {
+      shift_crop_impl<c10::BFloat16, Out>(frames, first, dyp, dxp, pad, stack, op);
+    }
+  });
+}
+
 }  // namespace
 
 TORCH_LIBRARY(modem_planner, m) {
   m.def("critic_hidden(Tensor a, Tensor zw, Tensor bias, Tensor w_a, Tensor ln_w, Tensor ln_b, float eps, Tensor(o!) out) -> ()");
   m.def("elu_dot(Tensor x, Tensor bias, Tensor w, float b) -> Tensor");
   m.def("bias_elu_(Tensor(x!) x, Tensor? bias) -> ()");
+  m.def("shift_crop(Tensor frames, int first, Tensor dy, Tensor dx, int pad, int stack, Tensor(o!) out) -> ()");
 }
 
 TORCH_LIBRARY_IMPL(modem_planner, CPU, m) {
   m.impl("critic_hidden", critic_hidden);
   m.impl("elu_dot", elu_dot);
   m.impl("bias_elu_", bias_elu_);
+  m.impl("shift_crop", shift_crop);
 }
