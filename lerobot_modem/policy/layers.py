@@ -97,18 +97,36 @@ class _SigmoidTanh(torch.autograd.Function):
         return torch.ops.aten.tanh_backward(grad, y)
 
 
+class _KernelTanh(torch.autograd.Function):
+    """`kernels.tanh` with tanh's own backward, g (1 - y^2), from the output."""
+
+    @staticmethod
+    def forward(ctx, x: Tensor) -> Tensor:
+        y = kernels.tanh(x.contiguous())
+        ctx.save_for_backward(y)
+        return y
+
+    @staticmethod
+    def backward(ctx, grad: Tensor) -> Tensor:
+        (y,) = ctx.saved_tensors
+        return torch.ops.aten.tanh_backward(grad, y)
+
+
 def tanh(x: Tensor) -> Tensor:
-    """tanh; for float32 on CPU as 2 sigmoid(2x) - 1 (with autograd when x needs a gradient).
+    """tanh (with autograd when x needs a gradient); on CPU float32 as 2 sigmoid(2x) - 1, bf16
+    by the fused kernel (`kernels.tanh`, the values of PyTorch's bf16 tanh).
 
     PyTorch's CPU tanh is several times slower than its vectorised sigmoid (1.9 against 0.3 ms
-    on an (8, 320, 512) float32 tensor, 2-core AVX-512 CPU), and the critics' heads apply it to
-    every hidden unit of every head at every update and planning step. The two agree to ~1e-7
-    in absolute value (float32 rounding of the sigmoid near 0.5); the backward is tanh's own."""
+    on an (8, 320, 512) float32 tensor, 2-core AVX-512 CPU; 0.84 ms in bf16 against the
+    kernel's 0.23), and the critics' heads apply it to every hidden unit of every head at every
+    update and planning step. In float32 the two agree to ~1e-7 in absolute value (float32
+    rounding of the sigmoid near 0.5); the backward is tanh's own."""
+    grad = x.requires_grad and torch.is_grad_enabled()
+    if x.device.type == "cpu" and x.dtype == torch.bfloat16 and kernels.available():
+        return _KernelTanh.apply(x) if grad else kernels.tanh(x.contiguous())
     if x.dtype != torch.float32 or x.device.type != "cpu":
         return torch.tanh(x)
-    if x.requires_grad and torch.is_grad_enabled():
-        return _SigmoidTanh.apply(x)
-    return _sigmoid_tanh(x)
+    return _SigmoidTanh.apply(x) if grad else _sigmoid_tanh(x)
 
 
 def _fused(x: Tensor) -> bool:

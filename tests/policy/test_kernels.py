@@ -135,6 +135,20 @@ def test_bad_inputs_name_the_argument():
 
 
 @needs_kernels
+def test_tanh_in_both_dtypes_in_place_or_not():
+    g = torch.Generator().manual_seed(3)
+    x = torch.randn(1000, 77, generator=g) * 4  # odd row length: the masked tail
+    out = kernels.tanh(x)
+    assert out.data_ptr() != x.data_ptr() and (out - torch.tanh(x)).abs().max() <= 3e-7
+    half = x.bfloat16()
+    assert torch.equal(kernels.tanh(half), torch.tanh(half))  # rounded once: PyTorch's values
+    same = half.clone()
+    assert kernels.tanh(same, out=same).data_ptr() == same.data_ptr() and torch.equal(same, torch.tanh(half))
+    with pytest.raises(RuntimeError, match="out must be x's dtype and size"):
+        kernels.tanh(x, out=torch.empty(1000, 77, dtype=torch.bfloat16))
+
+
+@needs_kernels
 def test_shift_crop_bad_inputs_name_the_argument():
     frames = torch.zeros(2, 3, 3, 8, 8, dtype=torch.uint8)
     dy = dx = torch.zeros(2, dtype=torch.long)
@@ -213,6 +227,9 @@ crop = kernels.shift_crop(frames, 1, dy, dx, 2, 2, torch.empty(2, 5, 7, 6, dtype
 padded = F.pad(frames[:, 1:3].flatten(1, 2).float() / 255, (2, 2, 2, 2), mode="replicate")
 for i in range(2):
     assert torch.equal(crop[i].permute(2, 0, 1), padded[i, :, dy[i] : dy[i] + 5, dx[i] : dx[i] + 7].bfloat16())
+x = torch.randn(3, 37, generator=g) * 4
+assert (kernels.tanh(x) - torch.tanh(x)).abs().max() <= 3e-7
+assert (kernels.tanh(x.bfloat16()).float() - torch.tanh(x.bfloat16()).float()).abs().max() <= 2**-8
 print("portable ok")
 """
 

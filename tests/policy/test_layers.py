@@ -291,8 +291,50 @@ def test_fast_tanh_matches_tanh_in_value_and_gradient():
     (tanh(leaf) * weights).sum().backward()  # through the autograd Function
     expected = weights * (1 - torch.tanh(x) ** 2)
     assert (leaf.grad - expected).abs().max() <= 5e-7 * weights.abs().max()
-    half = x.to(torch.bfloat16)  # other dtypes: torch.tanh itself
-    assert torch.equal(tanh(half), torch.tanh(half))
+    # bf16 (the fused kernel on CPU, else torch.tanh): PyTorch's bf16 values, and its gradient
+    half = x.to(torch.bfloat16)
+    for context in (contextlib.nullcontext(), kernels.disabled()):
+        with context:
+            assert torch.equal(tanh(half), torch.tanh(half))
+            leaf, ref = half.clone().requires_grad_(True), half.clone().requires_grad_(True)
+            (tanh(leaf) * weights.bfloat16()).sum().backward()
+            (torch.tanh(ref) * weights.bfloat16()).sum().backward()
+            assert torch.equal(leaf.grad, ref.grad)
+
+
+def test_bf16_updates_keep_the_critics_activations_in_bf16():
+    """Under bf16 autocast every (E, N, hidden) activation of the critics' heads stays bf16
+    (no float32 copy, nor of its gradient); the values are those of the float32 chain to
+    bf16's resolution, and the LayerNorm's affine parameters (float32) get their gradient."""
+    from torch.utils._python_dispatch import TorchDispatchMode
+
+    torch.manual_seed(0)
+    model = ModemV2Policy(tiny_config()).model
+    with torch.no_grad():
+        model.q3.weight.normal_()  # (zero-initialised output layer: a gradient needs weights)
+    e, n, hidden = 2 * model.cfg.ensemble_size, 64, model.cfg.mlp_dim
+    z, a = torch.randn(e, n, model.cfg.latent_dim), torch.rand(e, n, model.action_dim) * 2 - 1
+
+    class Activations(TorchDispatchMode):
+        def __init__(self):
+            super().__init__()
+            self.dtypes = set()
+
+        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+            out = func(*args, **(kwargs or {}))
+            for t in out if isinstance(out, (tuple, list)) else (out,):
+                if isinstance(t, torch.Tensor) and t.shape == (e, n, hidden):
+                    self.dtypes.add(t.dtype)
+            return out
+
+    with torch.autocast("cpu", dtype=torch.bfloat16), Activations() as seen:
+        q = model.q(z, a)
+        q.float().sum().backward()
+    assert seen.dtypes == {torch.bfloat16}, seen.dtypes
+    assert model.q1_norm.weight.grad.dtype == torch.float32 and model.q1_norm.weight.grad.abs().sum() > 0
+    with torch.no_grad():
+        reference = model.q(z, a)  # float32 throughout
+    assert (q.float() - reference).abs().max() <= 0.05 * reference.abs().max()
 
 
 @pytest.mark.parametrize(

@@ -142,6 +142,14 @@ void elu_row(T* x, const float* bias, int64_t h) {
   }
 }
 
+template <typename T>
+void tanh_row(T* x, int64_t n) {
+  for (int64_t k = 0; k < n; k += 16) {
+    const __mmask16 m = tail_mask(k, n);
+    vstore(x + k, tanh_v(vload(x + k, m)), m);
+  }
+}
+
 template <typename In>
 float elu_dot_row(const In* x, const float* bias, const float* w, int64_t h) {
   __m512 acc = _mm512_setzero_ps();
@@ -244,6 +252,12 @@ template <typename T>
 void elu_row(T* x, const float* bias, int64_t h) {
 #pragma omp simd
   for (int64_t k = 0; k < h; ++k) x[k] = from_float<T>(elu_f(to_float(x[k]) + bias[k]));
+}
+
+template <typename T>
+void tanh_row(T* x, int64_t n) {
+#pragma omp simd
+  for (int64_t k = 0; k < n; ++k) x[k] = from_float<T>(tanh_f(to_float(x[k])));
 }
 
 template <typename In>
@@ -405,6 +419,27 @@ void bias_elu_(at::Tensor x, const std::optional<at::Tensor>& bias) {
   dispatch(x, "x", [&]<typename T>() { bias_elu_impl<T>(x, bias_f.data(), members, h); });
 }
 
+// out = tanh(x), computed in float32 (bf16 storage: one rounding, at the store); out may be x.
+// PyTorch's CPU tanh is several times slower than its sigmoid in both dtypes.
+void tanh_out(const at::Tensor& x, at::Tensor out) {
+  check_cpu_contiguous(x, "x");
+  check_cpu_contiguous(out, "out");
+  TORCH_CHECK(out.scalar_type() == x.scalar_type() && out.numel() == x.numel(),
+              "modem_planner: out must be x's dtype and size");
+  const int64_t n = x.numel(), chunk = 16384;
+  dispatch(x, "x", [&]<typename T>() {
+    const T* src = data<T>(x);
+    T* dst = data<T>(out);
+    at::parallel_for(0, (n + chunk - 1) / chunk, 1, [&](int64_t begin, int64_t end) {
+      for (int64_t i = begin; i < end; ++i) {
+        const int64_t k = i * chunk, len = std::min(chunk, n - k);
+        if (dst != src) std::copy(src + k, src + k + len, dst + k);
+        tanh_row(dst + k, len);
+      }
+    });
+  });
+}
+
 // ---- random-shift crops of frame stacks (the training path's augmentation) ---------------------
 // Stack s of a window is frames s .. s+F-1 of it; its crop at integer shift (dy, dx) is pixel
 // (y, x) <- (clamp(y + dy - pad), clamp(x + dx - pad)) of every frame: the replicate-padded
@@ -517,6 +552,7 @@ TORCH_LIBRARY(modem_planner, m) {
   m.def("critic_hidden(Tensor a, Tensor zw, Tensor bias, Tensor w_a, Tensor ln_w, Tensor ln_b, float eps, Tensor(o!) out) -> ()");
   m.def("elu_dot(Tensor x, Tensor bias, Tensor w, float b) -> Tensor");
   m.def("bias_elu_(Tensor(x!) x, Tensor? bias) -> ()");
+  m.def("tanh_out(Tensor x, Tensor(o!) out) -> ()");
   m.def("shift_crop(Tensor frames, int first, Tensor dy, Tensor dx, int pad, int stack, Tensor(o!) out) -> ()");
 }
 
@@ -524,5 +560,6 @@ TORCH_LIBRARY_IMPL(modem_planner, CPU, m) {
   m.impl("critic_hidden", critic_hidden);
   m.impl("elu_dot", elu_dot);
   m.impl("bias_elu_", bias_elu_);
+  m.impl("tanh_out", tanh_out);
   m.impl("shift_crop", shift_crop);
 }
