@@ -82,34 +82,24 @@ def _sigmoid_tanh(x: Tensor) -> Tensor:
     return torch.sigmoid(x * 2.0).mul_(2.0).sub_(1.0)
 
 
-class _SigmoidTanh(torch.autograd.Function):
-    """`_sigmoid_tanh` with tanh's own backward, g (1 - y^2), from the output."""
+def _kernel_tanh(x: Tensor) -> Tensor:
+    return kernels.tanh(x.contiguous())
+
+
+class _FastTanh(torch.autograd.Function):
+    """tanh by `forward_fn` (a faster CPU form of it) with tanh's own backward, g (1 - y^2),
+    from the output."""
 
     @staticmethod
-    def forward(ctx, x: Tensor) -> Tensor:
-        y = _sigmoid_tanh(x)
+    def forward(ctx, x: Tensor, forward_fn) -> Tensor:
+        y = forward_fn(x)
         ctx.save_for_backward(y)
         return y
 
     @staticmethod
-    def backward(ctx, grad: Tensor) -> Tensor:
+    def backward(ctx, grad: Tensor) -> tuple[Tensor, None]:
         (y,) = ctx.saved_tensors
-        return torch.ops.aten.tanh_backward(grad, y)
-
-
-class _KernelTanh(torch.autograd.Function):
-    """`kernels.tanh` with tanh's own backward, g (1 - y^2), from the output."""
-
-    @staticmethod
-    def forward(ctx, x: Tensor) -> Tensor:
-        y = kernels.tanh(x.contiguous())
-        ctx.save_for_backward(y)
-        return y
-
-    @staticmethod
-    def backward(ctx, grad: Tensor) -> Tensor:
-        (y,) = ctx.saved_tensors
-        return torch.ops.aten.tanh_backward(grad, y)
+        return torch.ops.aten.tanh_backward(grad, y), None
 
 
 def tanh(x: Tensor) -> Tensor:
@@ -121,12 +111,15 @@ def tanh(x: Tensor) -> Tensor:
     kernel's 0.23), and the critics' heads apply it to every hidden unit of every head at every
     update and planning step. In float32 the two agree to ~1e-7 in absolute value (float32
     rounding of the sigmoid near 0.5); the backward is tanh's own."""
-    grad = x.requires_grad and torch.is_grad_enabled()
-    if x.device.type == "cpu" and x.dtype == torch.bfloat16 and kernels.available():
-        return _KernelTanh.apply(x) if grad else kernels.tanh(x.contiguous())
-    if x.dtype != torch.float32 or x.device.type != "cpu":
+    if x.device.type != "cpu":
         return torch.tanh(x)
-    return _SigmoidTanh.apply(x) if grad else _sigmoid_tanh(x)
+    if x.dtype == torch.float32:
+        fast = _sigmoid_tanh
+    elif x.dtype == torch.bfloat16 and kernels.available():
+        fast = _kernel_tanh
+    else:
+        return torch.tanh(x)
+    return _FastTanh.apply(x, fast) if x.requires_grad and torch.is_grad_enabled() else fast(x)
 
 
 def _fused(x: Tensor) -> bool:
