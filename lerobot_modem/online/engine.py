@@ -62,6 +62,7 @@ from lerobot_modem.policy import (
     make_modem_v2_pre_post_processors,
 )
 from lerobot_modem.policy.schedules import demo_fraction
+from lerobot_modem.utils.memory import keep_freed_memory
 
 if TYPE_CHECKING:
     from lerobot.common.wandb_utils import WandBLogger
@@ -443,6 +444,7 @@ REUSED_AFTER_A_FAILED_START = ("demos",)
 
 def train(cfg: OnlineConfig) -> dict:
     cfg.validate()
+    keep_freed_memory()  # every update's allocations reuse the last one's pages (utils.memory)
     out = cfg.output_dir
     last = out / "checkpoints" / "last"
     if out.exists() and not cfg.resume and any(out.iterdir()):
