@@ -245,21 +245,11 @@ class WorldModel(nn.Module):
             t = _members(t, heads)
             return t.detach() if detach_params else t
 
-        gain, shift = p(self.q1_norm.weight), p(self.q1_norm.bias)
-        if torch.is_autocast_enabled(x.device.type):
-            # bf16 updates: the activations stay in the matmuls' (bf16) output dtype from the
-            # first layer to the last, as the other networks' do; float32 affine, tanh and ELU
-            # made float32 copies of every (E, N, hidden) activation and of its gradient, and
-            # autocast cast them back for the next matmul (fwd + bwd of one critic call at 12
-            # heads x 320 rows, 2-core AVX512-BF16 CPU: see README Benchmarks)
-            x = F.layer_norm(x, (x.shape[-1],)) * gain.to(x.dtype) + shift.to(x.dtype)
-            x = torch.baddbmm(p(self.q2.bias), tanh(x), p(self.q2.weight))
-        else:
-            x = F.layer_norm(x, (x.shape[-1],)) * gain + shift
-            # (.to: a planning copy runs these layers in different dtypes, the ELU after the
-            # float32 cast as in planning_model.terminal_q; no-ops otherwise)
-            x = tanh(x).to(self.q2.weight.dtype)
-            x = torch.baddbmm(p(self.q2.bias), x, p(self.q2.weight)).to(self.q3.weight.dtype)
+        x = F.layer_norm(x, (x.shape[-1],)) * p(self.q1_norm.weight) + p(self.q1_norm.bias)
+        # (.to: a planning copy runs these layers in different dtypes, the ELU after the float32
+        # cast as in planning_model.terminal_q; no-ops otherwise)
+        x = tanh(x).to(self.q2.weight.dtype)
+        x = torch.baddbmm(p(self.q2.bias), x, p(self.q2.weight)).to(self.q3.weight.dtype)
         x = elu(x)
         return torch.baddbmm(p(self.q3.bias), x, p(self.q3.weight)).squeeze(-1)
 

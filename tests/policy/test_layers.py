@@ -302,41 +302,6 @@ def test_fast_tanh_matches_tanh_in_value_and_gradient():
             assert torch.equal(leaf.grad, ref.grad)
 
 
-def test_bf16_updates_keep_the_critics_activations_in_bf16():
-    """Under bf16 autocast every (E, N, hidden) activation of the critics' heads stays bf16
-    (no float32 copy, nor of its gradient); the values are those of the float32 chain to
-    bf16's resolution, and the LayerNorm's affine parameters (float32) get their gradient."""
-    from torch.utils._python_dispatch import TorchDispatchMode
-
-    torch.manual_seed(0)
-    model = ModemV2Policy(tiny_config()).model
-    with torch.no_grad():
-        model.q3.weight.normal_()  # (zero-initialised output layer: a gradient needs weights)
-    e, n, hidden = 2 * model.cfg.ensemble_size, 64, model.cfg.mlp_dim
-    z, a = torch.randn(e, n, model.cfg.latent_dim), torch.rand(e, n, model.action_dim) * 2 - 1
-
-    class Activations(TorchDispatchMode):
-        def __init__(self):
-            super().__init__()
-            self.dtypes = set()
-
-        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
-            out = func(*args, **(kwargs or {}))
-            for t in out if isinstance(out, (tuple, list)) else (out,):
-                if isinstance(t, torch.Tensor) and t.shape == (e, n, hidden):
-                    self.dtypes.add(t.dtype)
-            return out
-
-    with torch.autocast("cpu", dtype=torch.bfloat16), Activations() as seen:
-        q = model.q(z, a)
-        q.float().sum().backward()
-    assert seen.dtypes == {torch.bfloat16}, seen.dtypes
-    assert model.q1_norm.weight.grad.dtype == torch.float32 and model.q1_norm.weight.grad.abs().sum() > 0
-    with torch.no_grad():
-        reference = model.q(z, a)  # float32 throughout
-    assert (q.float() - reference).abs().max() <= 0.05 * reference.abs().max()
-
-
 @pytest.mark.parametrize(
     "rows, fused", [(30, True), (510, FUSED), (510, False)]
 )  # batched over heads / head by head in row blocks, with the fused kernels or PyTorch ops

@@ -11,10 +11,13 @@ op). Three kernels each do one pass, in float32 arithmetic whatever the storage 
 * `bias_elu_`: bias and ELU in place after a matmul without bias (float32 or bfloat16 storage):
   PyTorch's addmm first copies the broadcast bias into its output, one more pass.
 
-A fourth, `shift_crop`, serves the training path: the random-shift crops of a window's frame
-stacks cut straight from the stored frames (uint8 read as x / 255) into channels-last float32
-or bf16, in one pass instead of a float32 copy of the window, a converted copy and a padded
-buffer; bitwise the values of those passes (uint8 through a table of its 256 values).
+Two more serve the training path as well (the layers wrap them with PyTorch's backward where
+one is needed): `tanh` of float32 or bf16 in float32 arithmetic, rounded once (PyTorch's bf16
+values; its own CPU tanh is several times slower), and `shift_crop`, the random-shift crops of a
+window's frame stacks cut straight from the stored frames (uint8 read as x / 255) into
+channels-last float32 or bf16, in one pass instead of a float32 copy of the window, a converted
+copy and a padded buffer: bitwise the values of those passes (uint8 through a table of its 256
+values).
 
 On AVX-512 CPUs the rows run on intrinsics (and a bf16-output tanh on a Pade approximant, to 1e-4,
 below bf16's resolution); elsewhere on loops the compiler vectorises. Results match PyTorch's ops
