@@ -210,11 +210,6 @@ def pooled(measured: list[dict]) -> dict:
     return out
 
 
-def baseline_checkout(commit: str, target: Path) -> Path:
-    subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(target), commit], check=True)
-    return target
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -244,7 +239,7 @@ def main() -> None:
         print("RESULT " + json.dumps(result), flush=True)
         return
 
-    from lerobot_modem.utils.bench import print_keys
+    from lerobot_modem.utils.bench import commit_checkout, print_keys
 
     observations = [o.strip() for o in args.obs.split(",") if o.strip()]
     unknown = sorted(set(observations) - {"pixels", "state"})
@@ -258,10 +253,7 @@ def main() -> None:
     with contextlib.ExitStack() as stack:
         root = None
         if args.baseline and "pixels" in observations:
-            tmp = stack.enter_context(tempfile.TemporaryDirectory(prefix="bench_online_baseline_"))
-            root = baseline_checkout(args.baseline, Path(tmp) / "code")
-            remove = ["git", "-C", str(REPO), "worktree", "remove", "--force", str(root)]
-            stack.callback(subprocess.run, remove, check=False)
+            root = stack.enter_context(commit_checkout(REPO, args.baseline))
         for _ in range(args.repeats):  # ours and the baseline alternately: drift hits both
             for obs in observations:
                 runs[obs].append(measure(obs, episodes, args.smoke, REPO, args.update_dtype))

@@ -8,6 +8,14 @@ made current by atomically replacing the link. LeRobot keeps its parquet writers
 footer-less file or a half-written info.json behind a kill; with the swap, a run killed at any
 instant leaves the previous version, loadable, and loses at most the episode being written.
 
+Constant cost per episode: each resumed write starts a new episode-metadata file, and
+`LeRobotDataset.resume` loads every such file through `datasets.Dataset.from_parquet`, which
+converts them into a new Arrow cache under `HF_DATASETS_CACHE` each time: per episode O(episodes)
+time and cache, O(episodes^2) disk over a run (1.1 s and 6 MB at 41 episodes of 50 frames). The
+writer only needs the last episode's row (where the next data and metadata files start), so the
+staging copy gets the older metadata files after LeRobot has written the new episode, not before,
+and the Arrow cache of the one file it loaded is deleted after the write.
+
 Hub sync: every `every` episodes a snapshot of the folder (hard links to the parquet/video files,
 copies of the metadata) is pushed by a background thread through LeRobot's own
 `LeRobotDataset.push_to_hub`. A failed or slow push never blocks the control loop; it is retried
@@ -36,6 +44,22 @@ def _write_once(path: Path, root: Path) -> bool:
     return path.name.endswith(WRITE_ONCE) and (
         rel[0] in ("data", "videos") or rel[:2] == ("meta", "episodes")
     )
+
+
+def _drop_arrow_cache(episodes) -> None:
+    """Delete the Arrow cache `datasets` built for the staging copy's episode metadata
+    (<HF_DATASETS_CACHE>/parquet/default-<id of its files>/...): keyed by the staging files, it
+    is never read again, and would leave ~75 KB per episode in the user's cache. Anything not
+    laid out so is left alone."""
+    import datasets
+
+    cache_root = Path(datasets.config.HF_DATASETS_CACHE).resolve()
+    for entry in episodes.cache_files:
+        build = Path(entry["filename"]).resolve().parents[2]
+        if build.name.startswith("default-") and build.parent == cache_root / "parquet":
+            shutil.rmtree(build, ignore_errors=True)
+            for lock in cache_root.glob(f"*_parquet_{build.name}_*.lock"):  # its (empty) file lock
+                lock.unlink(missing_ok=True)
 
 
 def _fsync(path: Path) -> None:
@@ -68,8 +92,9 @@ class EpisodeDatasetWriter:
             self.versions.mkdir(parents=True, exist_ok=True)
             stage = self.versions / "staging"
             shutil.rmtree(stage, ignore_errors=True)  # what a killed write left behind
+            held_back: list[Path] = []
             if current is not None:
-                self._copy(current, stage)
+                held_back = self._copy(current, stage, hold_back_episode_metadata=True)
                 ds = LeRobotDataset.resume(self.repo_id, root=stage, video_backend="pyav")
             else:
                 ds = LeRobotDataset.create(
@@ -81,6 +106,10 @@ class EpisodeDatasetWriter:
             ds.save_episode()
             ds.finalize()
             total = ds.meta.total_episodes
+            for rel in held_back:  # a name LeRobot wrote meanwhile would fail here, never be replaced
+                os.link(current / rel, stage / rel)
+            if ds.meta.episodes is not None:
+                _drop_arrow_cache(ds.meta.episodes)
             for path in stage.rglob("*"):  # on disk before it becomes current (power loss too)
                 if path.is_file() and path.stat().st_nlink == 1:
                     _fsync(path)
@@ -117,14 +146,30 @@ class EpisodeDatasetWriter:
         os.replace(link, self.root)
         _fsync(self.root.parent)
 
-    def _copy(self, source: Path, target: Path) -> None:
+    def _copy(self, source: Path, target: Path, hold_back_episode_metadata: bool = False) -> list[Path]:
+        """Copy `source` to `target`, write-once files as hard links. With
+        `hold_back_episode_metadata`, every episode-metadata file but the last (in the order
+        LeRobot reads them: its `episodes[-1]` is that file's last row) is left out; their paths
+        relative to `source` are returned, for the caller to link in afterwards."""
+        from lerobot.datasets.utils import EPISODES_DIR
+
+        held_back: list[Path] = []
+        if hold_back_episode_metadata:  # sorted as LeRobot's load_nested_dataset reads them
+            files = sorted((source / EPISODES_DIR).glob("*/*.parquet"))
+            held_back = [path.relative_to(source) for path in files[:-1]]
+        skip = {str(source / rel) for rel in held_back}
+
         def link_or_copy(src: str, dst: str) -> None:
             if _write_once(Path(src), source):
                 os.link(src, dst)
             else:
                 shutil.copy2(src, dst)
 
-        shutil.copytree(source, target, copy_function=link_or_copy)
+        def ignore(folder: str, names: list[str]) -> set[str]:
+            return {name for name in names if os.path.join(folder, name) in skip}
+
+        shutil.copytree(source, target, copy_function=link_or_copy, ignore=ignore if skip else None)
+        return held_back
 
     def snapshot(self, target: Path) -> Path:
         """A consistent copy of the current version (write-once files as hard links)."""

@@ -27,7 +27,7 @@ from torch import Tensor
 
 from lerobot_modem.policy import kernels
 from lerobot_modem.policy.configuration_modem_v2 import ModemV2Config
-from lerobot_modem.policy.layers import default_shift_pad, frames_as_float, window_stacks
+from lerobot_modem.policy.layers import default_shift_pad, frames_as_float
 from lerobot_modem.policy.objectives import (
     Sequence,
     augment,
@@ -477,16 +477,6 @@ class ModemV2Policy(PreTrainedPolicy):
             x = self._camera_frames(batch, cam)[:, t : t + f]
             out[cam] = x.reshape(x.shape[0], -1, *x.shape[-2:])
         return out
-
-    def _stack_all_windows(
-        self, batch: dict[str, Tensor], steps: int, dtype: torch.dtype | None = None
-    ) -> dict[str, Tensor]:
-        """Frame stacks at steps 0 .. steps-1 of a window, time-major: (steps, B, F*C, H, W), as a
-        view of the frames (`layers.window_stacks`), converted to `dtype` (None: kept)."""
-        return {
-            cam: window_stacks(self._camera_frames(batch, cam), steps, self.config.frame_stack, dtype)
-            for cam in self.config.camera_names
-        }
 
     def _stack_online(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         """Frame stack from the per-camera queues (the first frame is repeated after reset)."""

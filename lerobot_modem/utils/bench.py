@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import statistics
+import subprocess
+import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import torch
 
@@ -122,6 +126,23 @@ def update_step(
     if warmup:
         step()
     return step
+
+
+@contextlib.contextmanager
+def commit_checkout(repo: Path, commit: str) -> Iterator[Path]:
+    """A detached git worktree of `commit` of `repo` in a temporary folder, removed on exit:
+    the baseline code a benchmark measures beside this checkout's in the same run."""
+    with tempfile.TemporaryDirectory(prefix="modem_baseline_") as tmp:
+        target = Path(tmp) / "code"
+        subprocess.run(
+            ["git", "-C", str(repo), "worktree", "add", "--detach", str(target), commit], check=True
+        )
+        try:
+            yield target
+        finally:
+            subprocess.run(
+                ["git", "-C", str(repo), "worktree", "remove", "--force", str(target)], check=False
+            )
 
 
 def print_keys(values: dict[str, float | int | str]) -> None:

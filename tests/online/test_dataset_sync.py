@@ -60,6 +60,53 @@ def test_each_episode_leaves_a_loadable_dataset(tmp_path):
         w.write_episode([])
 
 
+def test_a_write_loads_one_episode_metadata_file_however_many_episodes(tmp_path, monkeypatch):
+    """Each resumed write starts a new meta/episodes file; LeRobot's resume loads all of them
+    (into a new Arrow cache each time), so the staging copy holds only the last one while
+    LeRobot writes, and gets the others after. The dataset must come out whole."""
+    import datasets
+    import lerobot.datasets.dataset_metadata as dataset_metadata
+    from lerobot.datasets import LeRobotDataset
+
+    cache = tmp_path / "hf_datasets_cache"
+    monkeypatch.setattr(datasets.config, "HF_DATASETS_CACHE", cache)
+    seen = []
+    load_episodes = dataset_metadata.load_episodes
+
+    def counting_load(root: Path):
+        seen.append(len(list((Path(root) / "meta" / "episodes").glob("*/*.parquet"))))
+        return load_episodes(root)
+
+    w = writer(tmp_path / "ds")
+    # Three episodes in one metadata file first, as LeRobot's recorder leaves a demo dataset.
+    plain = LeRobotDataset.create(
+        repo_id="user/online", fps=12.5, features=w.features, root=tmp_path / "ds",
+        use_videos=False, robot_type="franka_sim", video_backend="pyav",
+    )  # fmt: skip
+    for i in range(3):
+        for frame in frames(6, 10 * i):
+            plain.add_frame(frame)
+        plain.save_episode()
+    plain.finalize()
+    monkeypatch.setattr(dataset_metadata, "load_episodes", counting_load)
+    for i in range(3, 7):
+        assert w.write_episode(frames(6, 10 * i)) == i + 1
+    assert seen == [1, 1, 1, 1]
+    # ... and the Arrow cache `datasets` made of each staging file is gone with it.
+    assert list(cache.glob("parquet/default-*")) == [] and list(cache.glob("*.lock")) == []
+    monkeypatch.undo()
+    ds = LeRobotDataset("user/online", root=tmp_path / "ds", video_backend="pyav")
+    assert len(list((tmp_path / "ds" / "meta" / "episodes").glob("*/*.parquet"))) == 5
+    assert ds.meta.total_episodes == 7 and len(ds) == 42
+    for i in range(7):
+        ep = ds.meta.episodes[i]
+        span = (ep["episode_index"], ep["dataset_from_index"], ep["dataset_to_index"])
+        assert span == (i, 6 * i, 6 * i + 6)
+        first = ds[6 * i]
+        assert int(first["episode_index"]) == i and float(first["observation.state"][0]) == 10 * i
+        assert float(ds[6 * i + 5]["observation.state"][0]) == 10 * i + 5
+
+
 KILLED_WRITER = """
 import os, signal, sys
 from pathlib import Path

@@ -154,12 +154,12 @@ def test_a_resumed_run_extended_to_more_steps_keeps_its_stored_rows(tmp_path):
 def test_a_replay_batch_gives_the_policy_its_frame_stacks_without_a_copy():
     """`engine.replay_batch` turns (B, T, H, W, C) uint8 windows into contiguous (B, T, C, H, W)
     frames in [0, 1], so every step's frame stack is a view of them (channels-last frames made
-    `_stack_all_windows` copy twice the window at each update)."""
+    the frame stacks copy twice the window at each update)."""
     import torch
 
     from lerobot_modem.online.engine import replay_batch
     from lerobot_modem.policy import ModemV2Policy
-    from tests.policy.conftest import tiny_config
+    from tests.policy.conftest import all_window_stacks, tiny_config
 
     cfg = tiny_config(training_objective="world_model")
     policy = ModemV2Policy(cfg)
@@ -169,7 +169,7 @@ def test_a_replay_batch_gives_the_policy_its_frame_stacks_without_a_copy():
         c, h, w = cfg.input_features[key].shape
         arrays[f"image:{key}"] = rng.integers(0, 256, (5, cfg.frame_stack - 1 + steps, h, w, c), np.uint8)
     batch = replay_batch(arrays, cfg.used_image_keys)
-    stacks = policy._stack_all_windows(batch, steps)
+    stacks = all_window_stacks(policy, batch, steps)
     for cam in cfg.camera_names:
         (key,) = cfg.camera_keys(cam)
         images = batch[key]

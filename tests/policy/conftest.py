@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from lerobot_modem.policy import ModemV2Config, ModemV2Policy
+from lerobot_modem.policy.layers import window_stacks
 from lerobot_modem.policy.presets import visual_features
 
 IMAGE = 32
@@ -50,6 +51,17 @@ def training_batch(cfg: ModemV2Config, batch: int = 4, seed: int = 0) -> dict[st
     if cfg.reward_delta_indices is not None:
         out["next.reward"] = (torch.rand(batch, t_act, generator=g) > 0.5).float()
     return out
+
+
+def all_window_stacks(
+    policy: ModemV2Policy, batch: dict[str, torch.Tensor], steps: int, dtype: torch.dtype | None = None
+) -> dict[str, torch.Tensor]:
+    """Each camera's frame stacks 0 .. steps-1 of a training window, time-major
+    (steps, B, F*C, H, W): `layers.window_stacks` on the policy's camera frames."""
+    return {
+        cam: window_stacks(policy._camera_frames(batch, cam), steps, policy.config.frame_stack, dtype)
+        for cam in policy.config.camera_names
+    }
 
 
 @pytest.fixture

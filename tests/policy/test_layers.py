@@ -17,7 +17,7 @@ from lerobot_modem.policy.layers import (
 )
 from lerobot_modem.policy.objectives import augment, augment_steps
 from lerobot_modem.policy.planning_model import float32_parts, planning_copy, terminal_q
-from tests.policy.conftest import tiny_config, training_batch
+from tests.policy.conftest import all_window_stacks, tiny_config, training_batch
 
 
 def test_random_shift_is_a_replicate_padded_crop_per_image():
@@ -44,8 +44,8 @@ def test_all_window_stacks_equal_the_per_step_stacks():
     policy = ModemV2Policy(cfg)
     batch = training_batch(cfg)
     steps = cfg.horizon + 1
-    stacked = policy._stack_all_windows(batch, steps)
-    converted = policy._stack_all_windows(batch, steps, torch.bfloat16)
+    stacked = all_window_stacks(policy, batch, steps)
+    converted = all_window_stacks(policy, batch, steps, torch.bfloat16)
     for cam in cfg.camera_names:
         expected = torch.stack([policy._stack_window(batch, t)[cam] for t in range(steps)], 0)
         assert torch.equal(stacked[cam], expected)
@@ -168,7 +168,7 @@ def test_augment_shifts_each_window_step_independently_and_the_stacked_frames_to
     ramp = (torch.arange(h)[:, None] * 100 + torch.arange(h)[None]).float()
     batch[key] = ramp.expand_as(batch[key]).clone()
     steps = cfg.horizon + 1
-    stacks = policy._stack_all_windows(batch, steps)
+    stacks = all_window_stacks(policy, batch, steps)
     torch.manual_seed(3)
     out = augment(stacks, 3, True)["top"]  # (T, B, F*C, H, W)
     assert torch.equal(augment(stacks, 3, False)["top"], stacks["top"])

@@ -13,13 +13,20 @@ pytestmark = pytest.mark.slow
 SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 
 
-def keys_of(script: str, *args: str) -> dict[str, float]:
+def keys_of(script: str, *args: str) -> dict[str, float | str]:
     proc = subprocess.run(
         [sys.executable, str(SCRIPTS / script), *args], capture_output=True, text=True, timeout=600
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     lines = [line for line in proc.stdout.splitlines() if "=" in line and " " not in line]
-    return {k: float(v) for k, v in (line.split("=", 1) for line in lines)}
+    return {k: _number_or_text(v) for k, v in (line.split("=", 1) for line in lines)}
+
+
+def _number_or_text(value: str) -> float | str:
+    try:
+        return float(value)
+    except ValueError:  # e.g. baseline_commit=<commit>
+        return value
 
 
 PLANNER_KEYS = (
@@ -136,3 +143,13 @@ def test_bench_online_pools_repeated_measurements_by_their_steps_and_time():
         [sys.executable, str(SCRIPTS / "bench_online.py"), "--repeats", "0"], capture_output=True, text=True
     )
     assert proc.returncode == 2 and "--repeats: expected >= 1, got 0" in proc.stderr
+
+
+def test_bench_dataset_write_prints_its_keys_beside_a_baseline():
+    keys = keys_of("bench_dataset_write.py", "--smoke", "--baseline", "HEAD")
+    for prefix in ("", "baseline_"):
+        for key in ("dataset_write_s_first", "dataset_write_s_last", "dataset_write_growth"):
+            assert keys[prefix + key] > 0, prefix + key
+        assert keys[prefix + "dataset_cache_kb_per_episode"] >= 0
+    assert keys["speedup_dataset_write_last"] > 0 and keys["dataset_write_episodes"] == 6
+    assert keys["baseline_commit"] == "HEAD"
