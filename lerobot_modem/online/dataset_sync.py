@@ -180,12 +180,23 @@ class EpisodeDatasetWriter:
 
 
 def lerobot_push(repo_id: str, private: bool | None) -> Callable[[Path], None]:
-    """The real push path: LeRobot's `LeRobotDataset.push_to_hub` on a snapshot folder."""
+    """The real push path: LeRobot's `LeRobotDataset.push_to_hub` on a snapshot folder.
+
+    The dataset is opened by `LeRobotDataset.resume`, which reads the metadata only: the push
+    uploads the folder and needs nothing else. Opened for reading, LeRobot would convert every
+    frame of the snapshot into a new Arrow cache under `HF_DATASETS_CACHE` at each push; the
+    metadata's own cache is deleted after the push."""
 
     def push(folder: Path) -> None:
         from lerobot.datasets import LeRobotDataset
 
-        LeRobotDataset(repo_id, root=folder, video_backend="pyav").push_to_hub(private=private)
+        ds = LeRobotDataset.resume(repo_id, root=folder, video_backend="pyav")
+        try:
+            ds.push_to_hub(private=private)
+        finally:
+            ds.finalize()  # writes nothing: no episode was added
+            if ds.meta.episodes is not None:
+                _drop_arrow_cache(ds.meta.episodes)
 
     return push
 

@@ -178,7 +178,11 @@ def assert_hub_holds_the_dataset(hub: FakeHub, local: Path) -> None:
     assert repo.tags == {CODEBASE_VERSION: repo.head}
 
 
-def test_pushed_files_match_the_dataset(tmp_path, fake_hub):
+def test_pushed_files_match_the_dataset(tmp_path, fake_hub, monkeypatch):
+    import datasets
+
+    cache = tmp_path / "hf_datasets_cache"
+    monkeypatch.setattr(datasets.config, "HF_DATASETS_CACHE", cache)
     w = writer(tmp_path / "ds")
     sync = HubSync.for_dataset(w, every=2, push=lerobot_push(REPO, None), staging=tmp_path / "stage")
     for i in range(4):
@@ -186,6 +190,9 @@ def test_pushed_files_match_the_dataset(tmp_path, fake_hub):
     assert sync.flush(4, timeout=60)
     sync.close()
     assert sync.pushed == 4 and sync.failures == 0
+    # A push reads the snapshot's metadata, not its frames, and leaves nothing in the `datasets`
+    # cache (a full load cached a copy of all frames per push: O(episodes^2) disk over a run).
+    assert list(cache.glob("parquet/default-*")) == [] and list(cache.glob("*.lock")) == []
     assert_hub_holds_the_dataset(fake_hub, tmp_path / "ds")
     # The hub API calls LeRobot's push_to_hub makes, through huggingface_hub, to the fake.
     assert {
