@@ -27,7 +27,6 @@ import contextlib
 import json
 import os
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -82,19 +81,14 @@ def worker(episodes: int, frames: int, size: int, out_dir: Path) -> dict:
 
 def measure(episodes: int, frames: int, size: int, code_root: Path) -> dict:
     """`worker` in a fresh process on the writer under `code_root`, with its own cache."""
+    from lerobot_modem.utils.bench import worker_result
+
     with tempfile.TemporaryDirectory(prefix="bench_dataset_write_") as tmp:
         env = {**os.environ, "PYTHONPATH": str(code_root), "HF_DATASETS_CACHE": str(Path(tmp) / "cache")}
         env.update(HF_HUB_OFFLINE="1", TQDM_DISABLE="1", HF_DATASETS_DISABLE_PROGRESS_BARS="1")
         cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", "--out", str(Path(tmp) / "run")]
         cmd += ["--episodes", str(episodes), "--frames", str(frames), "--size", str(size)]
-        proc = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=tmp)
-        lines = [line for line in proc.stdout.splitlines() if line.startswith("RESULT ")]
-        if proc.returncode != 0 or not lines:
-            raise RuntimeError(f"bench_dataset_write worker ({code_root}) failed:\n{proc.stderr[-3000:]}")
-        result = json.loads(lines[-1].removeprefix("RESULT "))
-        if Path(result["code"]) != code_root.resolve():
-            raise RuntimeError(f"bench_dataset_write: measured the code at {result['code']}, not {code_root}")
-        return result
+        return worker_result("bench_dataset_write", cmd, env, tmp, code_root)
 
 
 def summary(measured: list[dict], window: int) -> dict[str, float]:

@@ -39,7 +39,6 @@ import argparse
 import contextlib
 import json
 import os
-import subprocess
 import sys
 import tempfile
 import time
@@ -181,19 +180,14 @@ def update_flops(learner, args: tuple, kwargs: dict) -> dict:
 
 def measure(obs: str, episodes: int, smoke: bool, code_root: Path, update_dtype: str = "default") -> dict:
     """`worker` in a fresh process on the engine under `code_root`."""
+    from lerobot_modem.utils.bench import worker_result
+
     with tempfile.TemporaryDirectory(prefix="bench_online_") as tmp:
         env = {**os.environ, "PYTHONPATH": str(code_root), "TQDM_DISABLE": "1"}
         cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", obs, "--episodes", str(episodes)]
         cmd += ["--update-dtype", update_dtype]
         cmd += ["--out", str(Path(tmp) / "run")] + (["--smoke"] if smoke else [])
-        proc = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=tmp)
-        lines = [line for line in proc.stdout.splitlines() if line.startswith("RESULT ")]
-        if proc.returncode != 0 or not lines:
-            raise RuntimeError(f"bench_online worker ({obs}, {code_root}) failed:\n{proc.stderr[-3000:]}")
-        result = json.loads(lines[-1].removeprefix("RESULT "))
-        if Path(result["code"]) != code_root.resolve():
-            raise RuntimeError(f"bench_online: measured the code at {result['code']}, not {code_root}")
-        return result
+        return worker_result(f"bench_online ({obs})", cmd, env, tmp, code_root)
 
 
 def pooled(measured: list[dict]) -> dict:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import statistics
 import subprocess
 import tempfile
@@ -143,6 +144,20 @@ def commit_checkout(repo: Path, commit: str) -> Iterator[Path]:
             subprocess.run(
                 ["git", "-C", str(repo), "worktree", "remove", "--force", str(target)], check=False
             )
+
+
+def worker_result(name: str, cmd: list[str], env: dict[str, str], cwd: str, code_root: Path) -> dict:
+    """Run a benchmark's worker process (`cmd`, which prints `RESULT <json>` with the root of
+    the code it imported as "code") and return that result; fail if the worker failed or ran
+    other code than `code_root` (a baseline checkout must measure the baseline)."""
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=cwd)
+    lines = [line for line in proc.stdout.splitlines() if line.startswith("RESULT ")]
+    if proc.returncode != 0 or not lines:
+        raise RuntimeError(f"{name} worker ({code_root}) failed:\n{proc.stderr[-3000:]}")
+    result = json.loads(lines[-1].removeprefix("RESULT "))
+    if Path(result["code"]) != code_root.resolve():
+        raise RuntimeError(f"{name}: measured the code at {result['code']}, not {code_root}")
+    return result
 
 
 def print_keys(values: dict[str, float | int | str]) -> None:
