@@ -10,11 +10,12 @@ instant leaves the previous version, loadable, and loses at most the episode bei
 
 Constant cost per episode: each resumed write starts a new episode-metadata file, and
 `LeRobotDataset.resume` loads every such file through `datasets.Dataset.from_parquet`, which
-converts them into a new Arrow cache under `HF_DATASETS_CACHE` each time: per episode O(episodes)
-time and cache, O(episodes^2) disk over a run (1.1 s and 6 MB at 41 episodes of 50 frames). The
-writer only needs the last episode's row (where the next data and metadata files start), so the
-staging copy gets the older metadata files after LeRobot has written the new episode, not before,
-and the Arrow cache of the one file it loaded is deleted after the write.
+converts them into a new Arrow cache under `HF_DATASETS_CACHE` each time: O(episodes) time and
+cache per write, O(episodes^2) disk over a run (3.2 s and 430 KB per write at 200 episodes of
+50 frames, `scripts/bench_dataset_write.py`). The writer needs only the last episode's row (where
+the next data and metadata files start; LeRobot's batched video encoding, never used here, is
+the one part that reads earlier rows), so the staging copy gets the older metadata files after
+LeRobot has written the new episode, and the Arrow cache of the one file it loaded is deleted.
 
 Hub sync: every `every` episodes a snapshot of the folder (hard links to the parquet/video files,
 copies of the metadata) is pushed by a background thread through LeRobot's own
