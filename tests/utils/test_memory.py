@@ -7,11 +7,16 @@ import sys
 
 import pytest
 
-# Six 20 MB tensors alive at once, then freed, ten times: with glibc's defaults the freed top of
-# the heap (beyond its trim threshold) goes back to the OS and every round faults it in again.
+# Six 20 MB tensors alive at once, then freed, ten times. The "before" holds glibc's default mmap
+# threshold (128 KiB) fixed, so each block is a fresh mapping, unmapped on free, and every round
+# faults it in again. (Left dynamic, glibc raises the threshold on the first free and serves the
+# blocks from the heap, whose top it then returns or not depending on whether a small allocation
+# sits above them: 512 to ~30k faults a round between environments, e.g. inside the full suite.)
 PATTERN = """
-import resource, sys, torch
+import ctypes, resource, sys, torch
 from lerobot_modem.utils.memory import keep_freed_memory
+
+ctypes.CDLL("libc.so.6").mallopt(-3, 128 << 10)  # M_MMAP_THRESHOLD: glibc's default, held fixed
 
 def faults_per_round():
     def rounds(n):
@@ -42,7 +47,7 @@ def _run(env_extra: dict[str, str]) -> list[str]:
 def test_freed_blocks_stay_in_the_process_once_applied():
     applied, default, kept, again = _run({})
     assert applied == "True" and again == "True"  # (cached: applied once)
-    # ~30k page faults a round before (6 x 20 MB returned and faulted in again), ~none after
+    # ~30k page faults a round before (6 x 20 MB mapped and faulted in again), ~none after
     assert float(default) > 5000 and float(kept) < float(default) / 20, (default, kept)
 
 
