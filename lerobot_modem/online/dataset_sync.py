@@ -48,12 +48,15 @@ def _write_once(path: Path, root: Path) -> bool:
 
 
 def _drop_arrow_cache(episodes) -> None:
-    """Delete the Arrow cache `datasets` built for the staging copy's episode metadata
-    (<HF_DATASETS_CACHE>/parquet/default-<id of its files>/...): keyed by the staging files, it
-    is never read again, and would leave ~75 KB per episode in the user's cache. Anything not
-    laid out so is left alone."""
+    """Delete the Arrow cache `datasets` built for the episode metadata LeRobot loaded from a
+    staging copy or a push snapshot (`meta.episodes`; None for a dataset without episodes):
+    <HF_DATASETS_CACHE>/parquet/default-<id of its files>/..., keyed by those files, it is never
+    read again, and would leave ~75 KB per write in the user's cache. Anything not laid out so is
+    left alone."""
     import datasets
 
+    if episodes is None:
+        return
     cache_root = Path(datasets.config.HF_DATASETS_CACHE).resolve()
     for entry in episodes.cache_files:
         build = Path(entry["filename"]).resolve().parents[2]
@@ -109,8 +112,7 @@ class EpisodeDatasetWriter:
             total = ds.meta.total_episodes
             for rel in held_back:  # a name LeRobot wrote meanwhile would fail here, never be replaced
                 os.link(current / rel, stage / rel)
-            if ds.meta.episodes is not None:
-                _drop_arrow_cache(ds.meta.episodes)
+            _drop_arrow_cache(ds.meta.episodes)
             for path in stage.rglob("*"):  # on disk before it becomes current (power loss too)
                 if path.is_file() and path.stat().st_nlink == 1:
                     _fsync(path)
@@ -196,8 +198,7 @@ def lerobot_push(repo_id: str, private: bool | None) -> Callable[[Path], None]:
             ds.push_to_hub(private=private)
         finally:
             ds.finalize()  # writes nothing: no episode was added
-            if ds.meta.episodes is not None:
-                _drop_arrow_cache(ds.meta.episodes)
+            _drop_arrow_cache(ds.meta.episodes)
 
     return push
 
