@@ -60,16 +60,27 @@ def test_each_episode_leaves_a_loadable_dataset(tmp_path):
         w.write_episode([])
 
 
-def test_a_write_loads_one_episode_metadata_file_however_many_episodes(tmp_path, monkeypatch):
-    """Each resumed write starts a new meta/episodes file; LeRobot's resume loads all of them
-    (into a new Arrow cache each time), so the staging copy holds only the last one while
-    LeRobot writes, and gets the others after. The dataset must come out whole."""
+@pytest.fixture
+def datasets_cache(tmp_path, monkeypatch) -> Path:
+    """`datasets`' Arrow cache (HF_DATASETS_CACHE) in a fresh folder of the test's own."""
     import datasets
-    import lerobot.datasets.dataset_metadata as dataset_metadata
-    from lerobot.datasets import LeRobotDataset
 
     cache = tmp_path / "hf_datasets_cache"
     monkeypatch.setattr(datasets.config, "HF_DATASETS_CACHE", cache)
+    return cache
+
+
+def assert_nothing_cached(cache: Path) -> None:
+    assert list(cache.glob("parquet/default-*")) == [] and list(cache.glob("*.lock")) == []
+
+
+def test_a_write_loads_one_episode_metadata_file_however_many_episodes(tmp_path, monkeypatch, datasets_cache):
+    """Each resumed write starts a new meta/episodes file; LeRobot's resume loads all of them
+    (into a new Arrow cache each time), so the staging copy holds only the last one while
+    LeRobot writes, and gets the others after. The dataset must come out whole."""
+    import lerobot.datasets.dataset_metadata as dataset_metadata
+    from lerobot.datasets import LeRobotDataset
+
     seen = []
     load_episodes = dataset_metadata.load_episodes
 
@@ -93,7 +104,7 @@ def test_a_write_loads_one_episode_metadata_file_however_many_episodes(tmp_path,
         assert w.write_episode(frames(6, 10 * i)) == i + 1
     assert seen == [1, 1, 1, 1]
     # ... and the Arrow cache `datasets` made of each staging file is gone with it.
-    assert list(cache.glob("parquet/default-*")) == [] and list(cache.glob("*.lock")) == []
+    assert_nothing_cached(datasets_cache)
     monkeypatch.undo()
     ds = LeRobotDataset("user/online", root=tmp_path / "ds", video_backend="pyav")
     assert len(list((tmp_path / "ds" / "meta" / "episodes").glob("*/*.parquet"))) == 5
@@ -178,11 +189,7 @@ def assert_hub_holds_the_dataset(hub: FakeHub, local: Path) -> None:
     assert repo.tags == {CODEBASE_VERSION: repo.head}
 
 
-def test_pushed_files_match_the_dataset(tmp_path, fake_hub, monkeypatch):
-    import datasets
-
-    cache = tmp_path / "hf_datasets_cache"
-    monkeypatch.setattr(datasets.config, "HF_DATASETS_CACHE", cache)
+def test_pushed_files_match_the_dataset(tmp_path, fake_hub, datasets_cache):
     w = writer(tmp_path / "ds")
     sync = HubSync.for_dataset(w, every=2, push=lerobot_push(REPO, None), staging=tmp_path / "stage")
     for i in range(4):
@@ -192,7 +199,7 @@ def test_pushed_files_match_the_dataset(tmp_path, fake_hub, monkeypatch):
     assert sync.pushed == 4 and sync.failures == 0
     # A push reads the snapshot's metadata, not its frames, and leaves nothing in the `datasets`
     # cache (a full load cached a copy of all frames per push: O(episodes^2) disk over a run).
-    assert list(cache.glob("parquet/default-*")) == [] and list(cache.glob("*.lock")) == []
+    assert_nothing_cached(datasets_cache)
     assert_hub_holds_the_dataset(fake_hub, tmp_path / "ds")
     # The hub API calls LeRobot's push_to_hub makes, through huggingface_hub, to the fake.
     assert {

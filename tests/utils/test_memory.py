@@ -14,9 +14,9 @@ import pytest
 # sits above them: 512 to ~30k faults a round between environments, e.g. inside the full suite.)
 PATTERN = """
 import ctypes, resource, sys, torch
-from lerobot_modem.utils.memory import keep_freed_memory
+from lerobot_modem.utils.memory import M_MMAP_THRESHOLD, keep_freed_memory
 
-ctypes.CDLL("libc.so.6").mallopt(-3, 128 << 10)  # M_MMAP_THRESHOLD: glibc's default, held fixed
+ctypes.CDLL("libc.so.6").mallopt(M_MMAP_THRESHOLD, 128 << 10)  # glibc's default, held fixed
 
 def faults_per_round():
     def rounds(n):
