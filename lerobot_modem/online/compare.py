@@ -347,6 +347,13 @@ SCALES: dict[str, Scale] = {
             description="cpu_state with the updates in bfloat16 (autocast; native-bf16 CPUs and GPUs only)",
             policy_overrides={**_CPU_STATE.policy_overrides, "update_dtype": "bfloat16"},
         ),
+        dataclasses.replace(
+            _CPU_STATE,
+            name="cpu_state_bf16_value_floor",
+            description="cpu_state_bf16 with every critic's TD target floored by the episode's discounted "
+            "return from that step (value_floor='return', every method)",
+            policy_overrides={**_CPU_STATE.policy_overrides, "update_dtype": "bfloat16", "value_floor": "return"},
+        ),
         _CPU_PIXELS64,
         dataclasses.replace(
             _CPU_PIXELS64,

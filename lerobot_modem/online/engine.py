@@ -57,6 +57,7 @@ from lerobot_modem.online.sources import EpisodeSource, open_source
 from lerobot_modem.online.wandb_logging import finish, log_checkpoint, scalars, wandb_logger
 from lerobot_modem.policy import (
     EPISODE_SUCCESS,
+    RETURN_TO_GO,
     ModemV2Config,
     ModemV2Policy,
     make_modem_v2_pre_post_processors,
@@ -612,6 +613,7 @@ def build_run(cfg: OnlineConfig, source: EpisodeSource, rng: np.random.Generator
         beta=cfg.replay.per_beta,
         env_state_dim=env_state_dim,
         bc_feature_shape=bc_feature_cache_shape(cfg, policy, capacity + demo_rows),
+        discount=pcfg.discount,
     )
     demos = EpisodeReplay(shapes, state_dim, action_dim, demo_rows, **replay_args)
     for episode in demo_episodes:
@@ -1028,6 +1030,8 @@ def update(run: Run, fraction: float) -> dict:
     batch = run.pre(replay_batch(arrays, run.image_keys, uses_raw_frames(run.policy)))
     if "success" in arrays:  # after the processor, which keeps only LeRobot's own keys
         batch[EPISODE_SUCCESS] = torch.from_numpy(arrays["success"])
+    if "return" in arrays:
+        batch[RETURN_TO_GO] = torch.from_numpy(arrays["return"])
     result = learner.update(batch, weights, arrays.get("bc_features"))
     for buffer, starts, rows in parts:
         buffer.update_priorities(starts, result.priorities[rows])

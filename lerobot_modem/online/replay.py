@@ -57,9 +57,13 @@ class EpisodeReplay:
         beta: float = 0.4,
         env_state_dim: int = 0,
         bc_feature_shape: tuple[int, ...] | None = None,
+        discount: float = 0.95,
     ) -> None:
         if capacity <= 0:
             raise ValueError(f"capacity: expected > 0 steps, got {capacity}")
+        if not 0.0 < discount <= 1.0:
+            raise ValueError(f"discount: expected a float in (0, 1], got {discount}")
+        self.discount = float(discount)
         self.capacity, self.horizon, self.frame_stack = int(capacity), int(horizon), int(frame_stack)
         self.alpha, self.beta = float(alpha), float(beta)
         self.directory = Path(directory) if directory is not None else None
@@ -77,6 +81,9 @@ class EpisodeReplay:
         self.reward = self._array("reward", (capacity,), np.float32)
         # each row's episode succeeded (what a pull towards successful actions reads)
         self.success = self._array("success", (capacity,), np.bool_)
+        # G_t = sum_k discount^k r_{t+k} to the episode's end (the critics' `value_floor`). Kept in
+        # memory and derived from the stored rewards, so a resumed replay recomputes it.
+        self.return_to_go = np.zeros(capacity, dtype=np.float32)
         # The frozen BC encoder's camera parts of every row's frame stack under every random
         # shift (ModemV2Policy.bc_camera_features), filled by the engine when a row is stored.
         self.bc_features = (
@@ -148,6 +155,7 @@ class EpisodeReplay:
         self.action[rows] = episode.action
         self.reward[rows] = episode.reward.reshape(-1)
         self.success[rows] = bool(episode.success)
+        self.return_to_go[rows] = discounted_returns(self.reward[rows], self.discount)
         self.episode_start[rows] = self.size
         self.priority[rows] = 0.0
         self.priority[self.size : self.size + n - self.horizon] = self.max_priority
@@ -161,7 +169,8 @@ class EpisodeReplay:
 
         Returns (arrays, start rows, importance weights (N P)^-beta / max). Arrays:
         images[key] (B, F-1+H+1, H, W, C) uint8, state (B, F-1+H+1, D), action (B, H, A),
-        reward (B, H), success (B,) bool: the window's episode succeeded."""
+        reward (B, H), success (B,) bool: the window's episode succeeded, return (B, H): each
+        step's discounted return to its episode's end."""
         valid = self.priority[: self.size]
         if not np.any(valid > 0):
             raise ValueError("replay: no complete window to sample yet")
@@ -216,6 +225,7 @@ class EpisodeReplay:
         out["action"] = np.asarray(self.action[act_rows])
         out["reward"] = np.asarray(self.reward[act_rows])
         out["success"] = np.asarray(self.success[starts])
+        out["return"] = self.return_to_go[act_rows]
         out["obs_rows"] = obs_rows
         if self.bc_features is not None:
             out["bc_features"] = np.asarray(self.bc_features[starts[:, None] + np.arange(h + 1)[None]])
@@ -266,3 +276,17 @@ class EpisodeReplay:
         self.episode_start[:size] = state["episode_start"]
         self.priority[:] = 0.0
         self.priority[:size] = state["priority"]
+        self.return_to_go[:] = 0.0
+        starts = np.flatnonzero(np.diff(self.episode_start[:size], prepend=-1))
+        for first, end in zip(starts, [*starts[1:], size], strict=True):
+            self.return_to_go[first:end] = discounted_returns(self.reward[first:end], self.discount)
+
+
+def discounted_returns(rewards: np.ndarray, discount: float) -> np.ndarray:
+    """G_t = r_t + discount * G_{t+1}, G past the last row 0: (T,) -> (T,) float32."""
+    out = np.empty(len(rewards), dtype=np.float64)
+    acc = 0.0
+    for t in range(len(rewards) - 1, -1, -1):
+        acc = float(rewards[t]) + discount * acc
+        out[t] = acc
+    return out.astype(np.float32)

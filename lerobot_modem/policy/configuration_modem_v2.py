@@ -72,6 +72,7 @@ SAMPLING_MODES = ("policy", "gaussian")
 EXPLORATION_MODES = ("sampled_elite", "planned_mean")
 AGENCY_DRAWS = ("step", "episode")
 ACTOR_PULL_TARGETS = ("replay", "bc_actor", "successes")
+VALUE_FLOORS = ("none", "return")
 REWARD_INPUTS = ("latent_action", "next_latent")
 MODEL_FIRST_ACTIONS = ("learned_actors", "bc_actor")
 TRAINING_OBJECTIVES = ("bc", "world_model")
@@ -209,6 +210,17 @@ class ModemV2Config(PreTrainedConfig):
     """TD target of the learned critics: 'own' (min of critic i's two target heads at pi_i's
     action, the official code) or 'ensemble_min' (min over every learned critic's target heads
     at pi_i's action; pessimistic where the critics disagree, see objectives.td_targets)."""
+    value_floor: str = "none"
+    """A floor under every critic's TD target: 'none' (r + gamma Qbar', the official code) or
+    'return' (max(r + gamma Qbar', G_t), G_t the discounted return the episode actually
+    collected from step t, which the online engine's replay stores per row). One-step TD moves a
+    sparse reward back one step per target-network lag: on the planar push (state, 50-step
+    episodes, tuning seed 1) Q_0 still read -0.29 and -0.11 at the first step of successful BC
+    episodes after 2000 and 4000 env steps, against a return of 1.40 there, and ~0 up to step
+    20 of 50 (return 3.92), so neither branch could tell a good approach from a missed push.
+    G_t is what the executed actions earned; with a deterministic simulator and rewards >= 0
+    the optimal value is at least that (with penalties or noise it is an estimate, not a bound).
+    Needs the engine's replay (a dataset batch carries no returns)."""
     actor_objective: str = "own_critic"
     """What learned actor i maximises: 'own_critic' (the min of critic i's two heads at its
     action, the official code) or 'ensemble_rank' (the planner's ranking value -- w_min * min +
@@ -491,6 +503,7 @@ class ModemV2Config(PreTrainedConfig):
             self.actor_pull_target in ACTOR_PULL_TARGETS, "actor_pull_target", f"one of {ACTOR_PULL_TARGETS}"
         )
         need(self.critic_target in ("own", "ensemble_min"), "critic_target", "'own' or 'ensemble_min'")
+        need(self.value_floor in VALUE_FLOORS, "value_floor", f"one of {VALUE_FLOORS}")
         need(self.reward_input in REWARD_INPUTS, "reward_input", f"one of {REWARD_INPUTS}")
         need(
             self.actor_objective in ("own_critic", "ensemble_rank"),

@@ -55,6 +55,9 @@ _DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 EPISODE_SUCCESS = "episode_success"
 """Batch key: (B,) bool, the window's episode succeeded (the online engine's replay sets it);
 read by the actors' pull when `actor_pull_target='successes'`."""
+RETURN_TO_GO = "return_to_go"
+"""Batch key: (B, H), each window step's discounted return to its episode's end (the online
+engine's replay sets it); read by the critics' `value_floor='return'`."""
 _AUTO_LOGGED: set[str] = set()  # the "auto" choices already logged in this process
 
 
@@ -340,9 +343,20 @@ class ModemV2Policy(PreTrainedPolicy):
                 "success (B,) bool, which the online engine's replay provides; a dataset batch has none "
                 "(use actor_pull_target='bc_actor' or 'replay' there)"
             )
+        returns = batch.get(RETURN_TO_GO)
+        if cfg.value_floor == "return" and not (
+            isinstance(returns, Tensor) and returns.shape == reward.shape
+        ):
+            raise ValueError(
+                f"batch['{RETURN_TO_GO}']: value_floor='return' needs each window step's discounted return "
+                f"(B, {horizon}), which the online engine's replay provides; got "
+                f"{tuple(returns.shape) if isinstance(returns, Tensor) else type(returns).__name__} "
+                "(use value_floor='none' on a dataset batch)"
+            )
         seq = Sequence(
             images, state, action.transpose(0, 1), reward.transpose(0, 1), valid.transpose(0, 1),
             success=None if success is None else success.reshape(-1).bool(),
+            returns=returns.transpose(0, 1).to(reward.dtype) if cfg.value_floor == "return" else None,
         )  # fmt: skip
         # The BC critic's latents come from the same random-shifted frames as the learned ones
         # (official): cached un-augmented latents would let Q_0 memorise a thousand fixed inputs.

@@ -43,7 +43,9 @@ class Sequence:
     images[cam]: T = H + 1 frame-stack batches (B, F*C, H, W), as a (T, B, F*C, H, W) tensor or a
     list of T tensors (what `augment_steps` returns); state: (T, B, D); action: (H, B, A);
     reward: (H, B); valid: (H, B) bool, False where a step is padding past the episode end;
-    success: (B,) bool, the window's episode succeeded (None where the batch does not say)."""
+    success: (B,) bool, the window's episode succeeded (None where the batch does not say);
+    returns: (H, B), each step's discounted return to its episode's end, the floor of the TD
+    targets (None: no floor, the official targets)."""
 
     images: dict[str, Tensor | list[Tensor]]
     state: Tensor
@@ -51,6 +53,7 @@ class Sequence:
     reward: Tensor
     valid: Tensor
     success: Tensor | None = None
+    returns: Tensor | None = None
 
 
 def augment(images: dict[str, Tensor], pad: int, enabled: bool) -> dict[str, Tensor]:
@@ -208,6 +211,8 @@ def world_model_loss(
     y = td_targets(
         model, target, z_bc[1:].reshape(rows, -1), next_z.reshape(rows, -1), seq.reward.reshape(rows)
     )
+    if seq.returns is not None:  # cfg.value_floor == 'return': no target below what was earned
+        y = torch.maximum(y, seq.returns.reshape(1, rows).to(y.dtype))
     y = y.reshape(k, 1, horizon, b)
     rho = torch.tensor([cfg.rho**t for t in range(horizon)], dtype=z.dtype, device=z.device)
     w = rho[:, None] * seq.valid.to(z.dtype)  # (H, B)

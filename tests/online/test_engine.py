@@ -190,11 +190,24 @@ def test_violation_penalty_reaches_the_replay_and_the_dataset(tmp_path, monkeypa
 def test_the_replay_and_a_resumed_read_mark_each_episodes_success(tmp_path, monkeypatch):
     """Every replay row carries its episode's success, the same flag the online dataset's last
     frame records, and reading the dataset back (resume) gives the same flags; a run whose
-    actors' pull reads them (actor_pull_target='successes') trains through every phase."""
+    actors' pull reads them (actor_pull_target='successes') trains through every phase, and so
+    does one whose critics' targets read the replay's returns (value_floor='return'): every
+    model update gets them."""
     from lerobot.datasets import LeRobotDataset
 
     from lerobot_modem.envs.planar_push import PlanarPushEnv
     from lerobot_modem.online.demos import read_episodes
+    from lerobot_modem.online.learner import Learner
+    from lerobot_modem.policy import RETURN_TO_GO
+
+    real_update, returns_seen = Learner.update, []
+
+    def update(self, batch, *args, **kwargs):
+        if self.phase != "bc":
+            returns_seen.append(RETURN_TO_GO in batch)
+        return real_update(self, batch, *args, **kwargs)
+
+    monkeypatch.setattr(Learner, "update", update)
 
     real_reset = PlanarPushEnv.reset
 
@@ -206,9 +219,10 @@ def test_the_replay_and_a_resumed_read_mark_each_episodes_success(tmp_path, monk
     monkeypatch.setattr(PlanarPushEnv, "_is_solved", lambda self: getattr(self, "_test_solved", False))
     out = tmp_path / "run"
     cfg = tiny(out, total=200)
-    cfg.policy = tiny_online_policy(seed_steps=100, actor_pull_target="successes")
+    cfg.policy = tiny_online_policy(seed_steps=100, actor_pull_target="successes", value_floor="return")
     result = train(cfg)
     assert [e["env_step"] for e in result["state"].evals] == [0, 100, 200]
+    assert returns_seen and all(returns_seen)
     online = LeRobotDataset("local/modem_planar_push_online", root=result["dataset"])
     rows = online.hf_dataset.with_format(None)
     index = np.asarray(rows["episode_index"])

@@ -48,6 +48,22 @@ def test_windows_carry_their_episodes_success():
     assert np.array_equal(arrays["success"], (starts >= 10) & (starts < 18))  # the second episode
 
 
+def test_windows_carry_each_steps_discounted_return_to_its_episode_end():
+    r = make()
+    rewards = (np.arange(8, dtype=np.float32) + 100) % 2  # the second episode's
+    expected = [sum(0.95**k * rewards[t + k] for k in range(8 - t)) for t in range(8)]
+    assert np.allclose(r.return_to_go[10:18], expected, atol=1e-5)
+    window = r.window(np.array([10, 14]))
+    assert window["return"].shape == (2, H)
+    assert np.allclose(window["return"], [expected[0:3], expected[4:7]], atol=1e-5)
+    # a replay of discount 1 sums the rewards to the end of the episode
+    flat = EpisodeReplay({"observation.images.cam": (4, 4, 3)}, 2, 2, 30, H, F, discount=1.0)
+    flat.add_episode(episode(10, 0))
+    assert flat.return_to_go[:10].tolist() == [5, 5, 4, 4, 3, 3, 2, 2, 1, 1]
+    with pytest.raises(ValueError, match="discount"):
+        EpisodeReplay({"observation.images.cam": (4, 4, 3)}, 2, 2, 30, H, F, discount=0.0)
+
+
 def test_frame_stack_repeats_the_episode_start():
     r = make()
     window = r.window(np.array([10, 11]))
@@ -131,6 +147,10 @@ def test_disk_backed_replay_resumes_from_its_state(tmp_path):
     assert len(reopened) == 30 and reopened.num_episodes == 3 and reopened.priority[2] == 7.0
     assert np.array_equal(reopened.state[:30], r.state[:30])
     assert np.array_equal(reopened.success[:30], r.success[:30]) and reopened.success[10:18].all()
+    assert (
+        np.array_equal(reopened.return_to_go[:30], r.return_to_go[:30]) and reopened.return_to_go[:30].any()
+    )
+    assert not reopened.return_to_go[30:].any()  # recomputed from the stored rewards, up to the checkpoint
     assert np.array_equal(
         reopened.images["observation.images.cam"][:30], r.images["observation.images.cam"][:30]
     )

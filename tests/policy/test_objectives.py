@@ -114,6 +114,30 @@ def test_ensemble_rank_actors_maximise_the_planners_value_over_every_learned_cri
     assert all(not torch.equal(grads[i], base[i]) for i in range(1, k))
 
 
+def test_the_value_floor_lifts_the_td_targets_to_the_returns_the_batch_carries():
+    """value_floor='return': every critic regresses onto max(r + gamma Qbar', G_t), G_t the
+    batch's `return_to_go`; the official 'none' ignores the key, and the floor without the key
+    (a dataset batch) is refused by name."""
+    from lerobot_modem.policy import RETURN_TO_GO
+
+    def value_loss(policy, returns):
+        policy.set_phase("online")
+        policy.train()
+        batch = training_batch(policy.config)
+        if returns is not None:
+            batch[RETURN_TO_GO] = torch.full_like(batch["next.reward"], returns)
+        torch.manual_seed(0)
+        return policy.losses(batch).info["value_loss"]
+
+    official = value_loss(make(), None)
+    assert value_loss(make(), 50.0) == official  # 'none' reads no returns
+    floored = make(value_floor="return")
+    assert value_loss(floored, -50.0) == pytest.approx(official, rel=1e-5)  # below every target: no change
+    assert value_loss(floored, 50.0) > 100 * official  # above them: the targets are the returns
+    with pytest.raises(ValueError, match=RETURN_TO_GO):
+        value_loss(floored, None)
+
+
 def test_world_model_loss_trains_only_the_unfrozen_parts():
     policy = make()
     policy.set_phase("online")
@@ -282,6 +306,8 @@ def _reference_world_model_loss(model, target, seq, weights, bc_latents):
         q = torch.cat([q_bc, q_learned], 0).reshape(k, 2, b)
         z, r_hat = model.next(z, a_t)
         y = td_targets(model, target, bc_latents[t + 1], next_z[t], r_t)
+        if seq.returns is not None:
+            y = torch.maximum(y, seq.returns[t][None])
         w_t = (cfg.rho**t) * seq.valid[t].float()
         consistency = consistency + w_t * ((z - next_z[t]) ** 2).mean(-1).clamp(max=cfg.loss_clamp)
         reward_loss = reward_loss + w_t * ((r_hat - r_t) ** 2).clamp(max=cfg.loss_clamp)
@@ -306,10 +332,15 @@ def _reference_world_model_loss(model, target, seq, weights, bc_latents):
 
 
 @pytest.mark.parametrize(
-    "method, reward_input",
-    [("modem_v2", "latent_action"), ("modem_v1", "latent_action"), ("modem_v2", "next_latent")],
+    "method, reward_input, floor",
+    [
+        ("modem_v2", "latent_action", False),
+        ("modem_v1", "latent_action", False),
+        ("modem_v2", "next_latent", False),
+        ("modem_v2", "latent_action", True),
+    ],
 )
-def test_world_model_loss_equals_the_step_by_step_objective(method, reward_input):
+def test_world_model_loss_equals_the_step_by_step_objective(method, reward_input, floor):
     from lerobot_modem.policy.objectives import Sequence, world_model_loss
 
     torch.manual_seed(0)
@@ -334,6 +365,8 @@ def test_world_model_loss_equals_the_step_by_step_objective(method, reward_input
         torch.rand(h, b, 4, generator=g) * 2 - 1,
         torch.rand(h, b, generator=g),
         torch.rand(h, b, generator=g) > 0.2,
+        # returns on both sides of the TD targets, so the floor moves some of them
+        returns=torch.randn(h, b, generator=g) * 3 if floor else None,
     )
     bc_latents = torch.randn(h + 1, b, cfg.latent_dim, generator=g)
     weights = torch.rand(b, generator=g) + 0.5

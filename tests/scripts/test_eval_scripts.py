@@ -182,6 +182,32 @@ def test_eval_failures_sorts_the_episodes_and_counts_the_demos_per_start_bin(tmp
     assert float(keys["bin_0_low"]) < float(keys["bin_0_high"]) == float(keys["bin_1_low"])
 
 
+def test_eval_values_reports_the_critics_along_the_episodes_beside_their_returns(tmp_path):
+    state_checkpoint(tmp_path / "ckpt")
+    proc = run_script(
+        "eval_values.py", str(tmp_path / "ckpt"),
+        "--env.type", "modem_incline_push", "--episodes", "2", "--steps", "0,49,50",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    keys = printed_keys(proc.stdout)
+    group = "solved" if float(keys["success"]) > 0 else "unsolved"
+    for t in (0, 49):  # a 50-step episode: step 50 is past its end and reported for no episode
+        for name in ("q0", "q_learned", "return"):
+            assert math.isfinite(float(keys[f"{name}_t{t}_{group}"]))
+    assert not any(k.startswith(("q0_t50", "return_t50")) for k in keys)
+    proc = run_script("eval_values.py", str(tmp_path / "ckpt"), "--steps", "-1", timeout=120)
+    assert proc.returncode == 2 and "--steps: expected comma-separated ints >= 0" in proc.stderr
+
+
+def test_eval_values_returns_and_auc():
+    sys.path.insert(0, str(SCRIPTS))
+    from eval_values import auc, discounted_returns
+
+    assert discounted_returns([0.0, 1.0, 1.0], 0.5) == [0.75, 1.5, 1.0]
+    assert auc([2.0, 3.0], [1.0]) == 1.0 and auc([1.0], [1.0, 2.0]) == 0.25
+    assert math.isnan(auc([], [1.0]))
+
+
 def test_eval_failures_outcome_and_bins():
     sys.path.insert(0, str(SCRIPTS))
     from eval_failures import bin_counts, bin_edges, exit_step, goal_frame, outcome
