@@ -48,7 +48,13 @@ from lerobot_modem.online import engine
 from lerobot_modem.online.config import DemoConfig, EvalConfig, OnlineConfig, ReplayConfig
 from lerobot_modem.policy import ModemV2Config
 from lerobot_modem.policy.configuration_modem_v2 import METHOD_PRESETS, PRESET_FLAGS
-from lerobot_modem.policy.presets import CPU_REALTIME, SMALL_DATA, SMALL_DATA_BEFORE, SMALL_DATA_CONTACT
+from lerobot_modem.policy.presets import (
+    CPU_REALTIME,
+    SMALL_DATA,
+    SMALL_DATA_BEFORE,
+    SMALL_DATA_CONTACT,
+    SMALL_DATA_RETURNS,
+)
 from lerobot_modem.utils.console import quiet_library_noise
 
 log = logging.getLogger(__name__)
@@ -353,6 +359,14 @@ SCALES: dict[str, Scale] = {
             description="cpu_state_bf16 with every critic's TD target floored by the episode's discounted "
             "return from that step (value_floor='return', every method)",
             policy_overrides={**_CPU_STATE.policy_overrides, "update_dtype": "bfloat16", "value_floor": "return"},
+        ),
+        dataclasses.replace(
+            _CPU_STATE,
+            name="cpu_state_bf16_value_floor_ramp",
+            description="cpu_state_bf16_value_floor with a BC branch that sharpens as alpha ramps: Q_0's softmax "
+            "at inverse temperature 1e4 under a trust region whose effective sample size falls 1 -> 0.5 with the "
+            "agency schedule (every method)",
+            policy_overrides={**_CPU_STATE.policy_overrides, **SMALL_DATA_RETURNS, "update_dtype": "bfloat16"},
         ),
         _CPU_PIXELS64,
         dataclasses.replace(
