@@ -383,6 +383,15 @@ SCALES: dict[str, Scale] = {
         ),
         dataclasses.replace(
             _CPU_PIXELS64,
+            name="cpu_pixels64_bf16_returns",
+            description="cpu_pixels64 with presets.SMALL_DATA_RETURNS (TD targets floored by the episode's return, "
+            "a BC branch that sharpens as alpha ramps) and bf16 updates (every method)",
+            policy_overrides={
+                **_CPU_PIXELS64.policy_overrides, **SMALL_DATA_RETURNS, "update_dtype": "bfloat16",
+            },
+        ),
+        dataclasses.replace(
+            _CPU_PIXELS64,
             name="cpu_pixels64_bc_draws",
             description="cpu_pixels64 with four BC draws per run, pi_0 chosen by the seeding episodes (every method)",
             bc_draws=4,

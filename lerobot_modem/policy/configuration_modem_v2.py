@@ -220,7 +220,10 @@ class ModemV2Config(PreTrainedConfig):
     20 of 50 (return 3.92), so neither branch could tell a good approach from a missed push.
     G_t is what the executed actions earned; with a deterministic simulator and rewards >= 0
     the optimal value is at least that (with penalties or noise it is an estimate, not a bound).
-    Needs the engine's replay (a dataset batch carries no returns)."""
+    Needs the engine's replay (a dataset batch carries no returns). Alone it barely moved the
+    runs (tuning seeds 0.70 / 0.97 against 0.77 / 0.90 without): the default BC branch's weights
+    are near uniform whatever Q_0 says; `presets.SMALL_DATA_RETURNS` pairs it with a sharp BC
+    branch (README, Results)."""
     actor_objective: str = "own_critic"
     """What learned actor i maximises: 'own_critic' (the min of critic i's two heads at its
     action, the official code) or 'ensemble_rank' (the planner's ranking value -- w_min * min +

@@ -69,8 +69,8 @@ SMALL_DATA_CONTACT: dict[str, object] = SMALL_DATA | dict(bc_noise_std=0.01, exp
 # * value_floor 'return': every TD target at least the discounted return the episode collected
 #   from that step. With one-step TD alone Q_0 still read ~0 up to step 20 of the planar push's
 #   successful 50-step episodes after 4000 env steps (return 1.4 at step 0, 3.9 at step 20), so
-#   no branch could rank the actions that decide the push; with the floor 1.15 against 1.40 at
-#   step 0 (tuning seed 1, scripts/eval_values.py).
+#   no branch could rank the actions that decide the push; with the floor 1.28 against 1.40 at
+#   step 0 (tuning seed 1, 4000 steps, scripts/eval_values.py).
 # * bc_branch_temperature 1e4, bc_branch_min_ess 0.5, bc_branch_trust_ramp: the BC branch's
 #   weights as sharp as a trust region of effective sample size 1 -> 0.5 allows, the region
 #   widening with the agency schedule. On the floored run's checkpoints (tuning seed 1, 100
@@ -78,6 +78,10 @@ SMALL_DATA_CONTACT: dict[str, object] = SMALL_DATA | dict(bc_noise_std=0.01, exp
 #   1000 / 2000 / 3000 / 4000 env steps (seed 5: 0.75 with 66 violations after 1000, 0.93 at
 #   4000, BC actor 0.94): harmful sharp from the start, hence the ramp. Without the floor the
 #   same sharp branch scored 0.76 / 0.87 at 4000 (seeds 1 / 5).
+# Measured (cpu_state_bf16_value_floor_ramp, README Results): tuning seeds 1 / 5 0.67 / 0.90 ->
+# 0.97 / 1.00; report seeds 2 / 3 / 4 0.53 / 0.87 / 0.63 -> 0.67 / 0.90 / 0.63, the BC branch alone
+# +8 / +3 / +23 over the BC actor on 100 held-out episodes. Not the default of the CPU scales yet:
+# the agent as trained gains less than its BC branch where the gate hands alpha to the model branch.
 SMALL_DATA_RETURNS: dict[str, object] = SMALL_DATA | dict(
     value_floor="return", bc_branch_temperature=1e4, bc_branch_min_ess=0.5, bc_branch_trust_ramp=True,
 )  # fmt: skip
