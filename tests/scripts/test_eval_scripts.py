@@ -46,6 +46,15 @@ def printed_keys(stdout: str) -> dict[str, str]:
     return dict(line.split("=", 1) for line in stdout.splitlines() if "=" in line and " " not in line)
 
 
+def keys_on_a_checkpoint(tmp_path: Path, script: str, *args: str, env_step: int = 0) -> dict[str, str]:
+    """`script` run on a fresh small state checkpoint of the incline push: its key=value lines
+    (the run must succeed)."""
+    state_checkpoint(tmp_path / "ckpt", env_step=env_step)
+    proc = run_script(script, str(tmp_path / "ckpt"), "--env.type", "modem_incline_push", *args)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return printed_keys(proc.stdout)
+
+
 def test_eval_learned_actors_reports_every_actor_and_the_critics(tmp_path):
     state_checkpoint(tmp_path / "ckpt")
     proc = run_script(
@@ -79,13 +88,10 @@ def test_eval_learned_actors_reports_every_actor_and_the_critics(tmp_path):
 
 
 def test_eval_violations_splits_the_violations_by_mode_and_branch(tmp_path):
-    state_checkpoint(tmp_path / "ckpt", env_step=10_000)  # past seeding: the planner acts
-    proc = run_script(
-        "eval_violations.py", str(tmp_path / "ckpt"),
-        "--env.type", "modem_incline_push", "--episodes", "1", "--alpha", "0.5",
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    keys = printed_keys(proc.stdout)
+    # past seeding: the planner acts
+    keys = keys_on_a_checkpoint(
+        tmp_path, "eval_violations.py", "--episodes", "1", "--alpha", "0.5", env_step=10_000
+    )
     for mode in ("explore", "deterministic"):
         assert int(keys[f"steps_{mode}"]) == 50  # one incline-push episode
         branches = [k for k in keys if k.startswith(f"violations_{mode}_")]
@@ -183,13 +189,7 @@ def test_eval_failures_sorts_the_episodes_and_counts_the_demos_per_start_bin(tmp
 
 
 def test_eval_values_reports_the_critics_along_the_episodes_beside_their_returns(tmp_path):
-    state_checkpoint(tmp_path / "ckpt")
-    proc = run_script(
-        "eval_values.py", str(tmp_path / "ckpt"),
-        "--env.type", "modem_incline_push", "--episodes", "2", "--steps", "0,49,50",
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    keys = printed_keys(proc.stdout)
+    keys = keys_on_a_checkpoint(tmp_path, "eval_values.py", "--episodes", "2", "--steps", "0,49,50")
     group = "solved" if float(keys["success"]) > 0 else "unsolved"
     for t in (0, 49):  # a 50-step episode: step 50 is past its end and reported for no episode
         for name in ("q0", "q_learned", "return"):
