@@ -24,15 +24,6 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 
-def discounted_returns(rewards: list[float], discount: float) -> list[float]:
-    """G_t = r_t + discount * G_{t+1}, 0 past the last step."""
-    out, acc = [0.0] * len(rewards), 0.0
-    for t in range(len(rewards) - 1, -1, -1):
-        acc = rewards[t] + discount * acc
-        out[t] = acc
-    return out
-
-
 def auc(positive: list[float], negative: list[float]) -> float:
     """P(a positive's score > a negative's), ties half (nan without both)."""
     if not positive or not negative:
@@ -61,6 +52,7 @@ def main() -> None:
     import torch
 
     from lerobot_modem.online.engine import env_action, policy_observation
+    from lerobot_modem.online.replay import discounted_returns  # the G_t the replay floors the targets with
     from lerobot_modem.utils.bench import print_keys
 
     env, policy, pre, post = open_checkpoint(args)
@@ -89,14 +81,15 @@ def main() -> None:
             obs, reward, terminated, truncated, info = env.step(env_action(a, post))
             rewards.append(float(reward))
             done = terminated or truncated
-        episodes.append((bool(info["is_success"]), q0, ql, discounted_returns(rewards, cfg.discount)))
+        returns = discounted_returns(np.asarray(rewards, dtype=np.float32), cfg.discount).tolist()
+        episodes.append((bool(info["is_success"]), q0, ql, returns))
 
-    solved = [e for e in episodes if e[0]]
+    solved, unsolved = [e for e in episodes if e[0]], [e for e in episodes if not e[0]]
     keys: dict[str, float] = {"success": len(solved) / len(episodes)}
     print(f"{args.mode} on {args.episodes} episodes from seed {args.seed}: {len(solved)} solved")
     for t in steps:
         parts = []
-        for name, group in (("solved", solved), ("unsolved", [e for e in episodes if not e[0]])):
+        for name, group in (("solved", solved), ("unsolved", unsolved)):
             rows = [e for e in group if t < len(e[1])]
             if not rows:
                 parts.append(f"{name}: -")
@@ -108,8 +101,7 @@ def main() -> None:
                 f"G {keys[f'return_t{t}_{name}']:.2f}"
             )
         keys[f"auc_q0_t{t}"] = auc(
-            [e[1][t] for e in episodes if e[0] and t < len(e[1])],
-            [e[1][t] for e in episodes if not e[0] and t < len(e[1])],
+            [e[1][t] for e in solved if t < len(e[1])], [e[1][t] for e in unsolved if t < len(e[1])]
         )
         print(f"step {t:>3}  " + "  |  ".join(parts) + f"  |  AUC of Q_0 {keys[f'auc_q0_t{t}']:.2f}")
     print_keys(keys)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from lerobot_modem.online.replay import Episode, EpisodeReplay
+from lerobot_modem.online.replay import Episode, EpisodeReplay, discounted_returns
 
 H, F = 3, 2
 
@@ -62,6 +62,8 @@ def test_windows_carry_each_steps_discounted_return_to_its_episode_end():
     assert flat.return_to_go[:10].tolist() == [5, 5, 4, 4, 3, 3, 2, 2, 1, 1]
     with pytest.raises(ValueError, match="discount"):
         EpisodeReplay({"observation.images.cam": (4, 4, 3)}, 2, 2, 30, H, F, discount=0.0)
+    # what scripts/eval_values.py reports beside the critics, too
+    assert discounted_returns(np.array([0.0, 1.0, 1.0], np.float32), 0.5).tolist() == [0.75, 1.5, 1.0]
 
 
 def test_frame_stack_repeats_the_episode_start():

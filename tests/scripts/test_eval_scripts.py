@@ -199,11 +199,10 @@ def test_eval_values_reports_the_critics_along_the_episodes_beside_their_returns
     assert proc.returncode == 2 and "--steps: expected comma-separated ints >= 0" in proc.stderr
 
 
-def test_eval_values_returns_and_auc():
+def test_eval_values_auc():
     sys.path.insert(0, str(SCRIPTS))
-    from eval_values import auc, discounted_returns
+    from eval_values import auc
 
-    assert discounted_returns([0.0, 1.0, 1.0], 0.5) == [0.75, 1.5, 1.0]
     assert auc([2.0, 3.0], [1.0]) == 1.0 and auc([1.0], [1.0, 2.0]) == 0.25
     assert math.isnan(auc([], [1.0]))
 
