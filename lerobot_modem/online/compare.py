@@ -368,6 +368,16 @@ SCALES: dict[str, Scale] = {
             "agency schedule (every method)",
             policy_overrides={**_CPU_STATE.policy_overrides, **SMALL_DATA_RETURNS, "update_dtype": "bfloat16"},
         ),
+        dataclasses.replace(
+            _CPU_STATE,
+            name="cpu_state_bf16_returns_branch_gate",
+            description="cpu_state_bf16_value_floor_ramp with a gate that compares the BC and the model branch on "
+            "the same episodes and hands alpha over only while the model branch does no worse (every method)",
+            policy_overrides={
+                **_CPU_STATE.policy_overrides, **SMALL_DATA_RETURNS, "update_dtype": "bfloat16",
+                "agency_gate_rule": "branches",
+            },
+        ),
         _CPU_PIXELS64,
         dataclasses.replace(
             _CPU_PIXELS64,

@@ -791,7 +791,8 @@ def adopt_chosen_draw(run: Run) -> None:
     record = draws.summary()
     if policy.agency_gated:
         policy.restart_agency_gate()
-        record["gate"] = gate_evaluation(run)
+        if policy.config.agency_gate_rule == "best":  # ('branches' compares branches, no bar to set)
+            record["gate"] = gate_evaluation(run)
     (run.cfg.output_dir / "bc_draws.json").write_text(json.dumps(record, indent=1))
     log.info(
         "pi_0: BC draw %d (seed %d): %d of %d seeding episodes succeeded (draws: %s of %s)",
@@ -1075,19 +1076,47 @@ def log_episode(run: Run, collected: CollectedEpisode, infos: dict) -> None:
 
 
 def gate_evaluation(run: Run) -> dict:
-    """The success gate's evaluation (its own episodes, at the gate's alpha) and the cap it sets."""
+    """The success gate's evaluations (its own episodes, at each of `policy.gate_alphas()`) and
+    the cap they set: one at the gate's alpha (agency_gate_rule 'best'), or the BC and the model
+    branch on the same episodes ('branches'; none while seeding: {})."""
     policy, ev = run.policy, run.cfg.eval
-    with policy.gate_evaluation() as gate_alpha:
-        gate_eval = evaluate(
-            run.source.eval_env, policy, run.pre, run.post, ev.gate_episode_count, ev.gate_seed
-        )
-    gate = policy.record_gate_evaluation(gate_eval["success_rate"], ev.gate_episode_count)
+    scores = {}
+    for alpha in policy.gate_alphas():
+        with policy.gate_evaluation(alpha):
+            scores[alpha] = evaluate(
+                run.source.eval_env, policy, run.pre, run.post, ev.gate_episode_count, ev.gate_seed
+            )
+    if not scores:
+        return {}
+    violations = sum(s["violations_total"] for s in scores.values())
+    if policy.config.agency_gate_rule == "branches":
+        bc, model = scores[0.0]["success_rate"], scores[1.0]["success_rate"]
+        gate = policy.record_branch_evaluation(bc, model, ev.gate_episode_count)
+        return {
+            "gate_success_bc": bc, "gate_success_model": model, "gate_violations": violations,
+            "agency_cap": gate.cap,
+        }  # fmt: skip
+    ((alpha, only),) = scores.items()
+    gate = policy.record_gate_evaluation(only["success_rate"], ev.gate_episode_count)
     return {
-        "gate_alpha": gate_alpha,
-        "gate_success": gate_eval["success_rate"],
-        "gate_violations": gate_eval["violations_total"],
+        "gate_alpha": alpha, "gate_success": only["success_rate"], "gate_violations": violations,
         "agency_cap": gate.cap,
-    }
+    }  # fmt: skip
+
+
+def _gate_summary(result: dict) -> str:
+    """The eval line's gate part ('' without a gate evaluation)."""
+    if "gate_success_bc" in result:
+        return (
+            f"; gate: success {result['gate_success_bc']:.2f} BC branch, {result['gate_success_model']:.2f} "
+            f"model branch, alpha cap -> {result['agency_cap']:.2f}"
+        )
+    if "gate_success" in result:
+        return (
+            f"; gate: success {result['gate_success']:.2f} at alpha {result['gate_alpha']:.2f}, "
+            f"alpha cap -> {result['agency_cap']:.2f}"
+        )
+    return ""
 
 
 def record_eval(run: Run) -> dict:
@@ -1108,11 +1137,6 @@ def record_eval(run: Run) -> dict:
     tqdm.write(
         f"eval @ {state.env_step}: success {result['success_rate']:.2f} (official {result['success_rate_official']:.2f}), "
         f"violations {result['violations_total']} ({result['planner']}, alpha {result['alpha']:.2f})"
-        + (
-            f"; gate: success {result['gate_success']:.2f} at alpha {result['gate_alpha']:.2f}, "
-            f"alpha cap -> {result['agency_cap']:.2f}"
-            if "agency_cap" in result
-            else ""
-        )
+        + _gate_summary(result)
     )
     return result

@@ -73,6 +73,7 @@ EXPLORATION_MODES = ("sampled_elite", "planned_mean")
 AGENCY_DRAWS = ("step", "episode")
 ACTOR_PULL_TARGETS = ("replay", "bc_actor", "successes")
 VALUE_FLOORS = ("none", "return")
+AGENCY_GATE_RULES = ("best", "branches")
 REWARD_INPUTS = ("latent_action", "next_latent")
 MODEL_FIRST_ACTIONS = ("learned_actors", "bc_actor")
 TRAINING_OBJECTIVES = ("bc", "world_model")
@@ -399,6 +400,15 @@ class ModemV2Config(PreTrainedConfig):
     episodes run the riskier alpha the official order would train at anyway, for fewer steps.
     Tried on the planar push (state, with `agency_gate_tolerance` 1) and not adopted: it never
     re-tests the alpha the agent is at, which degraded between gates (README, Results)."""
+    agency_gate_rule: str = "best"
+    """What a gate evaluation compares. 'best' (the official rule, above): the agent at its
+    current alpha against the best gate success so far. 'branches': once the policy plans, the
+    BC branch (alpha 0) and the model branch (alpha 1) on the same gate episodes; the cap moves
+    one `agency_gate_step` up when the model branch does no worse than the BC branch (within
+    `agency_gate_tolerance` standard errors at the BC branch's rate) and back to 0 when it does
+    worse (`schedules.branch_agency_cap`); no gate evaluation runs while seeding. The bar is the
+    BC branch as it is now, improved by the online critic, not an older evaluation of another
+    alpha. Costs a second gate evaluation per evaluation."""
     agency_draw: str = "step"
     """How often the branch that acts is drawn with probability alpha. 'step' (the official
     code): at every control step, so the BC branch and the planner alternate within an episode.
@@ -526,6 +536,12 @@ class ModemV2Config(PreTrainedConfig):
         need(self.agency_ramp_steps >= 1, "agency_ramp_steps", "an int >= 1")
         need(0.0 <= self.agency_gate_step <= 1.0, "agency_gate_step", "a float in [0, 1] (0 = no gate)")
         need(self.agency_gate_tolerance >= 0.0, "agency_gate_tolerance", "a float >= 0 (standard errors)")
+        need(self.agency_gate_rule in AGENCY_GATE_RULES, "agency_gate_rule", f"one of {AGENCY_GATE_RULES}")
+        need(
+            self.agency_gate_rule == "best" or not self.agency_gate_probe,
+            "agency_gate_probe",
+            "False with agency_gate_rule='branches' (it evaluates alpha 0 and 1, not a probe alpha)",
+        )
         need(
             not self.agency_gate_probe or self.agency_gate_step > 0,
             "agency_gate_probe",

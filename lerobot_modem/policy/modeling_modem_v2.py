@@ -42,6 +42,7 @@ from lerobot_modem.policy.schedules import (
     actor_pull_weight,
     agency_alpha,
     bc_branch_ess_floor,
+    branch_agency_cap,
     gate_tolerance,
     gated_agency_cap,
     planning_horizon,
@@ -198,10 +199,20 @@ class ModemV2Policy(PreTrainedPolicy):
         alpha = self.alpha()
         return min(1.0, alpha + self.config.agency_gate_step) if self._probing() else alpha
 
+    def gate_alphas(self) -> tuple[float, ...]:
+        """The alphas the gate evaluation at the stored env step runs episodes at: `gate_alpha()`
+        (agency_gate_rule 'best'), or the BC and the model branch, (0, 1), once the policy plans
+        ('branches'; none while seeding, where there is no model branch to compare)."""
+        if self.config.agency_gate_rule == "best":
+            return (self.gate_alpha(),)
+        planning = self.config.use_planner and int(self.env_step) >= self.config.seed_steps
+        return (0.0, 1.0) if planning else ()
+
     @contextmanager
-    def gate_evaluation(self) -> Iterator[float]:
-        """Act at `gate_alpha()` inside (the engine's gate evaluation); yields that alpha."""
-        self.acting_alpha = self.gate_alpha()
+    def gate_evaluation(self, alpha: float | None = None) -> Iterator[float]:
+        """Act at `alpha` (default `gate_alpha()`) inside (the engine's gate evaluation); yields
+        that alpha."""
+        self.acting_alpha = self.gate_alpha() if alpha is None else float(alpha)
         try:
             yield self.acting_alpha
         finally:
@@ -212,10 +223,7 @@ class ModemV2Policy(PreTrainedPolicy):
         episodes) scored `success`: move the alpha cap (`schedules.gated_agency_cap`, within
         `agency_gate_tolerance` standard errors of the best; a probe's cap moves to the alpha it
         tried, not a step beyond). Returns the new gate state."""
-        if not self.agency_gated:
-            raise RuntimeError(
-                "record_gate_evaluation: the policy's alpha is not gated (agency_gate_step = 0)"
-            )
+        self._check_gate_rule("record_gate_evaluation", "best")
         cfg = self.config
         gate = self._gate()
         tolerance = gate_tolerance(gate.best_success, episodes, cfg.agency_gate_tolerance)
@@ -225,6 +233,29 @@ class ModemV2Policy(PreTrainedPolicy):
         gate = gated_agency_cap(gate, float(success), self.gate_alpha(), step, tolerance)
         self._store_gate(gate)
         return gate
+
+    def record_branch_evaluation(self, bc_success: float, model_success: float, episodes: int) -> AgencyGate:
+        """agency_gate_rule 'branches': the gate's episodes scored `bc_success` with the BC branch
+        and `model_success` with the model branch; move the cap (`schedules.branch_agency_cap`,
+        within `agency_gate_tolerance` standard errors at the BC branch's rate). Returns the new
+        gate state (its best_success: that BC branch's success)."""
+        self._check_gate_rule("record_branch_evaluation", "branches")
+        tolerance = gate_tolerance(float(bc_success), episodes, self.config.agency_gate_tolerance)
+        cap = branch_agency_cap(
+            self._gate().cap, float(bc_success), float(model_success), self.config.agency_gate_step, tolerance
+        )
+        gate = AgencyGate(cap, float(bc_success), 0.0)
+        self._store_gate(gate)
+        return gate
+
+    def _check_gate_rule(self, caller: str, rule: str) -> None:
+        if not self.agency_gated:
+            raise RuntimeError(f"{caller}: the policy's alpha is not gated (agency_gate_step = 0)")
+        if self.config.agency_gate_rule != rule:
+            raise RuntimeError(
+                f"{caller}: records a gate of agency_gate_rule={rule!r}; this policy's is "
+                f"{self.config.agency_gate_rule!r}"
+            )
 
     def plan_settings(self, explore: bool) -> PlanSettings:
         """Schedules at the stored env step -> the planner's settings."""

@@ -75,6 +75,18 @@ def gated_agency_cap(
     return AgencyGate(gate.best_alpha, gate.best_success, gate.best_alpha)
 
 
+def branch_agency_cap(
+    cap: float, bc_success: float, model_success: float, step: float, tolerance: float = 0.0
+) -> float:
+    """After a gate evaluation that ran the BC branch (alpha 0) and the model branch (alpha 1) on
+    the same episodes: the model branch no worse (at least `bc_success` - `tolerance`) -> the cap
+    moves one `step` up; worse -> 0. An episode's success at alpha mixes the two branches', so
+    while the model branch does worse every alpha > 0 expects less than the BC branch alone."""
+    if model_success >= bc_success - tolerance:
+        return min(1.0, cap + step)
+    return 0.0
+
+
 def actor_pull_weight(weight: float, alpha: float, floor: float, agency_transfer: bool) -> float:
     """Weight of the learned actors' pull towards the replay's actions: weight * (1 - alpha), not
     below weight * floor while agency transfer runs (the v1 presets, alpha = 1 after seeding and

@@ -313,6 +313,31 @@ def test_a_probing_gate_evaluates_the_next_alpha_before_the_agent_acts_at_it(tmp
     assert [float(r["alpha"]) for r in read_log(out)] == [0.0, 0.0, 0.0, 0.5]
 
 
+def test_a_branch_gate_hands_alpha_over_only_while_the_model_branch_does_no_worse(tmp_path, monkeypatch):
+    """agency_gate_rule='branches': once the policy plans, each gate evaluation runs the BC branch
+    (alpha 0) and then the model branch (alpha 1) on the gate's seeds; the cap moves a step up
+    when the model branch did no worse and back to 0 when it did worse. No gate while seeding."""
+    # (BC branch, model branch) at steps 100, 150, 200: tie -> 0.5, better -> 1, worse -> 0
+    scores = [0.5, 0.5, 0.4, 0.6, 0.5, 0.0]
+    out, calls = run_gated(tmp_path, monkeypatch, scores, agency_gate_rule="branches")
+    assert [a for seed, _, a in calls if seed == 60_000] == [0.0, 1.0] * 3
+    assert [(seed, episodes) for seed, episodes, _ in calls if seed == 60_000] == [(60_000, 2)] * 6
+    evals = json.loads((out / "eval_log.json").read_text())
+    assert ["agency_cap" in e for e in evals] == [False, False, True, True, True]
+    assert [e["agency_cap"] for e in evals[2:]] == [0.5, 1.0, 0.0]
+    assert [(e["gate_success_bc"], e["gate_success_model"]) for e in evals[2:]] == [
+        (0.5, 0.5),
+        (0.4, 0.6),
+        (0.5, 0.0),
+    ]
+    # the schedule: 0 at the episode from step 100, 0.5 from 150 (under the cap of 1 set at 150);
+    # the reported evaluation at 200 ran at the cap the gate at 150 set (1), before its own gate
+    assert [float(r["alpha"]) for r in read_log(out)] == [0.0, 0.0, 0.0, 0.5]
+    assert [a for seed, _, a in calls if seed == 10_000] == [0.0, 0.0, 0.0, 0.5, 1.0]
+    policy = ModemV2Policy.from_pretrained(out / "checkpoints" / "last" / "pretrained_model")
+    assert policy.agency_gate.tolist() == [0.0, 0.5, 0.0]
+
+
 @pytest.mark.parametrize(
     "gate_seed, gate_episodes, field",
     [(10_020, None, "eval.gate_seed"), (9_950, 100, "eval.gate_seed"), (60_000, 0, "eval.gate_episodes")],

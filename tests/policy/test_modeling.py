@@ -271,6 +271,53 @@ def test_a_probing_gate_acts_at_the_next_alpha_and_moves_the_cap_only_where_it_d
     assert policy.alpha() == 0.5 and policy.gate_alpha() == 0.75
 
 
+def test_a_branch_gate_compares_the_two_branches_once_the_policy_plans_and_survives_a_checkpoint(tmp_path):
+    cfg = tiny_config(
+        seed_steps=10, agency_ramp_steps=100, agency_gate_step=0.25, agency_gate_rule="branches"
+    )
+    policy = ModemV2Policy(cfg)
+    policy.set_env_step(5)
+    assert policy.gate_alphas() == ()  # seeding: no model branch to compare
+    policy.set_env_step(110)  # the schedule says 1
+    assert policy.gate_alphas() == (0.0, 1.0) and policy.alpha() == 0.0
+    for alpha in policy.gate_alphas():
+        with policy.gate_evaluation(alpha) as acting:
+            assert acting == alpha and policy.plan_settings(explore=False).alpha == alpha
+    policy.record_branch_evaluation(0.6, 0.6, episodes=30)  # a tie: one step
+    policy.record_branch_evaluation(0.6, 0.7, episodes=30)
+    assert policy.alpha() == 0.5
+    policy.save_pretrained(tmp_path)
+    assert ModemV2Policy.from_pretrained(tmp_path).alpha() == 0.5
+    policy.record_branch_evaluation(0.6, 0.5, episodes=30)  # worse: the BC branch alone
+    assert policy.alpha() == 0.0
+    with pytest.raises(RuntimeError, match="agency_gate_rule='best'"):
+        policy.record_gate_evaluation(0.6, episodes=30)
+
+
+def test_a_tolerant_branch_gate_counts_a_model_branch_within_its_standard_errors_as_no_worse():
+    """22/30 against the BC branch's 24/30: worse strictly, within one standard error (0.073)."""
+    caps = {}
+    for tolerance in (0.0, 1.0):
+        cfg = tiny_config(
+            seed_steps=0, agency_ramp_steps=100, agency_gate_step=0.25, agency_gate_rule="branches",
+            agency_gate_tolerance=tolerance,
+        )  # fmt: skip
+        policy = ModemV2Policy(cfg)
+        policy.set_env_step(100)
+        caps[tolerance] = policy.record_branch_evaluation(24 / 30, 22 / 30, episodes=30).cap
+    assert caps == {0.0: 0.0, 1.0: 0.25}
+
+
+def test_a_best_gate_refuses_a_branch_record_and_a_branch_gate_refuses_a_probe():
+    policy = ModemV2Policy(tiny_config(seed_steps=0, agency_gate_step=0.25))
+    with pytest.raises(RuntimeError, match="agency_gate_rule='branches'"):
+        policy.record_branch_evaluation(0.5, 0.5, episodes=30)
+    with pytest.raises(ValueError, match="agency_gate_probe"):
+        tiny_config(agency_gate_step=0.25, agency_gate_rule="branches", agency_gate_probe=True)
+    with pytest.raises(ValueError, match="agency_gate_rule"):
+        tiny_config(agency_gate_step=0.25, agency_gate_rule="paired")
+
+
 def test_a_gate_probe_without_a_gate_is_refused():
     with pytest.raises(ValueError, match="agency_gate_probe"):
         tiny_config(agency_gate_probe=True)

@@ -7,6 +7,7 @@ from lerobot_modem.policy.schedules import (
     actor_pull_weight,
     agency_alpha,
     bc_branch_ess_floor,
+    branch_agency_cap,
     demo_fraction,
     gate_tolerance,
     gated_agency_cap,
@@ -73,6 +74,13 @@ def test_the_agency_gate_gives_back_the_agency_an_evaluation_lost():
     assert worse == AgencyGate(cap=0.5, best_success=0.7, best_alpha=0.5)
     again = gated_agency_cap(worse, success=0.7, alpha=0.5, step=0.25)  # as good again: retry
     assert again.cap == 0.75
+
+
+def test_the_branch_cap_steps_up_while_the_model_branch_does_no_worse_and_drops_to_zero_when_worse():
+    assert branch_agency_cap(0.0, bc_success=0.6, model_success=0.6, step=0.25) == 0.25  # a tie
+    assert branch_agency_cap(0.875, bc_success=0.6, model_success=0.9, step=0.25) == 1.0
+    assert branch_agency_cap(0.75, bc_success=0.6, model_success=0.5, step=0.25) == 0.0
+    assert branch_agency_cap(0.75, bc_success=0.6, model_success=0.55, step=0.25, tolerance=0.08) == 1.0
 
 
 def test_the_gate_tolerance_is_standard_errors_of_the_gate_evaluation_at_the_best_rate():
