@@ -324,6 +324,18 @@ _CPU_PIXELS64 = Scale(
     ),
     ensemble_size=int(CPU_REALTIME["ensemble_size"]),
 )  # fmt: skip
+_CPU_STATE_BRANCH_GATE = dataclasses.replace(
+    _CPU_STATE,
+    name="cpu_state_bf16_returns_branch_gate",
+    description="cpu_state_bf16_value_floor_ramp with a gate that compares the BC and the model branch on "
+    "the same episodes and hands alpha over only while the model branch does no worse (every method)",
+    policy_overrides={
+        **_CPU_STATE.policy_overrides,
+        **SMALL_DATA_RETURNS,
+        "update_dtype": "bfloat16",
+        "agency_gate_rule": "branches",
+    },
+)
 SCALES: dict[str, Scale] = {
     s.name: s
     for s in (
@@ -368,15 +380,13 @@ SCALES: dict[str, Scale] = {
             "agency schedule (every method)",
             policy_overrides={**_CPU_STATE.policy_overrides, **SMALL_DATA_RETURNS, "update_dtype": "bfloat16"},
         ),
+        _CPU_STATE_BRANCH_GATE,
         dataclasses.replace(
-            _CPU_STATE,
-            name="cpu_state_bf16_returns_branch_gate",
-            description="cpu_state_bf16_value_floor_ramp with a gate that compares the BC and the model branch on "
-            "the same episodes and hands alpha over only while the model branch does no worse (every method)",
-            policy_overrides={
-                **_CPU_STATE.policy_overrides, **SMALL_DATA_RETURNS, "update_dtype": "bfloat16",
-                "agency_gate_rule": "branches",
-            },
+            _CPU_STATE_BRANCH_GATE,
+            name="cpu_state_bf16_returns_branch_gate_8k",
+            description="cpu_state_bf16_returns_branch_gate run on to 8k steps (extends its runs in the same "
+            "--output-dir: the schedules end at 4k)",
+            total_steps=8000,
         ),
         _CPU_PIXELS64,
         dataclasses.replace(

@@ -305,6 +305,20 @@ def test_named_scales_and_their_run_configs(tmp_path):
     )
 
 
+def test_the_branch_gate_scale_differs_from_the_ramp_scale_in_its_gate_and_its_8k_version_extends_it(
+    tmp_path,
+):
+    ramp, short = SCALES["cpu_state_bf16_value_floor_ramp"], SCALES["cpu_state_bf16_returns_branch_gate"]
+    assert short.policy_overrides == {**ramp.policy_overrides, "agency_gate_rule": "branches"}
+    assert (
+        compare.online_config(short, "modem_v2", 2, tmp_path / "r", resume=False).policy.agency_gate_rule
+        == "branches"
+    )
+    long = SCALES["cpu_state_bf16_returns_branch_gate_8k"]
+    # the same numbers but total_steps: run in the same --output-dir it continues the 4k runs
+    assert long.fingerprint() == short.fingerprint() and (short.total_steps, long.total_steps) == (4000, 8000)
+
+
 def test_scale_ensemble_size_applies_to_the_ensemble_methods_only():
     scale = SCALES["cpu_pixels64"]
     assert scale.ensemble_size == 4  # CPU_REALTIME's
