@@ -96,7 +96,7 @@ RESULT_COLUMNS = (
 )  # fmt: skip
 CURVE_COLUMNS = (
     "method", "seed", "env_step", "phase", "success", "violations_eval", "violations_train_cumulative",
-    "alpha", "planner", "gate_alpha", "gate_success", "agency_cap",
+    "alpha", "planner", "gate_alpha", "gate_success", "gate_success_bc", "gate_success_model", "agency_cap",
 )  # fmt: skip
 
 # The paper's names of the methods (the presets' keys stay in the CSVs).
@@ -674,6 +674,8 @@ def curve_rows(method: str, seed: int, logs: RunLogs) -> list[dict]:
             "planner": e.get("planner", ""),
             "gate_alpha": e.get("gate_alpha", ""),
             "gate_success": e.get("gate_success", ""),
+            "gate_success_bc": e.get("gate_success_bc", ""),  # (agency_gate_rule 'branches')
+            "gate_success_model": e.get("gate_success_model", ""),
             "agency_cap": e.get("agency_cap", ""),
         }
         for e, step, c in zip(logs.evals, steps, cumulative, strict=True)

@@ -137,6 +137,25 @@ def test_cumulative_violations_count_the_episodes_ended_by_each_step():
     assert steps.tolist() == [0, 50, 100, 150] and values.tolist() == [0, 2, 2, 5]
 
 
+def test_curve_rows_carry_each_gate_rules_evaluations():
+    best = {**evaluation(1000, 0.5, 0), "gate_alpha": 0.25, "gate_success": 0.6, "agency_cap": 0.5}
+    branches = {
+        **evaluation(2000, 0.7, 0),
+        "gate_success_bc": 0.8,
+        "gate_success_model": 0.6,
+        "agency_cap": 0.0,
+    }
+    logs = RunLogs([evaluation(0, 0.4, 1), best, branches], np.array([1000, 2000]), np.array([1, 0]))
+    rows = compare.curve_rows("modem_v2", 2, logs)
+    gate = ("gate_alpha", "gate_success", "gate_success_bc", "gate_success_model", "agency_cap")
+    assert [tuple(r[k] for k in gate) for r in rows] == [
+        ("", "", "", "", ""),
+        (0.25, 0.6, "", "", 0.5),
+        ("", "", 0.8, 0.6, 0.0),
+    ]
+    assert all(tuple(r) == CURVE_COLUMNS for r in rows)
+
+
 def test_aggregate_curves_over_seeds():
     same = [
         (np.array([0, 100, 200]), np.array([0.0, 0.5, 1.0])),
