@@ -412,6 +412,16 @@ SCALES: dict[str, Scale] = {
         ),
         dataclasses.replace(
             _CPU_PIXELS64,
+            name="cpu_pixels64_bf16_returns_branch_gate",
+            description="cpu_pixels64_bf16_returns with the gate that compares the BC and the model branch on the "
+            "same episodes (agency_gate_rule='branches', every method)",
+            policy_overrides={
+                **_CPU_PIXELS64.policy_overrides, **SMALL_DATA_RETURNS, "update_dtype": "bfloat16",
+                "agency_gate_rule": "branches",
+            },
+        ),
+        dataclasses.replace(
+            _CPU_PIXELS64,
             name="cpu_pixels64_bc_draws",
             description="cpu_pixels64 with four BC draws per run, pi_0 chosen by the seeding episodes (every method)",
             bc_draws=4,

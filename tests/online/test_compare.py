@@ -336,6 +336,11 @@ def test_the_branch_gate_scale_differs_from_the_ramp_scale_in_its_gate_and_its_8
     long = SCALES["cpu_state_bf16_returns_branch_gate_8k"]
     # the same numbers but total_steps: run in the same --output-dir it continues the 4k runs
     assert long.fingerprint() == short.fingerprint() and (short.total_steps, long.total_steps) == (4000, 8000)
+    pixels = SCALES["cpu_pixels64_bf16_returns"].policy_overrides
+    assert SCALES["cpu_pixels64_bf16_returns_branch_gate"].policy_overrides == {
+        **pixels,
+        "agency_gate_rule": "branches",
+    }
 
 
 def test_scale_ensemble_size_applies_to_the_ensemble_methods_only():
