@@ -408,7 +408,10 @@ class ModemV2Config(PreTrainedConfig):
     `agency_gate_tolerance` standard errors at the BC branch's rate) and back to 0 when it does
     worse (`schedules.branch_agency_cap`); no gate evaluation runs while seeding. The bar is the
     BC branch as it is now, improved by the online critic, not an older evaluation of another
-    alpha. Costs a second gate evaluation per evaluation."""
+    alpha. Costs a second gate evaluation per evaluation. Measured on the planar push (state,
+    presets.SMALL_DATA_RETURNS): the BC branch passed the model branch by 3000 env steps on every
+    seed and the gate then held alpha at 0; report seeds 0.90 / 0.97 / 0.53 at 8000 steps against
+    BC 0.53 / 0.87 / 0.63 (README, Results)."""
     agency_draw: str = "step"
     """How often the branch that acts is drawn with probability alpha. 'step' (the official
     code): at every control step, so the BC branch and the planner alternate within an episode.
