@@ -80,8 +80,10 @@ SMALL_DATA_CONTACT: dict[str, object] = SMALL_DATA | dict(bc_noise_std=0.01, exp
 #   same sharp branch scored 0.76 / 0.87 at 4000 (seeds 1 / 5).
 # Measured (cpu_state_bf16_value_floor_ramp, README Results): tuning seeds 1 / 5 0.67 / 0.90 ->
 # 0.97 / 1.00; report seeds 2 / 3 / 4 0.53 / 0.87 / 0.63 -> 0.67 / 0.90 / 0.63, the BC branch alone
-# +8 / +3 / +23 over the BC actor on 100 held-out episodes. Not the default of the CPU scales yet:
-# the agent as trained gains less than its BC branch where the gate hands alpha to the model branch.
+# +8 / +3 / +23 over the BC actor on 100 held-out episodes, the agent as trained less where the
+# gate handed alpha to the model branch. With the gate comparing the two branches
+# (agency_gate_rule='branches', scale cpu_state_bf16_returns_branch_gate) alpha stays at 0 from
+# 3000 steps on and the runs end at their BC branch: 0.90 / 0.97 / 0.53 at 8000 steps.
 SMALL_DATA_RETURNS: dict[str, object] = SMALL_DATA | dict(
     value_floor="return", bc_branch_temperature=1e4, bc_branch_min_ess=0.5, bc_branch_trust_ramp=True,
 )  # fmt: skip
