@@ -21,9 +21,8 @@ FPS, EPISODE_S, RESET_S = 12, 9, 1
 TABLE_Z = 0.824
 
 
-@pytest.mark.slow
-def test_lerobot_record_scripted_pick_writes_a_rewarded_dataset(franka_sim_host, tmp_path):
-    root = tmp_path / "pick_demos"
+def record_pick_demos(franka_sim_host: str, tmp_path: Path, root: Path) -> None:
+    """`lerobot-record` of two scripted bin-pick episodes into `root`."""
     args = [
         str(LEROBOT_RECORD),
         # until lerobot_modem/__init__ imports them, the plugin folders are named explicitly
@@ -60,6 +59,27 @@ def test_lerobot_record_scripted_pick_writes_a_rewarded_dataset(franka_sim_host,
         args, env=env, capture_output=True, text=True, timeout=240, stdin=subprocess.DEVNULL
     )
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-5000:]
+
+
+def episode_lengths(root: Path) -> list[int]:
+    table = LeRobotDataset("local/modem_pick_demos", root=root).hf_dataset.with_format("numpy")
+    return np.bincount(np.asarray(table["episode_index"])).tolist()
+
+
+@pytest.mark.slow
+def test_lerobot_record_scripted_pick_writes_a_rewarded_dataset(franka_sim_host, tmp_path):
+    root = tmp_path / "pick_demos"
+    record_pick_demos(franka_sim_host, tmp_path, root)
+    # lerobot-record ends an episode after episode_time_s of wall clock while the expert counts
+    # actions, so a host that stalls the loop (seen once in a CI run: 18 of 108 frames in the
+    # first episode, the expert still above the bin) records a truncated episode; that is the
+    # host's rate, not the recording's content, so it is recorded once more, and must be full then
+    expected = EPISODE_S * FPS
+    if min(episode_lengths(root)) < 0.9 * expected:
+        (again := tmp_path / "again").mkdir()
+        root = again / "pick_demos"
+        record_pick_demos(franka_sim_host, again, root)
+    assert min(episode_lengths(root)) >= 0.9 * expected, (episode_lengths(root), expected)
 
     recorded = LeRobotDataset("local/modem_pick_demos", root=root)
     assert recorded.meta.robot_type == "modem_franka" and recorded.num_episodes == 2
