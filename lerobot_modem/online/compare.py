@@ -54,6 +54,7 @@ from lerobot_modem.policy.presets import (
     SMALL_DATA_BEFORE,
     SMALL_DATA_CONTACT,
     SMALL_DATA_RETURNS,
+    SMALL_DATA_RETURNS_LCB,
 )
 from lerobot_modem.utils.console import quiet_library_noise
 
@@ -387,6 +388,14 @@ SCALES: dict[str, Scale] = {
             description="cpu_state_bf16_returns_branch_gate run on to 8k steps (extends its runs in the same "
             "--output-dir: the schedules end at 4k)",
             total_steps=8000,
+        ),
+        dataclasses.replace(
+            _CPU_STATE_BRANCH_GATE,
+            name="cpu_state_bf16_returns_branch_gate_lcb",
+            description="cpu_state_bf16_returns_branch_gate with the BC branch ranking pi_0's samples by mean - 3 std "
+            "of Q_0's two heads (presets.SMALL_DATA_RETURNS_LCB), 8k steps (every method)",
+            total_steps=8000,
+            policy_overrides={**_CPU_STATE_BRANCH_GATE.policy_overrides, **SMALL_DATA_RETURNS_LCB},
         ),
         _CPU_PIXELS64,
         dataclasses.replace(

@@ -300,6 +300,18 @@ class ModemV2Config(PreTrainedConfig):
     nearly uniform and the branch is pi_0 whatever Q_0 has learned; a large value (1e4) leaves
     the sharpness to the trust region, which then holds the weights' effective sample size at
     `bc_branch_min_ess` in every state whatever the scale of Q_0's values."""
+    bc_branch_value_std_weight: float | None = None
+    """How the BC branch scores pi_0's samples with Q_0's two heads: None, by their min (the
+    official code); a float w <= 0, by their mean + w * std (the two heads' unbiased std,
+    |Q_0^1 - Q_0^2| / sqrt(2)), the lower confidence bound the model branch ranks its
+    trajectories by (w = -10 there). The min is this bound at w = -1/sqrt(2). Why a stronger
+    one: a sharp branch that follows Q_0 where its heads disagree pushed the planar push's block
+    on through the goal once its trust region was at ESS 0.5 (state, report seed 4 after 8000
+    env steps: 22 of 100 held-out episodes solved and then lost, pi_0 none); scored by the mean
+    - 3 std of the same checkpoint's heads, 0.80 instead of 0.70 on those episodes, while the
+    tuning seeds' 4000-step checkpoints kept theirs (0.94 / 0.96 against 0.95 / 0.96); at -10
+    the branch lost what Q_0 had gained over pi_0 (0.73, official criterion 0.75 against 0.92).
+    presets.SMALL_DATA_RETURNS_LCB uses -3."""
     bc_branch_trust_ramp: bool = False
     """Widen the BC branch's trust region as the agency schedule ramps: the ESS floor is
     1 - (1 - bc_branch_min_ess) * alpha_schedule (the schedule's alpha, not the success gate's
@@ -495,6 +507,12 @@ class ModemV2Config(PreTrainedConfig):
             or (math.isfinite(self.bc_branch_temperature) and self.bc_branch_temperature > 0),
             "bc_branch_temperature",
             "None (the shared `temperature`) or a finite float > 0",
+        )
+        need(
+            self.bc_branch_value_std_weight is None
+            or (math.isfinite(self.bc_branch_value_std_weight) and self.bc_branch_value_std_weight <= 0),
+            "bc_branch_value_std_weight",
+            "None (the min of Q_0's two heads) or a finite float <= 0 (mean + w * std: pessimism)",
         )
         need(0.0 <= self.model_branch_min_ess <= 1.0, "model_branch_min_ess", "a float in [0, 1]")
         need(

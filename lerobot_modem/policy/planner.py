@@ -312,7 +312,8 @@ def bc_noise_std(cfg) -> float:
 
 
 def _bc_branch(model: WorldModel, z_bc: Tensor, settings: PlanSettings, generator, info: PlanInfo) -> Tensor:
-    """N one-step actions around pi_0(z_bc), scored by min(Q_0^1, Q_0^2)(z_bc, a), weighted by
+    """N one-step actions around pi_0(z_bc), scored by min(Q_0^1, Q_0^2)(z_bc, a) (or the lower
+    confidence bound of `bc_branch_value_std_weight`, `bc_branch_values`), weighted by
     softmax over `bc_branch_elites` of them (default: all, as the paper's Algorithm 1).
 
     Why not the official top-64: with an early, unsure Q_0 a hard top-12.5% moves every action
@@ -327,7 +328,7 @@ def _bc_branch(model: WorldModel, z_bc: Tensor, settings: PlanSettings, generato
         pi0[:, None].expand(b, n, -1), bc_noise_std(cfg), cfg.noise_clip, generator
     )
     q = model.q_bc(z_bc[:, None].expand(b, n, -1).reshape(b * n, -1), samples.reshape(b * n, -1)).float()
-    values = q.min(0).values.reshape(b, n)
+    values = bc_branch_values(q, cfg.bc_branch_value_std_weight).reshape(b, n)
     info.candidates, info.values["bc"] = samples.float(), values
     k = n if cfg.bc_branch_elites is None else cfg.bc_branch_elites
     # While exploring, the picked sample is pi_0 + the BC noise, the seeding policy's own
@@ -339,6 +340,15 @@ def _bc_branch(model: WorldModel, z_bc: Tensor, settings: PlanSettings, generato
         cfg.bc_branch_min_ess if settings.bc_min_ess is None else settings.bc_min_ess, pi0,
         final_noise=False, planned_noise_std=bc_noise_std(cfg), temperature=cfg.bc_branch_temperature,
     )  # fmt: skip
+
+
+def bc_branch_values(q: Tensor, std_weight: float | None) -> Tensor:
+    """Q_0's two heads' values (2, M) -> the BC branch's score of each sample (M,): their min
+    (`std_weight` None, the official code) or mean + std_weight * their unbiased std (a lower
+    confidence bound, as the model branch's mean - 10 std; the min is the bound at -1/sqrt(2))."""
+    if std_weight is None:
+        return q.min(0).values
+    return q.mean(0) + std_weight * q.std(0, unbiased=True)
 
 
 def _terminal_estimates(

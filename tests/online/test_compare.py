@@ -671,3 +671,14 @@ def test_utd_ratio_reaches_the_engine_and_names_another_experiment(tmp_path):
     for bad in (0, 1.5):
         with pytest.raises(ValueError, match="utd_ratio must be an int >= 1"):
             dataclasses.replace(TINY, utd_ratio=bad)
+
+
+def test_the_lcb_scale_is_the_8k_branch_gate_scale_with_a_pessimistic_bc_branch(tmp_path):
+    gate, lcb = (
+        SCALES["cpu_state_bf16_returns_branch_gate_8k"],
+        SCALES["cpu_state_bf16_returns_branch_gate_lcb"],
+    )
+    assert lcb.policy_overrides == {**gate.policy_overrides, "bc_branch_value_std_weight": -3.0}
+    assert lcb.total_steps == gate.total_steps == 8000 and lcb.fingerprint() != gate.fingerprint()
+    policy = compare.online_config(lcb, "modem_v2", 2, tmp_path / "r", resume=False).policy
+    assert policy.bc_branch_value_std_weight == -3.0 and policy.agency_gate_rule == "branches"

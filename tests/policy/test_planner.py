@@ -136,6 +136,48 @@ def test_bc_branch_temperature_must_be_positive():
         make(bc_branch_temperature=0.0)
 
 
+def test_bc_branch_values_are_the_heads_min_or_their_lower_confidence_bound():
+    q = torch.tensor([[1.0, 2.0, 5.0], [3.0, 2.0, 1.0]])  # (2 heads, 3 samples)
+    assert torch.equal(planner.bc_branch_values(q, None), torch.tensor([1.0, 2.0, 1.0]))
+    # the min is the bound at w = -1/sqrt(2): the heads' unbiased std is |q1 - q2| / sqrt(2)
+    torch.testing.assert_close(planner.bc_branch_values(q, -(0.5**0.5)), torch.tensor([1.0, 2.0, 1.0]))
+    torch.testing.assert_close(
+        planner.bc_branch_values(q, -3.0), torch.tensor([2.0 - 3.0 * 2**0.5, 2.0, 3.0 - 6.0 * 2**0.5])
+    )
+
+
+@pytest.mark.parametrize(
+    "std_weight, lo, hi", [(None, 0.02, 0.032), (-3.0, 0.003, 0.015), (-10.0, -0.001, 0.005)]
+)
+def test_a_pessimistic_bc_branch_moves_less_where_q0s_heads_disagree(std_weight, lo, hi):
+    """Q_0's heads agree that a_0 above pi_0's is better but not by how much (slopes 0.4 and
+    0.2): the min follows the smaller slope ~0.025 up (the sharp branch at ESS 0.5); ranked by
+    mean - 3 std the disagreement (std slope 0.14 per unit, x 3) outweighs the mean's 0.3 and the
+    action stays within ~0.01 of pi_0; at -10 (the model branch's weight) at pi_0."""
+    policy = make(
+        num_samples=510, bc_noise_std=0.03, bc_branch_min_ess=0.5, bc_branch_temperature=1e4,
+        bc_branch_value_std_weight=std_weight,
+    )  # fmt: skip
+    model = policy.model
+    images, state = inputs(policy, batch=1)
+    pi0 = model.pi(model.encode(images, state, "bc")[None], slice(0, 1))[0]
+
+    def q(z, a, heads=slice(None), detach_params=False):  # head 0: slope 0.4, head 1: 0.2
+        x = a[..., 0] - pi0[0, 0]
+        return torch.stack([0.4 * x[0], 0.2 * x[1]])
+
+    model.q = q
+    settings = PlanSettings(alpha=0.0, horizon=1, deterministic=True)
+    action, _, _ = plan(model, images, state, settings, generator=torch.Generator().manual_seed(0))
+    shift = float((action - pi0)[0, 0])
+    assert lo <= shift < hi, shift
+
+
+def test_bc_branch_value_std_weight_must_be_a_pessimism():
+    with pytest.raises(ValueError, match="bc_branch_value_std_weight"):
+        make(bc_branch_value_std_weight=1.0)
+
+
 @pytest.mark.parametrize("deterministic", [False, True])
 def test_bc_branch_samples_around_pi0_with_the_bc_noise_std(deterministic):
     """The BC branch's samples (and so its exploring action, and the scale of its deterministic
