@@ -307,11 +307,12 @@ class ModemV2Config(PreTrainedConfig):
     trajectories by (w = -10 there). The min is this bound at w = -1/sqrt(2). Why a stronger
     one: a sharp branch that follows Q_0 where its heads disagree pushed the planar push's block
     on through the goal once its trust region was at ESS 0.5 (state, report seed 4 after 8000
-    env steps: 22 of 100 held-out episodes solved and then lost, pi_0 none); scored by the mean
-    - 3 std of the same checkpoint's heads, 0.80 instead of 0.70 on those episodes, while the
-    tuning seeds' 4000-step checkpoints kept theirs (0.94 / 0.96 against 0.95 / 0.96); at -10
-    the branch lost what Q_0 had gained over pi_0 (0.73, official criterion 0.75 against 0.92).
-    presets.SMALL_DATA_RETURNS_LCB uses -3."""
+    env steps: 22 of 100 held-out episodes solved and then lost, pi_0 none). Set on that
+    checkpoint at evaluation, -3 scored 0.77 on those episodes against 0.70, -10 0.73 (by the
+    official criterion 0.75 against 0.92: it gave up what Q_0 had gained over pi_0); on the
+    tuning seeds' checkpoints -3 was within noise of the min (seeds 1 / 5, 4000 steps: 0.92 /
+    0.96 against 0.95 / 0.96; 8000: 0.96 / 0.99 against 0.96 / 1.00). A training run with it:
+    presets.SMALL_DATA_RETURNS_LCB (-3), README Results."""
     bc_branch_trust_ramp: bool = False
     """Widen the BC branch's trust region as the agency schedule ramps: the ESS floor is
     1 - (1 - bc_branch_min_ess) * alpha_schedule (the schedule's alpha, not the success gate's

@@ -93,10 +93,12 @@ SMALL_DATA_RETURNS: dict[str, object] = SMALL_DATA | dict(
 # branch gate the sharp branch (ESS 0.5 from 4000 steps on) pushed report seed 4's block on
 # through the goal (22 of 100 held-out episodes solved and then lost after 8000 env steps, pi_0
 # none; Q_0's samples' values spread as much on the goal as before it, 0.09, and the chosen
-# action moved from pi_0 as far there as before it); on that checkpoint mean - 3 std scored 0.77
-# (official criterion 0.88) against 0.70 (0.92), mean - 10 std 0.73 (0.75). On the tuning seeds
-# it changed nothing measurable (100 held-out episodes, 4000 / 8000-step checkpoints of seed 1:
-# 0.94 / 0.96 against 0.95 / 0.96; seed 5: 0.96 against 0.96 at 4000).
+# action moved from pi_0 as far there as before it, 0.026); on that checkpoint mean - 3 std
+# scored 0.77 (official criterion 0.88) against 0.70 (0.92), mean - 10 std 0.73 (0.75), a
+# trust region at ESS 0.7 instead 0.84 (0.86). On the tuning seeds' checkpoints mean - 3 std
+# was within noise of the min (100 held-out episodes; seeds 1 / 5 after 4000 steps 0.92 / 0.96
+# against 0.95 / 0.96, after 8000 0.96 / 0.99 against 0.96 / 1.00), ESS 0.7 cost seed 1 six
+# points at 4000 (0.89). docs/results/learning_path_checks.csv.
 SMALL_DATA_RETURNS_LCB: dict[str, object] = SMALL_DATA_RETURNS | dict(bc_branch_value_std_weight=-3.0)
 
 
