@@ -68,3 +68,40 @@ def act_in_mode(policy, mode: str) -> None:
     policy.config.use_planner = mode != "bc_actor"
     # None (bc_actor, as_trained): the checkpoint's schedule
     pin_alpha(policy, {"bc_branch": 0.0, "model_branch": 1.0}.get(mode, fixed_alpha(mode)))
+
+
+def field_value(current, value: str):
+    """`value` parsed as the type of the field's `current` value ('None' clears it; a field that
+    is None takes a float). Booleans take true/false (bool('False') would be True)."""
+    if value == "None":
+        return None
+    if isinstance(current, bool):
+        words = {"true": True, "1": True, "false": False, "0": False}
+        if value.lower() not in words:
+            raise ValueError(f"expected true or false, got {value!r}")
+        return words[value.lower()]
+    return float(value) if current is None else type(current)(value)
+
+
+def add_set_option(parser: argparse.ArgumentParser) -> None:
+    """`--set FIELD=VALUE` (repeatable): override a field of the checkpoint's policy config."""
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override a planner field of the checkpoint's config, e.g. --set bc_branch_min_ess=0.5",
+    )
+
+
+def apply_sets(parser: argparse.ArgumentParser, cfg, items: list[str]) -> None:
+    """Apply `--set` items to the policy config `cfg`, printing each; a bad item is a usage error."""
+    for item in items:
+        name, _, value = item.partition("=")
+        if not hasattr(cfg, name) or not value:
+            parser.error(f"--set {item}: expected FIELD=VALUE with a field of ModemV2Config")
+        try:
+            setattr(cfg, name, field_value(getattr(cfg, name), value))
+        except ValueError as error:
+            parser.error(f"--set {item}: {error}")
+        print(f"set {name}={getattr(cfg, name)!r}")

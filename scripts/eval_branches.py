@@ -30,31 +30,20 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 
-def field_value(current, value: str):
-    """`value` parsed as the type of the field's `current` value ('None' clears it; a field that
-    is None takes a float). Booleans take true/false (bool('False') would be True)."""
-    if value == "None":
-        return None
-    if isinstance(current, bool):
-        words = {"true": True, "1": True, "false": False, "0": False}
-        if value.lower() not in words:
-            raise ValueError(f"expected true or false, got {value!r}")
-        return words[value.lower()]
-    return float(value) if current is None else type(current)(value)
-
-
 def main() -> None:
-    from checkpoint_cli import MODES, act_in_mode, checkpoint_parser, fixed_alpha, open_checkpoint  # scripts/
+    from checkpoint_cli import (  # scripts/
+        MODES,
+        act_in_mode,
+        add_set_option,
+        apply_sets,
+        checkpoint_parser,
+        fixed_alpha,
+        open_checkpoint,
+    )
 
     parser = checkpoint_parser(__doc__, env_type="modem_planar_push", obs="pixels", episodes=50, seed=70_000)
     parser.add_argument("--modes", default=",".join(MODES))
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="FIELD=VALUE",
-        help="override a planner field of the checkpoint's config, e.g. --set bc_branch_min_ess=0.5",
-    )
+    add_set_option(parser)
     parser.add_argument(
         "--explore",
         action="store_true",
@@ -74,16 +63,7 @@ def main() -> None:
             f"--modes: unknown {unknown}; expected some of {list(MODES)} or alpha_<a> with a in [0, 1]"
         )
     env, policy, pre, post = open_checkpoint(args)
-    cfg = policy.config
-    for item in args.set:
-        name, _, value = item.partition("=")
-        if not hasattr(cfg, name) or not value:
-            parser.error(f"--set {item}: expected FIELD=VALUE with a field of ModemV2Config")
-        try:
-            setattr(cfg, name, field_value(getattr(cfg, name), value))
-        except ValueError as error:
-            parser.error(f"--set {item}: {error}")
-        print(f"set {name}={getattr(cfg, name)!r}")
+    apply_sets(parser, policy.config, args.set)
     how = "exploring" if args.explore else "deterministic"
     print(
         f"checkpoint at env step {int(policy.env_step)}; {args.episodes} {how} episodes from seed {args.seed}"

@@ -17,7 +17,12 @@ prediction for every executed action against the reward the step got: a planner 
 for a loss of reward its model does not predict. Then success per bin of the object's start
 along one axis (`--axis`, `--bins`), beside how many demonstrations started in each bin
 (`--demos`, the LeRobot dataset the BC policy was trained on, read offline; the demos must carry
-`observation.environment_state`, which the state-mode runs record). A BC policy from ten demos
+`observation.environment_state`, which the state-mode runs record). Where the BC branch acts
+(the planning modes at alpha < 1), how it moves pi_0's action, on the steps that start with the
+task solved and on the others: the spread (std) of Q_0's scores over pi_0's samples and how far
+the chosen action is from the samples' mean (~pi_0) — a branch that keeps moving the action
+once the task is solved as much as before pushes the object on. `--set FIELD=VALUE` overrides a
+planner field first (as in `eval_branches.py`). A BC policy from ten demos
 fails mostly where none started, and an agent whose planner stays close to it (MoDem-V2's trust
 regions) inherits those failures: they are a missed object, not a small error of the action.
 
@@ -29,7 +34,8 @@ episodes steps_solved_lost, past_goal_lost, across_goal_lost, ee_to_object_at_ex
 --reward-model the learned reward's mean prediction for the executed actions on rewarded and
 unrewarded steps, on the steps that took a lost episode's object off the goal and on those that
 brought an object onto it (reward_pred_rewarded, reward_pred_unrewarded, reward_pred_exit_lost,
-reward_pred_entry); bin_<i>_low, bin_<i>_high, success_bin_<i>, episodes_bin_<i> and, with
+reward_pred_entry); where the BC branch acted, bc_q0_spread_<on|off>_goal and
+bc_shift_<on|off>_goal (steps that start solved / not); bin_<i>_low, bin_<i>_high, success_bin_<i>, episodes_bin_<i> and, with
 --demos, demos_bin_<i>.
 """
 
@@ -77,6 +83,16 @@ def predicted_reward(policy, batch, action) -> float:
     return float(policy.model.next(z, action.to(z.dtype))[1][0])
 
 
+def bc_branch_step(info, action) -> tuple[float, float] | None:
+    """(std of Q_0's scores over pi_0's samples, distance of the chosen action from the samples'
+    mean) of a step the BC branch chose (row 0), None where the BC actor or the model branch did."""
+    if info is None or info.actor_only or bool(info.used_model[0]) or "bc" not in info.values:
+        return None
+    values, samples = info.values["bc"][0].float(), info.candidates[0].float()
+    shift = (action[0].float() - samples.mean(0)).norm()
+    return float(values.std()), float(shift)
+
+
 def bin_edges(values, bins: int):
     """`bins` equal-width bins over the values' range (a single value: one bin around it)."""
     import numpy as np
@@ -110,12 +126,14 @@ def demo_starts(root: str, axis: int):
 
 
 def main() -> None:
-    from checkpoint_cli import (
+    from checkpoint_cli import (  # scripts/, beside this file
         MODES,
         act_in_mode,
+        add_set_option,
+        apply_sets,
         checkpoint_parser,
         open_checkpoint,
-    )  # scripts/, beside this file
+    )
 
     parser = checkpoint_parser(__doc__, env_type="modem_planar_push", obs="state", episodes=100, seed=71_000)
     parser.add_argument("--mode", default="bc_actor", choices=MODES)
@@ -126,6 +144,7 @@ def main() -> None:
         "--reward-model", action="store_true",
         help="also the learned reward model's prediction for every executed action, against the reward it got",
     )  # fmt: skip
+    add_set_option(parser)
     args = parser.parse_args()
     if args.bins < 1:
         parser.error(f"--bins: expected an int >= 1, got {args.bins}")
@@ -139,6 +158,7 @@ def main() -> None:
     from lerobot_modem.utils.bench import print_keys
 
     env, policy, pre, post = open_checkpoint(args)
+    apply_sets(parser, policy.config, args.set)
     task = env.unwrapped
     if not all(hasattr(task, name) for name in ("object_position", "goal_position")):
         raise SystemExit(
@@ -150,6 +170,7 @@ def main() -> None:
 
     axis = AXES[args.axis]
     rows, lost, reward_rows = [], [], []
+    bc_steps: dict[bool, list[tuple[float, float]]] = {True: [], False: []}  # solved before the step
     for i in range(args.episodes):
         obs, info = env.reset(seed=args.seed + i)
         policy.reset()
@@ -162,6 +183,9 @@ def main() -> None:
                 if args.reward_model:
                     predicted.append(predicted_reward(policy, batch, a))
                 action = env_action(a, post)
+                step_stats = bc_branch_step(policy.last_plan_info, a)
+            if step_stats is not None:
+                bc_steps[bool(solved and solved[-1])].append(step_stats)
             obs, _, terminated, truncated, info = env.step(action)
             solved.append(bool(info["is_success"]))
             distance.append(float(np.linalg.norm(task.object_position - task.goal_position)))
@@ -212,6 +236,22 @@ def main() -> None:
             + ", ".join(f"{k[12:]} {v:.2f}" for k, v in keys.items() if k.startswith("reward_pred_"))
             + " (the task's reward: 1 on rewarded steps, 0 elsewhere; exit_lost: the step that took a"
             " lost episode's object off the goal, reward 0; entry: a step that brought it onto the goal, reward 1)"
+        )
+
+    for on_goal, steps in bc_steps.items():
+        if steps:
+            where = "on_goal" if on_goal else "off_goal"
+            keys[f"bc_q0_spread_{where}"] = float(np.mean([st[0] for st in steps]))
+            keys[f"bc_shift_{where}"] = float(np.mean([st[1] for st in steps]))
+    if any(bc_steps.values()):
+        print(
+            "BC branch, steps that start solved / not: "
+            + ", ".join(
+                f"{len(steps)} steps, Q_0 spread over pi_0's samples {keys[f'bc_q0_spread_{w}']:.4f}, "
+                f"chosen action {keys[f'bc_shift_{w}']:.4f} from their mean"
+                for w, steps in (("on_goal", bc_steps[True]), ("off_goal", bc_steps[False]))
+                if steps
+            )
         )
 
     starts = np.array([r[4] for r in rows])

@@ -188,6 +188,24 @@ def test_eval_failures_sorts_the_episodes_and_counts_the_demos_per_start_bin(tmp
     assert float(keys["bin_0_low"]) < float(keys["bin_0_high"]) == float(keys["bin_1_low"])
 
 
+def test_eval_failures_sets_fields_and_reports_how_the_bc_branch_moves_pi0(tmp_path):
+    state_checkpoint(tmp_path / "ckpt", env_step=10_000)  # past seeding: the BC branch plans
+    run = [str(tmp_path / "ckpt"), "--env.type", "modem_incline_push", "--obs", "state", "--episodes", "1"]
+    proc = run_script(
+        "eval_failures.py", *run, "--mode", "bc_branch", "--set", "bc_branch_value_std_weight=-3"
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "set bc_branch_value_std_weight=-3.0" in proc.stdout
+    keys = printed_keys(proc.stdout)
+    # the untrained checkpoint never solves: every step starts off the goal
+    assert "bc_q0_spread_on_goal" not in keys and float(keys["bc_q0_spread_off_goal"]) >= 0.0
+    assert 0.0 < float(keys["bc_shift_off_goal"]) < 1.0
+    # the BC actor alone: no BC-branch step to report
+    assert "bc_shift_off_goal" not in printed_keys(run_script("eval_failures.py", *run).stdout)
+    proc = run_script("eval_failures.py", *run, "--set", "no_such_field=1")
+    assert proc.returncode == 2 and "expected FIELD=VALUE with a field of ModemV2Config" in proc.stderr
+
+
 def test_eval_values_reports_the_critics_along_the_episodes_beside_their_returns(tmp_path):
     keys = keys_on_a_checkpoint(tmp_path, "eval_values.py", "--episodes", "2", "--steps", "0,49,50")
     group = "solved" if float(keys["success"]) > 0 else "unsolved"
