@@ -92,8 +92,9 @@ SMALL_DATA_RETURNS: dict[str, object] = SMALL_DATA | dict(
 # Q_0's two heads, mean - 3 std, instead of their min (= mean - 0.71 std). Measured: with the
 # branch gate the sharp branch (ESS 0.5 from 4000 steps on) pushed report seed 4's block on
 # through the goal (22 of 100 held-out episodes solved and then lost after 8000 env steps, pi_0
-# none; Q_0's samples' values spread as much on the goal as before it, 0.09, and the chosen
-# action moved from pi_0 as far there as before it, 0.026); on that checkpoint mean - 3 std
+# none; on the steps that start solved Q_0's scores of pi_0's samples spread nearly as much as
+# before, std 0.09 against 0.10, and the chosen action moved as far from pi_0, 0.026:
+# scripts/eval_failures.py --mode as_trained); on that checkpoint mean - 3 std
 # scored 0.77 (official criterion 0.88) against 0.70 (0.92), mean - 10 std 0.73 (0.75), a
 # trust region at ESS 0.7 instead 0.84 (0.86). On the tuning seeds' checkpoints mean - 3 std
 # was within noise of the min (100 held-out episodes; seeds 1 / 5 after 4000 steps 0.92 / 0.96
