@@ -169,7 +169,7 @@ def test_a_pessimistic_bc_branch_moves_less_where_q0s_heads_disagree(std_weight,
     model.q = q
     settings = PlanSettings(alpha=0.0, horizon=1, deterministic=True)
     action, _, _ = plan(model, images, state, settings, generator=torch.Generator().manual_seed(0))
-    shift = float((action - pi0)[0, 0])
+    shift = float((action - pi0)[0, 0].detach())
     assert lo <= shift < hi, shift
 
 
