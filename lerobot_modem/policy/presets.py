@@ -83,7 +83,8 @@ SMALL_DATA_CONTACT: dict[str, object] = SMALL_DATA | dict(bc_noise_std=0.01, exp
 # +8 / +3 / +23 over the BC actor on 100 held-out episodes, the agent as trained less where the
 # gate handed alpha to the model branch. With the gate comparing the two branches
 # (agency_gate_rule='branches', scale cpu_state_bf16_returns_branch_gate) alpha stays at 0 from
-# 3000 steps on and the runs end at their BC branch: 0.90 / 0.97 / 0.53 at 8000 steps.
+# 3000 steps on and the runs end at their BC branch: 0.90 / 0.97 / 0.53 at 8000 steps (with the
+# BC branch's lower confidence bound, SMALL_DATA_RETURNS_LCB below, 0.87 / 0.97 / 0.93).
 SMALL_DATA_RETURNS: dict[str, object] = SMALL_DATA | dict(
     value_floor="return", bc_branch_temperature=1e4, bc_branch_min_ess=0.5, bc_branch_trust_ramp=True,
 )  # fmt: skip
@@ -99,7 +100,10 @@ SMALL_DATA_RETURNS: dict[str, object] = SMALL_DATA | dict(
 # trust region at ESS 0.7 instead 0.84 (0.86). On the tuning seeds' checkpoints mean - 3 std
 # was within noise of the min (100 held-out episodes; seeds 1 / 5 after 4000 steps 0.92 / 0.96
 # against 0.95 / 0.96, after 8000 0.96 / 0.99 against 0.96 / 1.00), ESS 0.7 cost seed 1 six
-# points at 4000 (0.89). docs/results/learning_path_checks.csv.
+# points at 4000 (0.89). docs/results/learning_path_checks.csv. Trained with it (scale
+# cpu_state_bf16_returns_branch_gate_lcb, 8000 steps): report seeds 2 / 3 / 4 BC 0.53 / 0.87 /
+# 0.63 -> 0.87 / 0.97 / 0.93 (held out 0.89 / 0.85 / 0.99 against pi_0's 0.60 / 0.77 / 0.66; seed
+# 4's lost pushes 22 -> 0), a fresh seed 6 0.90 -> 1.00; README Results.
 SMALL_DATA_RETURNS_LCB: dict[str, object] = SMALL_DATA_RETURNS | dict(bc_branch_value_std_weight=-3.0)
 
 
