@@ -17,14 +17,15 @@ prediction for every executed action against the reward the step got: a planner 
 for a loss of reward its model does not predict. Then success per bin of the object's start
 along one axis (`--axis`, `--bins`), beside how many demonstrations started in each bin
 (`--demos`, the LeRobot dataset the BC policy was trained on, read offline; the demos must carry
-`observation.environment_state`, which the state-mode runs record). Where the BC branch acts
-(the planning modes at alpha < 1), how it moves pi_0's action, on the steps that start with the
-task solved and on the others: the spread (std) of Q_0's scores over pi_0's samples and how far
-the chosen action is from the samples' mean (~pi_0) — a branch that keeps moving the action
-once the task is solved as much as before pushes the object on. `--set FIELD=VALUE` overrides a
-planner field first (as in `eval_branches.py`). A BC policy from ten demos
+`observation.environment_state`, which the state-mode runs record). A BC policy from ten demos
 fails mostly where none started, and an agent whose planner stays close to it (MoDem-V2's trust
 regions) inherits those failures: they are a missed object, not a small error of the action.
+
+Where the BC branch acts (the planning modes at alpha < 1), how it moves pi_0's action, on the
+steps that start with the task solved and on the others: the spread (std) of Q_0's scores over
+pi_0's samples and how far the chosen action is from the samples' mean (~pi_0) — a branch that
+keeps moving the action once the task is solved as much as before pushes the object on.
+`--set FIELD=VALUE` overrides a planner field first (as in `eval_branches.py`).
 
     python scripts/eval_failures.py <run>/checkpoints/last/pretrained_model \\
         --env.type modem_planar_push --obs state --episodes 100 --seed 71000 --demos <run>/demos
@@ -35,8 +36,8 @@ episodes steps_solved_lost, past_goal_lost, across_goal_lost, ee_to_object_at_ex
 unrewarded steps, on the steps that took a lost episode's object off the goal and on those that
 brought an object onto it (reward_pred_rewarded, reward_pred_unrewarded, reward_pred_exit_lost,
 reward_pred_entry); where the BC branch acted, bc_q0_spread_<on|off>_goal and
-bc_shift_<on|off>_goal (steps that start solved / not); bin_<i>_low, bin_<i>_high, success_bin_<i>, episodes_bin_<i> and, with
---demos, demos_bin_<i>.
+bc_shift_<on|off>_goal (steps that start solved / not); bin_<i>_low, bin_<i>_high,
+success_bin_<i>, episodes_bin_<i> and, with --demos, demos_bin_<i>.
 """
 
 from __future__ import annotations
@@ -170,7 +171,8 @@ def main() -> None:
 
     axis = AXES[args.axis]
     rows, lost, reward_rows = [], [], []
-    bc_steps: dict[bool, list[tuple[float, float]]] = {True: [], False: []}  # solved before the step
+    # the BC branch's steps, by whether the task was solved before the step
+    bc_steps: dict[str, list[tuple[float, float]]] = {"on_goal": [], "off_goal": []}
     for i in range(args.episodes):
         obs, info = env.reset(seed=args.seed + i)
         policy.reset()
@@ -185,7 +187,7 @@ def main() -> None:
                 action = env_action(a, post)
                 step_stats = bc_branch_step(policy.last_plan_info, a)
             if step_stats is not None:
-                bc_steps[bool(solved and solved[-1])].append(step_stats)
+                bc_steps["on_goal" if solved and solved[-1] else "off_goal"].append(step_stats)
             obs, _, terminated, truncated, info = env.step(action)
             solved.append(bool(info["is_success"]))
             distance.append(float(np.linalg.norm(task.object_position - task.goal_position)))
@@ -238,21 +240,17 @@ def main() -> None:
             " lost episode's object off the goal, reward 0; entry: a step that brought it onto the goal, reward 1)"
         )
 
-    for on_goal, steps in bc_steps.items():
+    parts = []
+    for where, steps in bc_steps.items():
         if steps:
-            where = "on_goal" if on_goal else "off_goal"
             keys[f"bc_q0_spread_{where}"] = float(np.mean([st[0] for st in steps]))
             keys[f"bc_shift_{where}"] = float(np.mean([st[1] for st in steps]))
-    if any(bc_steps.values()):
-        print(
-            "BC branch, steps that start solved / not: "
-            + ", ".join(
-                f"{len(steps)} steps, Q_0 spread over pi_0's samples {keys[f'bc_q0_spread_{w}']:.4f}, "
-                f"chosen action {keys[f'bc_shift_{w}']:.4f} from their mean"
-                for w, steps in (("on_goal", bc_steps[True]), ("off_goal", bc_steps[False]))
-                if steps
+            parts.append(
+                f"{len(steps)} steps, Q_0 spread over pi_0's samples {keys[f'bc_q0_spread_{where}']:.4f}, "
+                f"chosen action {keys[f'bc_shift_{where}']:.4f} from their mean"
             )
-        )
+    if parts:
+        print("BC branch, steps that start solved / not: " + ", ".join(parts))
 
     starts = np.array([r[4] for r in rows])
     demos = None if args.demos is None else np.array(demo_starts(args.demos, axis))
